@@ -1,0 +1,138 @@
+// 2-D convolution as an implicit GEMM: per (image, group), C[cout_g, OH*OW] = W[cout_g, K] @ X[K, OH*OW]
+// with K = cin_g*KH*KW, where the X tile is gathered from the input on the fly (no im2col buffer).
+// 64x64 output tiles per workgroup of 256 threads, 4x4 register blocks, K-steps of 16.
+// Epilogue: bias, residual add, activation.
+
+struct Params {
+    cin: u32,
+    ih: u32,
+    iw: u32,
+    cout: u32,
+    oh: u32,
+    ow: u32,
+    kh: u32,
+    kw: u32,
+    stride_h: u32,
+    stride_w: u32,
+    pad_h: u32,
+    pad_w: u32,
+    dil_h: u32,
+    dil_w: u32,
+    groups: u32,
+    batch: u32,
+    tiles_m: u32,
+    tiles_n: u32,
+    act: u32,
+    has_bias: u32,
+    has_residual: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+@group(0) @binding(0) var<storage, read> x: array<f32>;
+@group(0) @binding(1) var<storage, read> w: array<f32>;
+@group(0) @binding(2) var<storage, read> bias: array<f32>;
+@group(0) @binding(3) var<storage, read> residual: array<f32>;
+@group(0) @binding(4) var<storage, read_write> y: array<f32>;
+@group(0) @binding(5) var<uniform> p: Params;
+
+const TM: u32 = 64u;
+const TN: u32 = 64u;
+const TK: u32 = 16u;
+
+var<workgroup> w_tile: array<f32, 1024>; // [TK][TM]
+var<workgroup> x_tile: array<f32, 1024>; // [TK][TN]
+
+@compute @workgroup_size(256)
+fn conv2d(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let wg = linear_workgroup(wid, nwg);
+    let per_plane = p.tiles_m * p.tiles_n;
+    if (wg >= per_plane * p.batch * p.groups) { return; }
+    let plane = wg / per_plane;
+    let t = wg % per_plane;
+    let img = plane / p.groups;
+    let g = plane % p.groups;
+    let m0 = (t / p.tiles_n) * TM;
+    let n0 = (t % p.tiles_n) * TN;
+
+    let cin_g = p.cin / p.groups;
+    let cout_g = p.cout / p.groups;
+    let khw = p.kh * p.kw;
+    let kdim = cin_g * khw;
+    let npix = p.oh * p.ow;
+    let x_base = (img * p.cin + g * cin_g) * p.ih * p.iw;
+    let w_base = g * cout_g * kdim;
+
+    let tx = lid % 16u;
+    let ty = lid / 16u;
+    var acc: array<array<f32, 4>, 4>;
+    for (var i = 0u; i < 4u; i++) {
+        for (var j = 0u; j < 4u; j++) {
+            acc[i][j] = 0.0;
+        }
+    }
+
+    for (var k0 = 0u; k0 < kdim; k0 += TK) {
+        for (var r = 0u; r < 4u; r++) {
+            let e = lid + 256u * r;
+            let row = e / TK;
+            let kk = e % TK;
+            let gm = m0 + row;
+            let gk = k0 + kk;
+            var wv = 0.0;
+            if (gm < cout_g && gk < kdim) { wv = w[w_base + gm * kdim + gk]; }
+            w_tile[kk * TM + row] = wv;
+
+            let xk = e / TN;
+            let xn = e % TN;
+            let gxk = k0 + xk;
+            let gxn = n0 + xn;
+            var xv = 0.0;
+            if (gxk < kdim && gxn < npix) {
+                let ci = gxk / khw;
+                let kr = gxk % khw;
+                let ky = kr / p.kw;
+                let kx = kr % p.kw;
+                let oy = gxn / p.ow;
+                let ox = gxn % p.ow;
+                let iy = i32(oy * p.stride_h + ky * p.dil_h) - i32(p.pad_h);
+                let ix = i32(ox * p.stride_w + kx * p.dil_w) - i32(p.pad_w);
+                if (iy >= 0 && iy < i32(p.ih) && ix >= 0 && ix < i32(p.iw)) {
+                    xv = x[x_base + (ci * p.ih + u32(iy)) * p.iw + u32(ix)];
+                }
+            }
+            x_tile[xk * TN + xn] = xv;
+        }
+        workgroupBarrier();
+        for (var kk = 0u; kk < TK; kk++) {
+            var wr: array<f32, 4>;
+            var xr: array<f32, 4>;
+            for (var i = 0u; i < 4u; i++) {
+                wr[i] = w_tile[kk * TM + ty + 16u * i];
+                xr[i] = x_tile[kk * TN + tx + 16u * i];
+            }
+            for (var i = 0u; i < 4u; i++) {
+                for (var j = 0u; j < 4u; j++) {
+                    acc[i][j] = fma(wr[i], xr[j], acc[i][j]);
+                }
+            }
+        }
+        workgroupBarrier();
+    }
+
+    for (var i = 0u; i < 4u; i++) {
+        let gm = m0 + ty + 16u * i;
+        if (gm >= cout_g) { continue; }
+        let co = g * cout_g + gm;
+        for (var j = 0u; j < 4u; j++) {
+            let gn = n0 + tx + 16u * j;
+            if (gn >= npix) { continue; }
+            var v = acc[i][j];
+            if (p.has_bias == 1u) { v += bias[co]; }
+            let oi = (img * p.cout + co) * npix + gn;
+            if (p.has_residual == 1u) { v += residual[oi]; }
+            y[oi] = activate(v, p.act);
+        }
+    }
+}

@@ -1,0 +1,362 @@
+//! The CPU reference backend: plain Rust loops over host tensors, the oracle for the GPU path.
+
+use super::Backend;
+use crate::error::Result;
+use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis};
+use crate::tensor::{contiguous_strides, Tensor};
+
+/// The pure-Rust reference backend. Tensors are host [`Tensor`]s.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CpuBackend;
+
+impl CpuBackend {
+    /// A CPU backend.
+    pub fn new() -> Self {
+        CpuBackend
+    }
+}
+
+/// `x * Φ(x)`, Φ the standard normal CDF via the exact error function.
+pub fn gelu(x: f32) -> f32 {
+    let x = x as f64;
+    (0.5 * x * (1.0 + libm::erf(x * std::f64::consts::FRAC_1_SQRT_2))) as f32
+}
+
+/// Applies an activation to one value.
+pub fn activate(x: f32, act: Activation) -> f32 {
+    match act {
+        Activation::None => x,
+        Activation::Relu => x.max(0.0),
+        Activation::Gelu => gelu(x),
+        Activation::Sigmoid => 1.0 / (1.0 + (-x).exp()),
+    }
+}
+
+/// Copies the elements of a `shape`-shaped strided view of `src` into a strided view of `dst`.
+fn strided_copy(src: &[f32], src_offset: usize, src_strides: &[usize], dst: &mut [f32], dst_offset: usize, dst_strides: &[usize], shape: &[usize]) {
+    let n: usize = shape.iter().product();
+    for i in 0..n {
+        let (mut rem, mut s, mut d) = (i, src_offset, dst_offset);
+        for a in (0..shape.len()).rev() {
+            let c = rem % shape[a];
+            rem /= shape[a];
+            s += c * src_strides[a];
+            d += c * dst_strides[a];
+        }
+        dst[d] = src[s];
+    }
+}
+
+impl Backend for CpuBackend {
+    type Tensor = Tensor;
+
+    fn name(&self) -> String {
+        "cpu".into()
+    }
+
+    fn upload(&self, t: &Tensor) -> Result<Tensor> {
+        Ok(t.clone())
+    }
+
+    fn download(&self, ts: &[&Tensor]) -> Result<Vec<Tensor>> {
+        Ok(ts.iter().map(|t| (*t).clone()).collect())
+    }
+
+    fn shape<'a>(&self, t: &'a Tensor) -> &'a [usize] {
+        t.shape()
+    }
+
+    fn conv2d(&self, x: &Tensor, w: &Tensor, bias: Option<&Tensor>, residual: Option<&Tensor>, p: &Conv2d) -> Result<Tensor> {
+        let out_shape = ops::conv2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
+        if let Some(r) = residual {
+            if r.shape() != out_shape {
+                return Err(crate::Error::shape("conv2d", format!("residual {:?} must be {out_shape:?}", r.shape())));
+            }
+        }
+        let [n, cout, oh, ow] = out_shape;
+        let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
+        let (kh, kw) = (w.shape()[2], w.shape()[3]);
+        let (cin_g, cout_g) = (cin / p.groups, cout / p.groups);
+        let (xd, wd) = (x.data(), w.data());
+        let mut out = vec![0.0f32; n * cout * oh * ow];
+        for b in 0..n {
+            for co in 0..cout {
+                let g = co / cout_g;
+                let plane = &mut out[(b * cout + co) * oh * ow..][..oh * ow];
+                if let Some(bias) = bias {
+                    plane.fill(bias.data()[co]);
+                }
+                for ci in 0..cin_g {
+                    let xin = &xd[(b * cin + g * cin_g + ci) * ih * iw..][..ih * iw];
+                    for ky in 0..kh {
+                        for kx in 0..kw {
+                            let wv = wd[((co * cin_g + ci) * kh + ky) * kw + kx];
+                            for oy in 0..oh {
+                                let iy = (oy * p.stride.0 + ky * p.dilation.0) as isize - p.padding.0 as isize;
+                                if iy < 0 || iy >= ih as isize {
+                                    continue;
+                                }
+                                let row = &xin[iy as usize * iw..][..iw];
+                                for ox in 0..ow {
+                                    let ix = (ox * p.stride.1 + kx * p.dilation.1) as isize - p.padding.1 as isize;
+                                    if ix >= 0 && ix < iw as isize {
+                                        plane[oy * ow + ox] += wv * row[ix as usize];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(r) = residual {
+            out.iter_mut().zip(r.data()).for_each(|(o, r)| *o += r);
+        }
+        out.iter_mut().for_each(|v| *v = activate(*v, p.activation));
+        Tensor::new(&out_shape, out)
+    }
+
+    fn conv_transpose2d(&self, x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvTranspose2d) -> Result<Tensor> {
+        let out_shape = ops::conv_transpose2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
+        let [n, cout, oh, ow] = out_shape;
+        let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
+        let (cout_g, kh, kw) = (w.shape()[1], w.shape()[2], w.shape()[3]);
+        let cin_g = cin / p.groups;
+        let (xd, wd) = (x.data(), w.data());
+        let mut out = vec![0.0f32; n * cout * oh * ow];
+        for b in 0..n {
+            for ci in 0..cin {
+                let g = ci / cin_g;
+                let xin = &xd[(b * cin + ci) * ih * iw..][..ih * iw];
+                for co_g in 0..cout_g {
+                    let co = g * cout_g + co_g;
+                    let plane = &mut out[(b * cout + co) * oh * ow..][..oh * ow];
+                    for ky in 0..kh {
+                        for kx in 0..kw {
+                            let wv = wd[((ci * cout_g + co_g) * kh + ky) * kw + kx];
+                            for iy in 0..ih {
+                                let oy = (iy * p.stride.0 + ky * p.dilation.0) as isize - p.padding.0 as isize;
+                                if oy < 0 || oy >= oh as isize {
+                                    continue;
+                                }
+                                for ix in 0..iw {
+                                    let ox = (ix * p.stride.1 + kx * p.dilation.1) as isize - p.padding.1 as isize;
+                                    if ox >= 0 && ox < ow as isize {
+                                        plane[oy as usize * ow + ox as usize] += wv * xin[iy * iw + ix];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        for (i, v) in out.iter_mut().enumerate() {
+            let b = bias.map_or(0.0, |b| b.data()[(i / (oh * ow)) % cout]);
+            *v = activate(*v + b, p.activation);
+        }
+        Tensor::new(&out_shape, out)
+    }
+
+    fn batch_norm(&self, x: &Tensor, scale: &Tensor, shift: &Tensor) -> Result<Tensor> {
+        let c = ops::channel_affine_check(x.shape(), scale.shape(), shift.shape())?;
+        let inner: usize = x.shape()[2..].iter().product();
+        let (s, t) = (scale.data(), shift.data());
+        Ok(Tensor::from_fn(x.shape(), |i| {
+            let ch = (i / inner) % c;
+            x.data()[i] * s[ch] + t[ch]
+        }))
+    }
+
+    fn matmul(&self, a: &Tensor, b: &Tensor, bias: Option<&Tensor>, transpose_b: bool, act: Activation) -> Result<Tensor> {
+        let s = ops::matmul_shape(a.shape(), b.shape(), transpose_b, bias.map(|t| t.shape()))?;
+        let (m, k, n) = (s.m, s.k, s.n);
+        let mut out = vec![0.0f32; s.batch * m * n];
+        for p in 0..s.batch {
+            let (ia, ib) = s.operands(p);
+            let am = &a.data()[ia * m * k..][..m * k];
+            let bm = &b.data()[ib * k * n..][..k * n];
+            let cm = &mut out[p * m * n..][..m * n];
+            for i in 0..m {
+                let crow = &mut cm[i * n..][..n];
+                if transpose_b {
+                    let arow = &am[i * k..][..k];
+                    for (j, c) in crow.iter_mut().enumerate() {
+                        *c = arow.iter().zip(&bm[j * k..][..k]).map(|(x, y)| x * y).sum();
+                    }
+                } else {
+                    for kk in 0..k {
+                        let av = am[i * k + kk];
+                        crow.iter_mut().zip(&bm[kk * n..][..n]).for_each(|(c, bv)| *c += av * bv);
+                    }
+                }
+                for (j, c) in crow.iter_mut().enumerate() {
+                    *c = activate(*c + bias.map_or(0.0, |b| b.data()[j]), act);
+                }
+            }
+        }
+        Tensor::new(&s.out, out)
+    }
+
+    fn layer_norm(&self, x: &Tensor, gamma: &Tensor, beta: &Tensor, eps: f32) -> Result<Tensor> {
+        let c = ops::layer_norm_check(x.shape(), gamma.shape(), beta.shape())?;
+        let mut out = x.data().to_vec();
+        for row in out.chunks_mut(c.max(1)) {
+            let mean = row.iter().map(|&v| v as f64).sum::<f64>() / c as f64;
+            let var = row.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / c as f64;
+            let inv = 1.0 / (var + eps as f64).sqrt();
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = ((*v as f64 - mean) * inv) as f32 * gamma.data()[j] + beta.data()[j];
+            }
+        }
+        Tensor::new(x.shape(), out)
+    }
+
+    fn softmax(&self, x: &Tensor) -> Result<Tensor> {
+        let c = *x.shape().last().ok_or_else(|| crate::Error::shape("softmax", "input must have rank >= 1"))?;
+        let mut out = x.data().to_vec();
+        for row in out.chunks_mut(c.max(1)) {
+            let max = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+            let mut sum = 0.0f64;
+            for v in row.iter_mut() {
+                *v = (*v - max).exp();
+                sum += *v as f64;
+            }
+            row.iter_mut().for_each(|v| *v = (*v as f64 / sum) as f32);
+        }
+        Tensor::new(x.shape(), out)
+    }
+
+    fn activation(&self, x: &Tensor, act: Activation) -> Result<Tensor> {
+        Ok(Tensor::from_fn(x.shape(), |i| activate(x.data()[i], act)))
+    }
+
+    fn binary(&self, a: &Tensor, b: &Tensor, op: BinaryOp) -> Result<Tensor> {
+        let out = ops::broadcast_shapes("binary", a.shape(), b.shape())?;
+        let (sa, sb) = (ops::broadcast_strides(a.shape(), &out), ops::broadcast_strides(b.shape(), &out));
+        Ok(Tensor::from_fn(&out, |i| {
+            let (mut rem, mut ia, mut ib) = (i, 0, 0);
+            for d in (0..out.len()).rev() {
+                let c = rem % out[d];
+                rem /= out[d];
+                ia += c * sa[d];
+                ib += c * sb[d];
+            }
+            let (x, y) = (a.data()[ia], b.data()[ib]);
+            match op {
+                BinaryOp::Add => x + y,
+                BinaryOp::Mul => x * y,
+            }
+        }))
+    }
+
+    fn global_avg_pool(&self, x: &Tensor) -> Result<Tensor> {
+        if x.rank() != 4 {
+            return Err(crate::Error::shape("global_avg_pool", format!("input must be NCHW, got {:?}", x.shape())));
+        }
+        let hw = x.shape()[2] * x.shape()[3];
+        let data = x.data().chunks(hw.max(1)).map(|p| (p.iter().map(|&v| v as f64).sum::<f64>() / hw as f64) as f32).collect();
+        Tensor::new(&[x.shape()[0], x.shape()[1], 1, 1], data)
+    }
+
+    fn max_pool2d(&self, x: &Tensor, p: &MaxPool2d) -> Result<Tensor> {
+        let out_shape = ops::max_pool2d_shape(x.shape(), p)?;
+        let [_, _, oh, ow] = out_shape;
+        let (ih, iw) = (x.shape()[2], x.shape()[3]);
+        Ok(Tensor::from_fn(&out_shape, |i| {
+            let (ox, oy, plane) = (i % ow, (i / ow) % oh, i / (oh * ow));
+            let mut m = f32::NEG_INFINITY;
+            for ky in 0..p.kernel.0 {
+                let iy = (oy * p.stride.0 + ky * p.dilation.0) as isize - p.padding.0 as isize;
+                for kx in 0..p.kernel.1 {
+                    let ix = (ox * p.stride.1 + kx * p.dilation.1) as isize - p.padding.1 as isize;
+                    if iy >= 0 && iy < ih as isize && ix >= 0 && ix < iw as isize {
+                        let v = x.data()[(plane * ih + iy as usize) * iw + ix as usize];
+                        if v > m || v.is_nan() {
+                            m = v;
+                        }
+                    }
+                }
+            }
+            m
+        }))
+    }
+
+    fn resize(&self, x: &Tensor, size: (usize, usize), mode: ResizeMode) -> Result<Tensor> {
+        let out_shape = ops::resize_shape(x.shape(), size)?;
+        let (ih, iw) = (x.shape()[2], x.shape()[3]);
+        let (oh, ow) = size;
+        let (sy, sx) = (ih as f32 / oh as f32, iw as f32 / ow as f32);
+        Ok(Tensor::from_fn(&out_shape, |i| {
+            let (ox, oy, plane) = (i % ow, (i / ow) % oh, i / (oh * ow));
+            let src = &x.data()[plane * ih * iw..][..ih * iw];
+            match mode {
+                ResizeMode::Nearest => {
+                    let iy = ((oy as f32 * sy).floor() as usize).min(ih - 1);
+                    let ix = ((ox as f32 * sx).floor() as usize).min(iw - 1);
+                    src[iy * iw + ix]
+                }
+                ResizeMode::Bilinear => {
+                    let (y0, y1, ly) = bilinear_taps(oy, sy, ih);
+                    let (x0, x1, lx) = bilinear_taps(ox, sx, iw);
+                    (1.0 - ly) * ((1.0 - lx) * src[y0 * iw + x0] + lx * src[y0 * iw + x1])
+                        + ly * ((1.0 - lx) * src[y1 * iw + x0] + lx * src[y1 * iw + x1])
+                }
+            }
+        }))
+    }
+
+    fn concat(&self, xs: &[&Tensor], dim: usize) -> Result<Tensor> {
+        let shapes: Vec<&[usize]> = xs.iter().map(|t| t.shape()).collect();
+        let out_shape = ops::concat_shape(&shapes, dim)?;
+        let out_strides = contiguous_strides(&out_shape);
+        let mut out = vec![0.0f32; out_shape.iter().product()];
+        let mut start = 0;
+        for t in xs {
+            strided_copy(t.data(), 0, &t.strides(), &mut out, start * out_strides[dim], &out_strides, t.shape());
+            start += t.shape()[dim];
+        }
+        Tensor::new(&out_shape, out)
+    }
+
+    fn permute(&self, x: &Tensor, dims: &[usize]) -> Result<Tensor> {
+        let out_shape = ops::permute_shape(x.shape(), dims)?;
+        let in_strides = x.strides();
+        let src_strides: Vec<usize> = dims.iter().map(|&d| in_strides[d]).collect();
+        let mut out = vec![0.0f32; x.len()];
+        strided_copy(x.data(), 0, &src_strides, &mut out, 0, &contiguous_strides(&out_shape), &out_shape);
+        Tensor::new(&out_shape, out)
+    }
+
+    fn reshape(&self, x: &Tensor, shape: &[usize]) -> Result<Tensor> {
+        x.reshape(shape)
+    }
+
+    fn pad(&self, x: &Tensor, pads: &[(usize, usize)], value: f32) -> Result<Tensor> {
+        let out_shape = ops::pad_shape(x.shape(), pads)?;
+        let out_strides = contiguous_strides(&out_shape);
+        let mut out = vec![value; out_shape.iter().product()];
+        let offset: usize = pads.iter().zip(&out_strides).map(|((b, _), s)| b * s).sum();
+        strided_copy(x.data(), 0, &x.strides(), &mut out, offset, &out_strides, x.shape());
+        Tensor::new(&out_shape, out)
+    }
+
+    fn slice(&self, x: &Tensor, s: SliceAxis) -> Result<Tensor> {
+        let out_shape = ops::slice_shape(x.shape(), &s)?;
+        let mut src_strides = x.strides();
+        let offset = s.start * src_strides[s.dim];
+        src_strides[s.dim] *= s.step;
+        let mut out = vec![0.0f32; out_shape.iter().product()];
+        strided_copy(x.data(), offset, &src_strides, &mut out, 0, &contiguous_strides(&out_shape), &out_shape);
+        Tensor::new(&out_shape, out)
+    }
+}
+
+/// PyTorch's bilinear source taps for output index `o` (align_corners=False):
+/// the two input indices and the weight of the second.
+pub fn bilinear_taps(o: usize, scale: f32, input: usize) -> (usize, usize, f32) {
+    let src = ((o as f32 + 0.5) * scale - 0.5).max(0.0);
+    let i0 = (src as usize).min(input - 1);
+    let i1 = if i0 < input - 1 { i0 + 1 } else { i0 };
+    (i0, i1, src - i0 as f32)
+}

@@ -1,0 +1,162 @@
+//! wgpu device acquisition: adapter choice, the adapter's own limits requested at device
+//! creation, an error sink that turns wgpu validation errors into [`Error::Gpu`] values.
+
+use crate::error::{Error, Result};
+use serde::Serialize;
+use std::sync::{Arc, Mutex};
+
+/// A wgpu device and queue with what ssgd needs to know about them.
+pub struct GpuContext {
+    /// The device all buffers and pipelines are created on.
+    pub device: wgpu::Device,
+    /// The queue that runs recorded work.
+    pub queue: wgpu::Queue,
+    /// The adapter's description (name, backend, type, driver).
+    pub info: wgpu::AdapterInfo,
+    /// The device's limits (the adapter's own, as requested at creation).
+    pub limits: wgpu::Limits,
+    /// Features enabled on the device.
+    pub features: wgpu::Features,
+    errors: Arc<Mutex<Vec<String>>>,
+}
+
+/// What [`adapters`] reports of one adapter.
+#[derive(Clone, Debug, Serialize)]
+pub struct AdapterSummary {
+    /// Adapter name, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.
+    pub name: String,
+    /// Graphics API (Vulkan, Metal, Dx12, Gl).
+    pub backend: String,
+    /// Discrete, integrated, virtual, CPU or other.
+    pub device_type: String,
+    /// Driver name and version.
+    pub driver: String,
+    /// Largest storage buffer binding, bytes.
+    pub max_storage_buffer_binding_size: u64,
+    /// Largest buffer, bytes.
+    pub max_buffer_size: u64,
+    /// Workgroup memory, bytes.
+    pub max_compute_workgroup_storage_size: u32,
+    /// Invocations per workgroup.
+    pub max_compute_invocations_per_workgroup: u32,
+    /// Workgroups per dispatch dimension.
+    pub max_compute_workgroups_per_dimension: u32,
+    /// Whether GPU timestamps can be queried.
+    pub timestamp_query: bool,
+    /// Whether shader f16 is available.
+    pub shader_f16: bool,
+}
+
+impl AdapterSummary {
+    fn of(adapter: &wgpu::Adapter) -> Self {
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let features = adapter.features();
+        AdapterSummary {
+            name: info.name.clone(),
+            backend: format!("{:?}", info.backend),
+            device_type: format!("{:?}", info.device_type),
+            driver: format!("{} {}", info.driver, info.driver_info).trim().to_string(),
+            max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size as u64,
+            max_buffer_size: limits.max_buffer_size,
+            max_compute_workgroup_storage_size: limits.max_compute_workgroup_storage_size,
+            max_compute_invocations_per_workgroup: limits.max_compute_invocations_per_workgroup,
+            max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
+            timestamp_query: features.contains(wgpu::Features::TIMESTAMP_QUERY),
+            shader_f16: features.contains(wgpu::Features::SHADER_F16),
+        }
+    }
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    if std::env::var_os("WGPU_BACKEND").is_none() {
+        desc.backends = wgpu::Backends::PRIMARY;
+    }
+    wgpu::Instance::new(desc)
+}
+
+fn preference(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+/// The adapters wgpu finds (Vulkan, Metal, DX12; `WGPU_BACKEND` overrides), best first.
+pub fn adapters() -> Vec<AdapterSummary> {
+    sorted_adapters(&instance()).iter().map(AdapterSummary::of).collect()
+}
+
+fn sorted_adapters(instance: &wgpu::Instance) -> Vec<wgpu::Adapter> {
+    let mut list = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    list.sort_by_key(|a| preference(a.get_info().device_type));
+    list
+}
+
+impl GpuContext {
+    /// Opens the best adapter: a discrete GPU before an integrated one before a software one.
+    /// `SSGD_ADAPTER=substring` picks the first adapter whose name contains it.
+    pub fn new() -> Result<Self> {
+        let instance = instance();
+        let list = sorted_adapters(&instance);
+        let wanted = std::env::var("SSGD_ADAPTER").ok();
+        let adapter = match &wanted {
+            Some(w) => list.into_iter().find(|a| a.get_info().name.to_lowercase().contains(&w.to_lowercase())),
+            None => list.into_iter().next(),
+        }
+        .ok_or_else(|| match &wanted {
+            Some(w) => Error::Gpu(format!("no GPU adapter matches SSGD_ADAPTER={w:?} (see `ssgd info`)")),
+            None => Error::Gpu("no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers for lavapipe)".into()),
+        })?;
+        let limits = adapter.limits();
+        let features = adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SHADER_F16);
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("ssgd"),
+            required_features: features,
+            required_limits: limits,
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| Error::Gpu(format!("device creation failed: {e}")))?;
+        Ok(Self::assemble(device, queue, adapter.get_info()))
+    }
+
+    /// Wraps a device and queue that the caller created (e.g. an application's renderer), so
+    /// that ssgd runs on the same device. `info` describes the adapter, for reports.
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo) -> Self {
+        Self::assemble(device, queue, info)
+    }
+
+    fn assemble(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo) -> Self {
+        let errors = Arc::new(Mutex::new(Vec::new()));
+        let sink = errors.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(e.to_string());
+            }
+        }));
+        let limits = device.limits();
+        let features = device.features();
+        GpuContext { device, queue, info, limits, features, errors }
+    }
+
+    /// Fails with the first wgpu error raised since the last call, if any.
+    pub fn take_error(&self) -> Result<()> {
+        let mut v = self.errors.lock().map_err(|_| Error::Gpu("error sink poisoned".into()))?;
+        let first = v.drain(..).next();
+        match first {
+            Some(e) => Err(Error::Gpu(e)),
+            None => Ok(()),
+        }
+    }
+
+    /// The largest tensor, in bytes, that one kernel can bind.
+    pub fn max_binding_bytes(&self) -> u64 {
+        (self.limits.max_storage_buffer_binding_size as u64).min(self.limits.max_buffer_size)
+    }
+}

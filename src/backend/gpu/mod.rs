@@ -1,0 +1,465 @@
+//! The wgpu backend: tensors in pooled storage buffers, ops recorded as WGSL compute dispatches
+//! into one command encoder, read back once per [`Backend::download`].
+
+pub mod context;
+mod params;
+mod pipelines;
+mod pool;
+mod recorder;
+
+pub use context::{adapters, AdapterSummary, GpuContext};
+
+use super::Backend;
+use crate::error::{Error, Result};
+use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis};
+use crate::tensor::{contiguous_strides, Tensor};
+use params::*;
+use pipelines::{Kernel, PipelineCache, Shader};
+use pool::{BufferPool, PooledBuffer};
+use recorder::Recorder;
+use std::sync::{Arc, Mutex, MutexGuard};
+use wgpu::util::DeviceExt;
+
+/// A tensor resident in a GPU buffer. Cloning shares the buffer; the buffer returns to the
+/// pool when the last clone is dropped.
+#[derive(Clone)]
+pub struct GpuTensor {
+    buf: Arc<PooledBuffer>,
+    shape: Vec<usize>,
+}
+
+impl GpuTensor {
+    /// The dimensions.
+    pub fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+
+    /// The number of elements.
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+
+    /// Whether the tensor has no elements.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The wgpu buffer holding the elements (possibly larger than needed).
+    pub fn buffer(&self) -> &wgpu::Buffer {
+        self.buf.buffer()
+    }
+
+    fn bytes(&self) -> u64 {
+        self.len() as u64 * 4
+    }
+}
+
+/// The GPU backend on a [`GpuContext`].
+pub struct GpuBackend {
+    ctx: Arc<GpuContext>,
+    pool: Arc<BufferPool>,
+    pipelines: PipelineCache,
+    recorder: Mutex<Recorder>,
+    placeholder: wgpu::Buffer,
+}
+
+const WG: u64 = 256;
+
+fn groups(n: usize) -> u64 {
+    (n as u64).div_ceil(WG)
+}
+
+impl GpuBackend {
+    /// A backend on the best adapter found (see [`GpuContext::new`]).
+    pub fn new() -> Result<Self> {
+        Ok(Self::with_context(Arc::new(GpuContext::new()?)))
+    }
+
+    /// A backend on an existing context, e.g. one built from the caller's device and queue.
+    pub fn with_context(ctx: Arc<GpuContext>) -> Self {
+        let placeholder = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("ssgd unused binding"),
+            size: 16,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        GpuBackend {
+            pool: BufferPool::new(ctx.device.clone()),
+            pipelines: PipelineCache::new(ctx.device.clone()),
+            recorder: Mutex::new(Recorder::new()),
+            placeholder,
+            ctx,
+        }
+    }
+
+    /// The device context.
+    pub fn context(&self) -> &Arc<GpuContext> {
+        &self.ctx
+    }
+
+    /// Bytes of device memory held by the buffer pool (in use and free).
+    pub fn pool_bytes(&self) -> u64 {
+        self.pool.allocated_bytes()
+    }
+
+    /// Dispatches recorded and not yet submitted.
+    pub fn pending_dispatches(&self) -> usize {
+        self.recorder().pending_dispatches()
+    }
+
+    fn recorder(&self) -> MutexGuard<'_, Recorder> {
+        self.recorder.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// A new uninitialised tensor of `shape`, or an error when it exceeds the adapter's limits.
+    fn alloc(&self, shape: &[usize]) -> Result<GpuTensor> {
+        let bytes = shape.iter().product::<usize>() as u64 * 4;
+        let class = pool::size_class(bytes);
+        let max = self.ctx.max_binding_bytes();
+        if class > max {
+            return Err(Error::Gpu(format!(
+                "a tensor of shape {shape:?} needs {bytes} bytes, over the adapter's storage binding limit of {max} bytes"
+            )));
+        }
+        Ok(GpuTensor { buf: Arc::new(self.pool.alloc(bytes)), shape: shape.to_vec() })
+    }
+
+    fn run(&self, kernel: Kernel, storage: &[(u32, &wgpu::Buffer)], params: &[u8], workgroups: u64) -> Result<()> {
+        self.recorder().dispatch(&self.ctx, &self.pipelines, kernel, storage, params, workgroups)
+    }
+
+    fn or_placeholder<'a>(&'a self, t: Option<&'a GpuTensor>) -> &'a wgpu::Buffer {
+        t.map_or(&self.placeholder, |t| t.buffer())
+    }
+
+    /// Copies the `dims`-shaped strided view of `src` into a strided view of `dst`.
+    #[allow(clippy::too_many_arguments)]
+    fn strided_copy(&self, src: &GpuTensor, src_offset: usize, src_strides: &[usize], dst: &GpuTensor, dst_offset: usize, dst_strides: &[usize], dims: &[usize]) -> Result<()> {
+        let n: usize = dims.iter().product();
+        let p = LayoutParams {
+            n: n as u32,
+            rank: dims.len() as u32,
+            src_offset: src_offset as u32,
+            dst_offset: dst_offset as u32,
+            dims: slots("strided_copy", dims)?,
+            src_strides: slots("strided_copy", src_strides)?,
+            dst_strides: slots("strided_copy", dst_strides)?,
+            ..Default::default()
+        };
+        self.run((Shader::Layout, "strided_copy"), &[(0, src.buffer()), (1, dst.buffer())], bytemuck::bytes_of(&p), groups(n))
+    }
+}
+
+impl Backend for GpuBackend {
+    type Tensor = GpuTensor;
+
+    fn name(&self) -> String {
+        format!("gpu ({}, {:?})", self.ctx.info.name, self.ctx.info.backend)
+    }
+
+    fn upload(&self, t: &Tensor) -> Result<GpuTensor> {
+        let out = self.alloc(t.shape())?;
+        if !t.is_empty() {
+            let staging = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("ssgd upload"),
+                contents: bytemuck::cast_slice(t.data()),
+                usage: wgpu::BufferUsages::COPY_SRC,
+            });
+            let mut rec = self.recorder();
+            rec.encoder(&self.ctx).copy_buffer_to_buffer(&staging, 0, out.buffer(), 0, out.bytes());
+        }
+        Ok(out)
+    }
+
+    fn download(&self, ts: &[&GpuTensor]) -> Result<Vec<Tensor>> {
+        let reads: Vec<(&wgpu::Buffer, u64)> = ts.iter().map(|t| (t.buffer(), t.bytes())).collect();
+        let data = self.recorder().finish_and_read(&self.ctx, &reads)?;
+        ts.iter().zip(data).map(|(t, d)| Tensor::new(t.shape(), d)).collect()
+    }
+
+    fn shape<'a>(&self, t: &'a GpuTensor) -> &'a [usize] {
+        &t.shape
+    }
+
+    fn conv2d(&self, x: &GpuTensor, w: &GpuTensor, bias: Option<&GpuTensor>, residual: Option<&GpuTensor>, p: &Conv2d) -> Result<GpuTensor> {
+        let out_shape = ops::conv2d_shape(&x.shape, &w.shape, bias.map(|b| b.shape()), p)?;
+        if let Some(r) = residual {
+            if r.shape != out_shape {
+                return Err(Error::shape("conv2d", format!("residual {:?} must be {out_shape:?}", r.shape)));
+            }
+        }
+        let out = self.alloc(&out_shape)?;
+        let cout_g = w.shape[0] / p.groups;
+        let (tiles_m, tiles_n) = (cout_g.div_ceil(64), (out_shape[2] * out_shape[3]).div_ceil(64));
+        let prm = ConvParams {
+            cin: x.shape[1] as u32,
+            ih: x.shape[2] as u32,
+            iw: x.shape[3] as u32,
+            cout: w.shape[0] as u32,
+            oh: out_shape[2] as u32,
+            ow: out_shape[3] as u32,
+            kh: w.shape[2] as u32,
+            kw: w.shape[3] as u32,
+            stride_h: p.stride.0 as u32,
+            stride_w: p.stride.1 as u32,
+            pad_h: p.padding.0 as u32,
+            pad_w: p.padding.1 as u32,
+            dil_h: p.dilation.0 as u32,
+            dil_w: p.dilation.1 as u32,
+            groups: p.groups as u32,
+            batch: x.shape[0] as u32,
+            tiles_m: tiles_m as u32,
+            tiles_n: tiles_n as u32,
+            act: p.activation.code(),
+            has_bias: bias.is_some() as u32,
+            has_residual: residual.is_some() as u32,
+            ..Default::default()
+        };
+        let wgs = (tiles_m * tiles_n * x.shape[0] * p.groups) as u64;
+        self.run(
+            (Shader::Conv, "conv2d"),
+            &[(0, x.buffer()), (1, w.buffer()), (2, self.or_placeholder(bias)), (3, self.or_placeholder(residual)), (4, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            if out.is_empty() { 0 } else { wgs },
+        )?;
+        Ok(out)
+    }
+
+    fn conv_transpose2d(&self, x: &GpuTensor, w: &GpuTensor, bias: Option<&GpuTensor>, p: &ConvTranspose2d) -> Result<GpuTensor> {
+        let out_shape = ops::conv_transpose2d_shape(&x.shape, &w.shape, bias.map(|b| b.shape()), p)?;
+        let out = self.alloc(&out_shape)?;
+        let prm = ConvTransposeParams {
+            cin: x.shape[1] as u32,
+            ih: x.shape[2] as u32,
+            iw: x.shape[3] as u32,
+            cout: out_shape[1] as u32,
+            oh: out_shape[2] as u32,
+            ow: out_shape[3] as u32,
+            kh: w.shape[2] as u32,
+            kw: w.shape[3] as u32,
+            stride_h: p.stride.0 as u32,
+            stride_w: p.stride.1 as u32,
+            pad_h: p.padding.0 as u32,
+            pad_w: p.padding.1 as u32,
+            dil_h: p.dilation.0 as u32,
+            dil_w: p.dilation.1 as u32,
+            groups: p.groups as u32,
+            n: out.len() as u32,
+            act: p.activation.code(),
+            has_bias: bias.is_some() as u32,
+            ..Default::default()
+        };
+        self.run(
+            (Shader::ConvTranspose, "conv_transpose2d"),
+            &[(0, x.buffer()), (1, w.buffer()), (2, self.or_placeholder(bias)), (3, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            groups(out.len()),
+        )?;
+        Ok(out)
+    }
+
+    fn batch_norm(&self, x: &GpuTensor, scale: &GpuTensor, shift: &GpuTensor) -> Result<GpuTensor> {
+        let c = ops::channel_affine_check(&x.shape, &scale.shape, &shift.shape)?;
+        let out = self.alloc(&x.shape)?;
+        let prm = NormParams { rows: x.len() as u32, cols: c as u32, inner: x.shape[2..].iter().product::<usize>() as u32, eps: 0.0 };
+        self.run(
+            (Shader::Norm, "batch_norm"),
+            &[(0, x.buffer()), (1, scale.buffer()), (2, shift.buffer()), (3, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            groups(x.len()),
+        )?;
+        Ok(out)
+    }
+
+    fn matmul(&self, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, transpose_b: bool, act: Activation) -> Result<GpuTensor> {
+        let s = ops::matmul_shape(&a.shape, &b.shape, transpose_b, bias.map(|t| t.shape()))?;
+        if s.batch_shape.len() > 4 {
+            return Err(Error::shape("matmul", format!("at most 4 batch dimensions on the GPU, got {:?}", s.batch_shape)));
+        }
+        let out = self.alloc(&s.out)?;
+        let (tiles_m, tiles_n) = (s.m.div_ceil(64), s.n.div_ceil(64));
+        let prm = MatmulParams {
+            m: s.m as u32,
+            n: s.n as u32,
+            k: s.k as u32,
+            tiles_m: tiles_m as u32,
+            tiles_n: tiles_n as u32,
+            batch: s.batch as u32,
+            act: act.code(),
+            has_bias: bias.is_some() as u32,
+            b_trans: transpose_b as u32,
+            batch_rank: s.batch_shape.len() as u32,
+            batch_dims: quad(&s.batch_shape),
+            a_strides: quad(&s.a_strides),
+            b_strides: quad(&s.b_strides),
+            ..Default::default()
+        };
+        self.run(
+            (Shader::Matmul, "matmul"),
+            &[(0, a.buffer()), (1, b.buffer()), (2, self.or_placeholder(bias)), (3, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            if out.is_empty() { 0 } else { (tiles_m * tiles_n * s.batch) as u64 },
+        )?;
+        Ok(out)
+    }
+
+    fn layer_norm(&self, x: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor, eps: f32) -> Result<GpuTensor> {
+        let c = ops::layer_norm_check(&x.shape, &gamma.shape, &beta.shape)?;
+        let out = self.alloc(&x.shape)?;
+        let rows = if c == 0 { 0 } else { x.len() / c };
+        let prm = NormParams { rows: rows as u32, cols: c as u32, inner: 1, eps };
+        self.run(
+            (Shader::Norm, "layer_norm"),
+            &[(0, x.buffer()), (1, gamma.buffer()), (2, beta.buffer()), (3, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            rows as u64,
+        )?;
+        Ok(out)
+    }
+
+    fn softmax(&self, x: &GpuTensor) -> Result<GpuTensor> {
+        let c = *x.shape.last().ok_or_else(|| Error::shape("softmax", "input must have rank >= 1"))?;
+        let out = self.alloc(&x.shape)?;
+        let rows = if c == 0 { 0 } else { x.len() / c };
+        let prm = SoftmaxParams { rows: rows as u32, cols: c as u32, ..Default::default() };
+        self.run((Shader::Softmax, "softmax"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), rows as u64)?;
+        Ok(out)
+    }
+
+    fn activation(&self, x: &GpuTensor, act: Activation) -> Result<GpuTensor> {
+        let out = self.alloc(&x.shape)?;
+        let prm = ElementwiseParams { n: x.len() as u32, op: act.code(), ..Default::default() };
+        self.run((Shader::Elementwise, "unary"), &[(0, x.buffer()), (2, out.buffer())], bytemuck::bytes_of(&prm), groups(x.len()))?;
+        Ok(out)
+    }
+
+    fn binary(&self, a: &GpuTensor, b: &GpuTensor, op: BinaryOp) -> Result<GpuTensor> {
+        let shape = ops::broadcast_shapes("binary", &a.shape, &b.shape)?;
+        let out = self.alloc(&shape)?;
+        let prm = ElementwiseParams {
+            n: out.len() as u32,
+            op: op.code(),
+            rank: shape.len() as u32,
+            _pad: 0,
+            dims: slots("binary", &shape)?,
+            a_strides: slots("binary", &ops::broadcast_strides(&a.shape, &shape))?,
+            b_strides: slots("binary", &ops::broadcast_strides(&b.shape, &shape))?,
+        };
+        self.run(
+            (Shader::Elementwise, "binary"),
+            &[(0, a.buffer()), (1, b.buffer()), (2, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            groups(out.len()),
+        )?;
+        Ok(out)
+    }
+
+    fn global_avg_pool(&self, x: &GpuTensor) -> Result<GpuTensor> {
+        if x.shape.len() != 4 {
+            return Err(Error::shape("global_avg_pool", format!("input must be NCHW, got {:?}", x.shape)));
+        }
+        let planes = x.shape[0] * x.shape[1];
+        let out = self.alloc(&[x.shape[0], x.shape[1], 1, 1])?;
+        let prm = PoolParams { planes: planes as u32, ih: x.shape[2] as u32, iw: x.shape[3] as u32, ..Default::default() };
+        self.run((Shader::Pool, "global_avg_pool"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), planes as u64)?;
+        Ok(out)
+    }
+
+    fn max_pool2d(&self, x: &GpuTensor, p: &MaxPool2d) -> Result<GpuTensor> {
+        let out_shape = ops::max_pool2d_shape(&x.shape, p)?;
+        let out = self.alloc(&out_shape)?;
+        let prm = PoolParams {
+            planes: (x.shape[0] * x.shape[1]) as u32,
+            ih: x.shape[2] as u32,
+            iw: x.shape[3] as u32,
+            oh: out_shape[2] as u32,
+            ow: out_shape[3] as u32,
+            kh: p.kernel.0 as u32,
+            kw: p.kernel.1 as u32,
+            stride_h: p.stride.0 as u32,
+            stride_w: p.stride.1 as u32,
+            pad_h: p.padding.0 as u32,
+            pad_w: p.padding.1 as u32,
+            dil_h: p.dilation.0 as u32,
+            dil_w: p.dilation.1 as u32,
+            ..Default::default()
+        };
+        self.run((Shader::Pool, "max_pool2d"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        Ok(out)
+    }
+
+    fn resize(&self, x: &GpuTensor, size: (usize, usize), mode: ResizeMode) -> Result<GpuTensor> {
+        let out_shape = ops::resize_shape(&x.shape, size)?;
+        let out = self.alloc(&out_shape)?;
+        let prm = ResizeParams {
+            planes: (x.shape[0] * x.shape[1]) as u32,
+            ih: x.shape[2] as u32,
+            iw: x.shape[3] as u32,
+            oh: size.0 as u32,
+            ow: size.1 as u32,
+            bilinear: (mode == ResizeMode::Bilinear) as u32,
+            scale_h: x.shape[2] as f32 / size.0 as f32,
+            scale_w: x.shape[3] as f32 / size.1 as f32,
+        };
+        self.run((Shader::Upsample, "resize"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        Ok(out)
+    }
+
+    fn concat(&self, xs: &[&GpuTensor], dim: usize) -> Result<GpuTensor> {
+        let shapes: Vec<&[usize]> = xs.iter().map(|t| t.shape()).collect();
+        let out_shape = ops::concat_shape(&shapes, dim)?;
+        let out = self.alloc(&out_shape)?;
+        let out_strides = contiguous_strides(&out_shape);
+        let mut start = 0;
+        for t in xs {
+            self.strided_copy(t, 0, &contiguous_strides(&t.shape), &out, start * out_strides[dim], &out_strides, &t.shape)?;
+            start += t.shape[dim];
+        }
+        Ok(out)
+    }
+
+    fn permute(&self, x: &GpuTensor, dims: &[usize]) -> Result<GpuTensor> {
+        let out_shape = ops::permute_shape(&x.shape, dims)?;
+        let out = self.alloc(&out_shape)?;
+        let in_strides = contiguous_strides(&x.shape);
+        let src_strides: Vec<usize> = dims.iter().map(|&d| in_strides[d]).collect();
+        self.strided_copy(x, 0, &src_strides, &out, 0, &contiguous_strides(&out_shape), &out_shape)?;
+        Ok(out)
+    }
+
+    fn reshape(&self, x: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
+        if shape.iter().product::<usize>() != x.len() {
+            return Err(Error::shape("reshape", format!("cannot view {:?} ({} elements) as {shape:?}", x.shape, x.len())));
+        }
+        Ok(GpuTensor { buf: x.buf.clone(), shape: shape.to_vec() })
+    }
+
+    fn pad(&self, x: &GpuTensor, pads: &[(usize, usize)], value: f32) -> Result<GpuTensor> {
+        let out_shape = ops::pad_shape(&x.shape, pads)?;
+        let out = self.alloc(&out_shape)?;
+        let before: Vec<usize> = pads.iter().map(|p| p.0).collect();
+        let after: Vec<usize> = pads.iter().map(|p| p.1).collect();
+        let prm = LayoutParams {
+            n: out.len() as u32,
+            rank: out_shape.len() as u32,
+            dims: slots("pad", &out_shape)?,
+            src_strides: slots("pad", &contiguous_strides(&x.shape))?,
+            pad_before: slots("pad", &before)?,
+            pad_after: slots("pad", &after)?,
+            value,
+            ..Default::default()
+        };
+        self.run((Shader::Layout, "pad"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        Ok(out)
+    }
+
+    fn slice(&self, x: &GpuTensor, s: SliceAxis) -> Result<GpuTensor> {
+        let out_shape = ops::slice_shape(&x.shape, &s)?;
+        let out = self.alloc(&out_shape)?;
+        let mut src_strides = contiguous_strides(&x.shape);
+        let offset = s.start * src_strides[s.dim];
+        src_strides[s.dim] *= s.step;
+        self.strided_copy(x, offset, &src_strides, &out, 0, &contiguous_strides(&out_shape), &out_shape)?;
+        Ok(out)
+    }
+}

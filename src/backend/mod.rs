@@ -1,0 +1,99 @@
+//! The backend trait that model code is written against, and its two implementations.
+//!
+//! Model code takes `&B: Backend` and calls these ops; it never sees whether tensors live in
+//! host memory ([`cpu::CpuBackend`]) or in GPU buffers ([`gpu::GpuBackend`], where ops are
+//! recorded into one command encoder and only [`Backend::download`] submits and reads back).
+
+pub mod cpu;
+pub mod gpu;
+
+use crate::error::Result;
+use crate::ops::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis};
+use crate::tensor::Tensor;
+
+/// The operations the models need, each taking and returning backend tensors.
+///
+/// Shapes follow PyTorch: images are NCHW, conv weights `[Cout, Cin/g, kh, kw]`, transposed
+/// conv weights `[Cin, Cout/g, kh, kw]`, linear weights `[out, in]`.
+pub trait Backend {
+    /// A tensor resident on this backend. Cloning is cheap (shared storage).
+    type Tensor: Clone;
+
+    /// A short human-readable name, e.g. `cpu` or `gpu (llvmpipe, Vulkan)`.
+    fn name(&self) -> String;
+
+    /// Copies a host tensor to the backend.
+    fn upload(&self, t: &Tensor) -> Result<Self::Tensor>;
+
+    /// Finishes all recorded work and copies the given tensors back, in one readback.
+    fn download(&self, ts: &[&Self::Tensor]) -> Result<Vec<Tensor>>;
+
+    /// The shape of a backend tensor.
+    fn shape<'a>(&self, t: &'a Self::Tensor) -> &'a [usize];
+
+    /// 2-D convolution with optional bias, a fused residual add (same shape as the output,
+    /// added before the activation) and the fused activation of `p`.
+    fn conv2d(&self, x: &Self::Tensor, w: &Self::Tensor, bias: Option<&Self::Tensor>, residual: Option<&Self::Tensor>, p: &Conv2d) -> Result<Self::Tensor>;
+
+    /// Transposed 2-D convolution with optional bias and the fused activation of `p`.
+    fn conv_transpose2d(&self, x: &Self::Tensor, w: &Self::Tensor, bias: Option<&Self::Tensor>, p: &ConvTranspose2d) -> Result<Self::Tensor>;
+
+    /// `x * scale[c] + shift[c]` over axis 1: an inference-mode batch norm whose statistics
+    /// have been folded into `scale` and `shift` (see [`crate::nn::fold_batch_norm`]).
+    fn batch_norm(&self, x: &Self::Tensor, scale: &Self::Tensor, shift: &Self::Tensor) -> Result<Self::Tensor>;
+
+    /// Batched `a @ b` (or `a @ bᵀ` with `transpose_b`) with optional bias over the last axis
+    /// and a fused activation; batch dimensions broadcast as in `torch.matmul`.
+    fn matmul(&self, a: &Self::Tensor, b: &Self::Tensor, bias: Option<&Self::Tensor>, transpose_b: bool, act: Activation) -> Result<Self::Tensor>;
+
+    /// `nn.Linear`: `x @ weightᵀ + bias` over the last axis of `x`.
+    fn linear(&self, x: &Self::Tensor, weight: &Self::Tensor, bias: Option<&Self::Tensor>, act: Activation) -> Result<Self::Tensor> {
+        self.matmul(x, weight, bias, true, act)
+    }
+
+    /// Layer norm over the last axis with affine `gamma`, `beta`.
+    fn layer_norm(&self, x: &Self::Tensor, gamma: &Self::Tensor, beta: &Self::Tensor, eps: f32) -> Result<Self::Tensor>;
+
+    /// Softmax over the last axis.
+    fn softmax(&self, x: &Self::Tensor) -> Result<Self::Tensor>;
+
+    /// An elementwise activation.
+    fn activation(&self, x: &Self::Tensor, act: Activation) -> Result<Self::Tensor>;
+
+    /// `a op b` with NumPy broadcasting.
+    fn binary(&self, a: &Self::Tensor, b: &Self::Tensor, op: BinaryOp) -> Result<Self::Tensor>;
+
+    /// `a + b` with broadcasting.
+    fn add(&self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor> {
+        self.binary(a, b, BinaryOp::Add)
+    }
+
+    /// `a * b` with broadcasting.
+    fn mul(&self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor> {
+        self.binary(a, b, BinaryOp::Mul)
+    }
+
+    /// Mean over the spatial axes: `[N, C, H, W]` to `[N, C, 1, 1]`.
+    fn global_avg_pool(&self, x: &Self::Tensor) -> Result<Self::Tensor>;
+
+    /// 2-D max pooling.
+    fn max_pool2d(&self, x: &Self::Tensor, p: &MaxPool2d) -> Result<Self::Tensor>;
+
+    /// Resize `[N, C, H, W]` to `size = (H', W')`.
+    fn resize(&self, x: &Self::Tensor, size: (usize, usize), mode: ResizeMode) -> Result<Self::Tensor>;
+
+    /// Concatenation along `dim`.
+    fn concat(&self, xs: &[&Self::Tensor], dim: usize) -> Result<Self::Tensor>;
+
+    /// Axis permutation (`torch.permute`), materialised contiguously.
+    fn permute(&self, x: &Self::Tensor, dims: &[usize]) -> Result<Self::Tensor>;
+
+    /// The same elements under another shape (no copy).
+    fn reshape(&self, x: &Self::Tensor, shape: &[usize]) -> Result<Self::Tensor>;
+
+    /// Constant padding, `(before, after)` per axis.
+    fn pad(&self, x: &Self::Tensor, pads: &[(usize, usize)], value: f32) -> Result<Self::Tensor>;
+
+    /// A strided slice along one axis, materialised contiguously.
+    fn slice(&self, x: &Self::Tensor, s: SliceAxis) -> Result<Self::Tensor>;
+}

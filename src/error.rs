@@ -1,0 +1,48 @@
+//! The crate's error type: every failure is a value with a one-line message, never a panic.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in ssgd.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Operands whose shapes do not fit the operation.
+    #[error("shape error in {op}: {msg}")]
+    Shape {
+        /// The operation that rejected its operands.
+        op: &'static str,
+        /// What did not fit.
+        msg: String,
+    },
+    /// A weight file that is missing a tensor, holds one of the wrong shape, or is not safetensors.
+    #[error("weights: {0}")]
+    Weights(String),
+    /// A GPU problem: no adapter, device creation, a validation error, a buffer over the limits.
+    #[error("gpu: {0}")]
+    Gpu(String),
+    /// Invalid user input (files, options, values).
+    #[error("{0}")]
+    Input(String),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file concerned.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+}
+
+impl Error {
+    /// A shape error of operation `op`.
+    pub fn shape(op: &'static str, msg: impl Into<String>) -> Self {
+        Error::Shape { op, msg: msg.into() }
+    }
+
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io { path: path.into(), source }
+    }
+}
+
+/// Result with the crate's [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;

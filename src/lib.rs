@@ -1,0 +1,16 @@
+//! ssgd: SS-GD robot grasp detection on any GPU through wgpu, with a pure-Rust CPU reference.
+//!
+//! Model code is written once against [`backend::Backend`]; [`backend::cpu::CpuBackend`] is the
+//! oracle and fallback, [`backend::gpu::GpuBackend`] records WGSL kernels into one command
+//! encoder per forward pass.
+
+pub mod backend;
+pub mod error;
+pub mod io;
+pub mod nn;
+pub mod ops;
+pub mod tensor;
+pub mod weights;
+
+pub use error::{Error, Result};
+pub use tensor::Tensor;

@@ -1,0 +1,147 @@
+//! Memory-mapped safetensors weights, looked up by PyTorch state_dict key, widened to f32.
+
+use crate::error::{Error, Result};
+use crate::tensor::Tensor;
+use safetensors::tensor::{Dtype, Metadata};
+use safetensors::SafeTensors;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+enum Storage {
+    Mapped(memmap2::Mmap),
+    Owned(Vec<u8>),
+}
+
+impl Storage {
+    fn bytes(&self) -> &[u8] {
+        match self {
+            Storage::Mapped(m) => m,
+            Storage::Owned(v) => v,
+        }
+    }
+}
+
+/// A safetensors file (mapped, not read) or buffer: tensors by name plus `__metadata__`.
+pub struct Weights {
+    storage: Storage,
+    header_len: usize,
+    metadata: Metadata,
+    source: String,
+}
+
+impl Weights {
+    /// Maps `path` and parses its header.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        // SAFETY: the file is opened read-only and not modified by ssgd while mapped; a file
+        // truncated by another process is outside what any mmap reader can guard against.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
+        Self::parse(Storage::Mapped(map), path.display().to_string())
+    }
+
+    /// Parses a safetensors buffer held in memory (e.g. weights embedded in an application).
+    pub fn from_bytes(bytes: Vec<u8>, source: &str) -> Result<Self> {
+        Self::parse(Storage::Owned(bytes), source.to_string())
+    }
+
+    fn parse(storage: Storage, source: String) -> Result<Self> {
+        let (header_len, metadata) = SafeTensors::read_metadata(storage.bytes())
+            .map_err(|e| Error::Weights(format!("{source} is not a valid safetensors file: {e}")))?;
+        let w = Weights { storage, header_len, metadata, source };
+        // Validate every tensor's byte range now, so that later lookups cannot fail on layout.
+        for (name, info) in w.metadata.tensors() {
+            let (start, end) = info.data_offsets;
+            if 8 + w.header_len + end > w.storage.bytes().len() || start > end {
+                return Err(Error::Weights(format!("{}: tensor {name} lies outside the file (truncated?)", w.source)));
+            }
+        }
+        Ok(w)
+    }
+
+    /// Where the weights came from (a path or the caller's label).
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+
+    /// Tensor names, sorted.
+    pub fn names(&self) -> Vec<String> {
+        let mut v: Vec<String> = self.metadata.tensors().keys().cloned().collect();
+        v.sort();
+        v
+    }
+
+    /// Whether a tensor named `name` exists.
+    pub fn contains(&self, name: &str) -> bool {
+        self.metadata.info(name).is_some()
+    }
+
+    /// The shape of tensor `name`, if present.
+    pub fn shape_of(&self, name: &str) -> Option<Vec<usize>> {
+        self.metadata.info(name).map(|i| i.shape.clone())
+    }
+
+    /// A `__metadata__` entry.
+    pub fn meta(&self, key: &str) -> Option<&str> {
+        self.metadata.metadata().as_ref().and_then(|m: &HashMap<String, String>| m.get(key)).map(String::as_str)
+    }
+
+    /// Tensor `name` as f32 (f16 and bf16 widened).
+    pub fn get(&self, name: &str) -> Result<Tensor> {
+        let info = self
+            .metadata
+            .info(name)
+            .ok_or_else(|| Error::Weights(format!("{}: missing tensor {name}", self.source)))?;
+        let (start, end) = info.data_offsets;
+        let raw = &self.storage.bytes()[8 + self.header_len + start..8 + self.header_len + end];
+        let n: usize = info.shape.iter().product();
+        let data: Vec<f32> = match info.dtype {
+            Dtype::F32 => bytemuck::pod_collect_to_vec(raw),
+            Dtype::F16 => raw.chunks_exact(2).map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
+            Dtype::BF16 => raw.chunks_exact(2).map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
+            Dtype::F64 => raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8-byte chunk")) as f32).collect(),
+            other => return Err(Error::Weights(format!("{}: tensor {name} has unsupported dtype {other:?}", self.source))),
+        };
+        if data.len() != n {
+            return Err(Error::Weights(format!("{}: tensor {name} holds {} values for shape {:?}", self.source, data.len(), info.shape)));
+        }
+        Tensor::new(&info.shape, data)
+    }
+
+    /// Tensor `name`, which must have shape `expected`.
+    pub fn get_shaped(&self, name: &str, expected: &[usize]) -> Result<Tensor> {
+        let t = self.get(name)?;
+        if t.shape() != expected {
+            return Err(Error::Weights(format!(
+                "{}: tensor {name} has shape {:?}, expected {expected:?}",
+                self.source,
+                t.shape()
+            )));
+        }
+        Ok(t)
+    }
+}
+
+/// Writes `tensors` as an f32 safetensors file at `path` (through a temporary file renamed when
+/// complete), with optional `__metadata__`.
+pub fn save(path: &Path, tensors: &[(String, Tensor)], metadata: Option<HashMap<String, String>>) -> Result<()> {
+    let views: Vec<(String, safetensors::tensor::TensorView)> = tensors
+        .iter()
+        .map(|(n, t)| {
+            safetensors::tensor::TensorView::new(Dtype::F32, t.shape().to_vec(), bytemuck::cast_slice(t.data()))
+                .map(|v| (n.clone(), v))
+                .map_err(|e| Error::Weights(format!("{n}: {e}")))
+        })
+        .collect::<Result<_>>()?;
+    let bytes = safetensors::serialize(views, metadata).map_err(|e| Error::Weights(e.to_string()))?;
+    crate::io::write_atomic(path, &bytes)
+}
+
+/// The path of a weights file, checked to exist.
+pub fn existing(path: &Path) -> Result<PathBuf> {
+    if path.is_file() {
+        Ok(path.to_path_buf())
+    } else {
+        Err(Error::Input(format!("weights file {} not found", path.display())))
+    }
+}
