@@ -1,18 +1,28 @@
 // Prelude prepended to every kernel file: activations and the linear workgroup index of
 // dispatches split over two dimensions (at most 65535 workgroups per dimension).
 
-fn erf_approx(x: f32) -> f32 {
-    // Abramowitz & Stegun 7.1.26, absolute error below 1.5e-7.
-    let z = abs(x);
-    let t = 1.0 / (1.0 + 0.3275911 * z);
-    let poly = ((((1.061405429 * t - 1.453152027) * t + 1.421413741) * t - 0.284496736) * t + 0.254829592) * t;
-    return sign(x) * (1.0 - poly * exp(-z * z));
+// erfc(z) for z >= 0 with fractional error below 1.2e-7 everywhere (Numerical Recipes' erfcc),
+// so that GELU keeps its relative accuracy in the far negative tail too.
+fn erfc_pos(z: f32) -> f32 {
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let p = -1.26551223 + t * (1.00002368 + t * (0.37409196 + t * (0.09678418 + t * (-0.18628806
+        + t * (0.27886807 + t * (-1.13520398 + t * (1.48851587 + t * (-0.82215223 + t * 0.17087277))))))));
+    return t * exp(-z * z + p);
+}
+
+// x * Phi(x) = x/2 * (1 + erf(x / sqrt 2)), PyTorch's exact GELU.
+fn gelu(x: f32) -> f32 {
+    let c = erfc_pos(abs(x) * 0.7071067811865476);
+    if (x >= 0.0) {
+        return 0.5 * x * (2.0 - c);
+    }
+    return 0.5 * x * c;
 }
 
 fn activate(x: f32, act: u32) -> f32 {
     switch act {
         case 1u: { return max(x, 0.0); }
-        case 2u: { return 0.5 * x * (1.0 + erf_approx(x * 0.7071067811865476)); }
+        case 2u: { return gelu(x); }
         case 3u: { return 1.0 / (1.0 + exp(-x)); }
         default: { return x; }
     }
