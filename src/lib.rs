@@ -6,6 +6,8 @@
 
 pub mod backend;
 pub mod error;
+pub mod frame;
+pub mod grasp;
 pub mod io;
 pub mod models;
 pub mod nn;

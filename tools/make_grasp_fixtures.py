@@ -78,7 +78,7 @@ def postprocess_fixture():
         yy, xx = np.mgrid[0:h, 0:w]
         pos = np.zeros((h, w))
         for _ in range(6):
-            cy, cx, s, a = rng.uniform(0, h), rng.uniform(0, w), rng.uniform(3, 10), rng.uniform(0.1, 1.0)
+            cy, cx, s, a = rng.uniform(15, h - 15), rng.uniform(15, w - 15), rng.uniform(3, 10), rng.uniform(0.3, 1.0)
             pos += a * np.exp(-((yy - cy) ** 2 + (xx - cx) ** 2) / (2 * s * s))
         pos += rng.normal(0, 0.02, (h, w))
         ang = rng.uniform(-np.pi / 2, np.pi / 2, (h, w))

@@ -1,0 +1,58 @@
+//! Grasps: the image grasp `G_i = (x, y, θ, w_open, w_close, Q)` of SS-GD, GR-ConvNet's grasp
+//! rectangle, the decoding of network maps into grasps, and the network inputs.
+
+pub mod decode;
+pub mod input;
+
+use serde::Serialize;
+
+/// Closing width as a fraction of the opening width (the paper's λ).
+pub const DEFAULT_LAMBDA: f32 = 0.4;
+
+/// One grasp in image coordinates.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ImageGrasp {
+    /// Column of the grasp centre, pixels.
+    pub x: f32,
+    /// Row of the grasp centre, pixels.
+    pub y: f32,
+    /// Gripper rotation in the image, radians (GR-ConvNet's convention: counter-clockwise with
+    /// the image row axis pointing down, i.e. the angle of `atan2(sin 2θ, cos 2θ) / 2`).
+    pub angle: f32,
+    /// Opening width (the rectangle's length), pixels.
+    pub width_open: f32,
+    /// Closing width `λ · width_open`, pixels.
+    pub width_close: f32,
+    /// Jaw size (the rectangle's width; GR-ConvNet uses half the opening width), pixels.
+    pub jaw: f32,
+    /// Smoothed grasp quality at the centre.
+    pub quality: f32,
+}
+
+impl ImageGrasp {
+    /// A grasp at (row, col) with the published convention `jaw = length / 2`.
+    pub fn new(row: f32, col: f32, angle: f32, width_open: f32, quality: f32, lambda: f32) -> Self {
+        ImageGrasp { x: col, y: row, angle, width_open, width_close: lambda * width_open, jaw: width_open / 2.0, quality }
+    }
+
+    /// The grasp rectangle's four corners as (x, y), exactly as GR-ConvNet's `Grasp.as_gr`.
+    pub fn rectangle(&self) -> [[f32; 2]; 4] {
+        let (xo, yo) = (self.angle.cos(), self.angle.sin());
+        let (l, w) = (self.width_open / 2.0, self.jaw / 2.0);
+        let (y1, x1) = (self.y + l * yo, self.x - l * xo);
+        let (y2, x2) = (self.y - l * yo, self.x + l * xo);
+        [
+            [x1 - w * yo, y1 - w * xo],
+            [x2 - w * yo, y2 - w * xo],
+            [x2 + w * yo, y2 + w * xo],
+            [x1 + w * yo, y1 + w * xo],
+        ]
+    }
+
+    /// The closing-width segment across the rectangle's centre, as two (x, y) points.
+    pub fn closing_line(&self) -> [[f32; 2]; 2] {
+        let (xo, yo) = (self.angle.cos(), self.angle.sin());
+        let l = self.width_close / 2.0;
+        [[self.x - l * xo, self.y + l * yo], [self.x + l * xo, self.y - l * yo]]
+    }
+}
