@@ -75,3 +75,63 @@ impl Mask {
         b
     }
 }
+
+/// Fills depth holes (0, NaN or infinite) from their nearest valid neighbours, in breadth-first
+/// order from the valid pixels (each hole takes the mean of its already-known 4-neighbours).
+/// Returns the number of pixels filled; fails when the map has no valid depth at all.
+pub fn fill_depth_holes(depth: &mut [f32], width: usize, height: usize) -> Result<usize> {
+    let valid = |d: f32| d.is_finite() && d > 0.0;
+    let mut known: Vec<bool> = depth.iter().map(|&d| valid(d)).collect();
+    if !known.iter().any(|&k| k) {
+        return Err(Error::Input("the depth map has no valid pixel (all zero or NaN)".into()));
+    }
+    let neighbours = |i: usize| {
+        let (x, y) = (i % width, i / width);
+        [(x > 0).then(|| i - 1), (x + 1 < width).then(|| i + 1), (y > 0).then(|| i - width), (y + 1 < height).then(|| i + width)]
+    };
+    let mut queue: std::collections::VecDeque<usize> = (0..depth.len())
+        .filter(|&i| !known[i] && neighbours(i).iter().flatten().any(|&n| known[n]))
+        .collect();
+    let mut queued: Vec<bool> = vec![false; depth.len()];
+    queue.iter().for_each(|&i| queued[i] = true);
+    let mut filled = 0;
+    while let Some(i) = queue.pop_front() {
+        let (mut sum, mut n) = (0.0f64, 0);
+        for &j in neighbours(i).iter().flatten() {
+            if known[j] {
+                sum += depth[j] as f64;
+                n += 1;
+            } else if !queued[j] {
+                queued[j] = true;
+                queue.push_back(j);
+            }
+        }
+        depth[i] = (sum / n as f64) as f32;
+        known[i] = true;
+        filled += 1;
+    }
+    Ok(filled)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn holes_take_neighbour_depth() {
+        let mut d = vec![1.0, 0.0, f32::NAN, 3.0, 1.0, 0.0];
+        let n = fill_depth_holes(&mut d, 3, 2).unwrap();
+        assert_eq!(n, 3);
+        assert!(d.iter().all(|v| v.is_finite() && *v > 0.0), "{d:?}");
+        assert_eq!(d[1], 1.0);
+        assert!(fill_depth_holes(&mut [0.0, f32::NAN], 2, 1).is_err());
+    }
+
+    #[test]
+    fn bbox_and_area() {
+        let m = Mask::new(4, 3, vec![false, false, false, false, false, true, true, false, false, true, false, false]).unwrap();
+        assert_eq!(m.bbox(), Some([1, 1, 2, 2]));
+        assert_eq!(m.area(), 3);
+        assert_eq!(Mask::new(2, 2, vec![false; 4]).unwrap().bbox(), None);
+    }
+}

@@ -5,12 +5,15 @@
 //! encoder per forward pass.
 
 pub mod backend;
+pub mod cli;
 pub mod error;
 pub mod frame;
 pub mod grasp;
+pub mod image_io;
 pub mod io;
 pub mod models;
 pub mod nn;
+pub mod overlay;
 pub mod ops;
 pub mod tensor;
 pub mod weights;

@@ -3,6 +3,7 @@
 
 pub mod decode;
 pub mod input;
+pub mod stage;
 
 use serde::Serialize;
 

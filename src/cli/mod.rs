@@ -1,0 +1,111 @@
+//! The `ssgd` command line: argument definitions and backend selection.
+
+pub mod grasp;
+pub mod info;
+
+use crate::backend::cpu::CpuBackend;
+use crate::backend::gpu::GpuBackend;
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::Path;
+
+/// SS-GD robot grasp detection on the GPU (wgpu) or the CPU.
+#[derive(Parser)]
+#[command(name = "ssgd", version, about, long_about = None)]
+pub struct Cli {
+    /// What to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Subcommand)]
+pub enum Command {
+    /// List GPU adapters, the one ssgd would choose, and its key limits and features.
+    Info(info::InfoArgs),
+    /// Run the grasp stage alone: one grasp per given mask, or the whole image without masks.
+    Grasp(grasp::GraspArgs),
+}
+
+/// Where to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BackendChoice {
+    /// A GPU adapter when there is one, else the CPU (with a notice).
+    Auto,
+    /// A GPU adapter; an error when there is none.
+    Gpu,
+    /// The CPU reference backend.
+    Cpu,
+}
+
+/// The backend chosen at run time.
+pub enum AnyBackend {
+    /// CPU.
+    Cpu(CpuBackend),
+    /// GPU.
+    Gpu(Box<GpuBackend>),
+}
+
+impl AnyBackend {
+    /// Opens the backend `choice` asks for.
+    pub fn select(choice: BackendChoice) -> Result<Self> {
+        match choice {
+            BackendChoice::Cpu => Ok(AnyBackend::Cpu(CpuBackend)),
+            BackendChoice::Gpu => GpuBackend::new()
+                .map(|g| AnyBackend::Gpu(Box::new(g)))
+                .map_err(|e| Error::Gpu(format!("--backend gpu, but {e}"))),
+            BackendChoice::Auto => match GpuBackend::new() {
+                Ok(g) => Ok(AnyBackend::Gpu(Box::new(g))),
+                Err(e) => {
+                    eprintln!("notice: no usable GPU ({e}); running on the CPU backend");
+                    Ok(AnyBackend::Cpu(CpuBackend))
+                }
+            },
+        }
+    }
+}
+
+/// Runs `$body` with `$b` bound to the concrete backend inside `$any`.
+#[macro_export]
+macro_rules! with_backend {
+    ($any:expr, $b:ident => $body:expr) => {
+        match $any {
+            $crate::cli::AnyBackend::Cpu($b) => $body,
+            $crate::cli::AnyBackend::Gpu($b) => {
+                let $b = &**$b;
+                $body
+            }
+        }
+    };
+}
+
+/// `"cpu"` or `"gpu"`, and the adapter name.
+pub fn backend_labels<B: Backend>(b: &B) -> (&'static str, String) {
+    let name = b.name();
+    if name == "cpu" {
+        ("cpu", "cpu".into())
+    } else {
+        ("gpu", name.trim_start_matches("gpu (").trim_end_matches(')').to_string())
+    }
+}
+
+/// Writes a JSON value to `path` (atomically) or to stdout when `path` is None.
+pub fn emit_json(v: &serde_json::Value, path: Option<&Path>) -> Result<()> {
+    let text = serde_json::to_string_pretty(v).map_err(|e| Error::Input(e.to_string()))?;
+    match path {
+        Some(p) => crate::io::write_atomic(p, format!("{text}\n").as_bytes()),
+        None => {
+            println!("{text}");
+            Ok(())
+        }
+    }
+}
+
+/// Parses the arguments and runs the command.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Info(a) => info::run(&a),
+        Command::Grasp(a) => grasp::run(&a),
+    }
+}

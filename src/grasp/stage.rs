@@ -1,0 +1,166 @@
+//! The grasp stage: per-object Mask-D (or RGB-D) crops batched through the grasp network in one
+//! pass, decoded into one grasp per object in frame coordinates; or, with no masks, the whole
+//! image with GR-ConvNet's peak detection.
+
+use super::decode::{best_in_mask, decode, peak_local_max, DecodeParams, Map};
+use super::input::{crop_frame, grconvnet_input, mask_d_input, Crop};
+use super::{ImageGrasp, DEFAULT_LAMBDA};
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::frame::{Mask, RgbdFrame};
+use crate::models::{GraspArch, GraspNetwork};
+use crate::Tensor;
+use std::time::Instant;
+
+/// The grasp of one object.
+#[derive(Clone, Debug)]
+pub struct ObjectGrasp {
+    /// Index of the object's mask in the input list.
+    pub object: usize,
+    /// The grasp, frame coordinates.
+    pub grasp: ImageGrasp,
+    /// The mask's box `[x0, y0, x1, y1]` (inclusive), frame pixels.
+    pub bbox: [usize; 4],
+    /// The mask's pixel count.
+    pub mask_area: usize,
+}
+
+/// What one run produced: grasps, and the tensors `--dump-dir` writes.
+pub struct GraspRun {
+    /// One grasp per object (or the peaks of the whole image), in input order.
+    pub grasps: Vec<ObjectGrasp>,
+    /// The network input `[N, 4, S, S]`.
+    pub input: Tensor,
+    /// The raw maps pos, cos, sin, width, each `[N, 1, S, S]`.
+    pub maps: Vec<Tensor>,
+    /// Smoothed quality, angle and width (px), each `[N, 1, S, S]`.
+    pub decoded: Vec<Tensor>,
+    /// Milliseconds: `preprocess`, `network` (upload, forward, readback), `decode`.
+    pub timings_ms: Vec<(&'static str, f64)>,
+}
+
+/// The grasp network with its crop size, closing-width ratio and decoding parameters.
+pub struct GraspStage<B: Backend> {
+    /// The network.
+    pub net: GraspNetwork<B>,
+    /// Crop side, pixels (a multiple of 8).
+    pub crop_size: usize,
+    /// Closing width / opening width.
+    pub lambda: f32,
+    /// Smoothing and peak parameters.
+    pub decode: DecodeParams,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn plane(t: &Tensor, i: usize, h: usize, w: usize) -> Map {
+    Map { h, w, data: t.data()[i * h * w..(i + 1) * h * w].to_vec() }
+}
+
+fn stack(maps: &[Map]) -> Result<Tensor> {
+    let (h, w) = (maps.first().map_or(0, |m| m.h), maps.first().map_or(0, |m| m.w));
+    Tensor::new(&[maps.len(), 1, h, w], maps.iter().flat_map(|m| m.data.iter().cloned()).collect())
+}
+
+impl<B: Backend> GraspStage<B> {
+    /// A stage with the default 224-pixel crop, λ = 0.4 and the published decoding.
+    pub fn new(net: GraspNetwork<B>) -> Self {
+        GraspStage { net, crop_size: 224, lambda: DEFAULT_LAMBDA, decode: DecodeParams::default() }
+    }
+
+    fn input_for(&self, rgb: &[f32], depth: &[f32], mask: &[bool], h: usize, w: usize) -> Tensor {
+        match self.net.arch() {
+            GraspArch::Ssgd => mask_d_input(rgb, depth, mask, h, w),
+            GraspArch::Grconvnet => grconvnet_input(rgb, depth, h, w),
+        }
+    }
+
+    fn run_network(&self, b: &B, input: &Tensor) -> Result<Vec<Tensor>> {
+        let x = b.upload(input)?;
+        let maps = self.net.forward(b, &x)?;
+        b.download(&maps.as_array())
+    }
+
+    /// One grasp per mask: all crops go through the network as one batch. Masks with no set
+    /// pixel are skipped. The frame's depth must have no holes.
+    pub fn per_object(&self, b: &B, frame: &RgbdFrame, masks: &[Mask]) -> Result<GraspRun> {
+        if self.crop_size == 0 || self.crop_size % self.net.size_multiple() != 0 {
+            return Err(Error::Input(format!("crop size {} must be a positive multiple of {}", self.crop_size, self.net.size_multiple())));
+        }
+        let t0 = Instant::now();
+        let s = self.crop_size;
+        let mut items = Vec::new();
+        let mut inputs = Vec::new();
+        for (i, m) in masks.iter().enumerate() {
+            if (m.width, m.height) != (frame.width, frame.height) {
+                return Err(Error::Input(format!("mask {i} is {} x {}, the frame {} x {}", m.width, m.height, frame.width, frame.height)));
+            }
+            let Some(bbox) = m.bbox() else { continue };
+            let crop = Crop::around(bbox, frame.width, frame.height, s);
+            let (rgb, depth, mut cm) = crop_frame(frame, m, &crop);
+            if !cm.iter().any(|&v| v) {
+                cm.iter_mut().for_each(|v| *v = true);
+            }
+            inputs.push(self.input_for(&rgb, &depth, &cm, s, s));
+            items.push((i, bbox, m.area(), crop, cm));
+        }
+        let refs: Vec<&Tensor> = inputs.iter().collect();
+        let input = if refs.is_empty() { Tensor::zeros(&[0, 4, s, s]) } else { crate::backend::cpu::CpuBackend.concat(&refs, 0)? };
+        let pre = ms(t0);
+        let t1 = Instant::now();
+        let maps = if items.is_empty() { vec![Tensor::zeros(&[0, 1, s, s]); 4] } else { self.run_network(b, &input)? };
+        let net = ms(t1);
+        let t2 = Instant::now();
+        let mut grasps = Vec::new();
+        let (mut qs, mut angs, mut wids) = (Vec::new(), Vec::new(), Vec::new());
+        for (n, (object, bbox, area, crop, cm)) in items.into_iter().enumerate() {
+            let d = decode(&plane(&maps[0], n, s, s), &plane(&maps[1], n, s, s), &plane(&maps[2], n, s, s), &plane(&maps[3], n, s, s), &self.decode);
+            if let Some((r, c)) = best_in_mask(&d.q, &cm) {
+                let (x, y) = crop.to_frame(c as f32, r as f32);
+                let g = ImageGrasp::new(y, x, d.angle.at(r, c), d.width.at(r, c) * crop.scale, d.q.at(r, c), self.lambda);
+                grasps.push(ObjectGrasp { object, grasp: g, bbox, mask_area: area });
+            }
+            qs.push(d.q);
+            angs.push(d.angle);
+            wids.push(d.width);
+        }
+        let decoded = vec![stack(&qs)?, stack(&angs)?, stack(&wids)?];
+        Ok(GraspRun { grasps, input, maps, decoded, timings_ms: vec![("preprocess", pre), ("network", net), ("decode", ms(t2))] })
+    }
+
+    /// The whole frame through the network at once, grasps from GR-ConvNet's peak detection
+    /// (at most `max_grasps`, highest first). The input is zero-padded at the bottom and right
+    /// to the network's size multiple and the maps cropped back.
+    pub fn whole_image(&self, b: &B, frame: &RgbdFrame, max_grasps: usize) -> Result<GraspRun> {
+        let t0 = Instant::now();
+        let (w, h) = (frame.width, frame.height);
+        let rgb: Vec<f32> = frame.rgb.iter().map(|&v| v as f32).collect();
+        let all = vec![true; w * h];
+        let x = self.input_for(&rgb, &frame.depth, &all, h, w);
+        let k = self.net.size_multiple();
+        let (ph, pw) = (h.div_ceil(k) * k, w.div_ceil(k) * k);
+        let input = crate::backend::cpu::CpuBackend.pad(&x, &[(0, 0), (0, 0), (0, ph - h), (0, pw - w)], 0.0)?;
+        let pre = ms(t0);
+        let t1 = Instant::now();
+        let padded = self.run_network(b, &input)?;
+        let net = ms(t1);
+        let t2 = Instant::now();
+        let crop = |t: &Tensor| Map { h, w, data: (0..h).flat_map(|r| t.data()[r * pw..r * pw + w].to_vec()).collect() };
+        let d = decode(&crop(&padded[0]), &crop(&padded[1]), &crop(&padded[2]), &crop(&padded[3]), &self.decode);
+        let peaks = peak_local_max(&d.q, self.decode.min_distance, self.decode.threshold_abs, max_grasps);
+        let grasps = peaks
+            .into_iter()
+            .map(|(r, c)| ObjectGrasp {
+                object: 0,
+                grasp: ImageGrasp::new(r as f32, c as f32, d.angle.at(r, c), d.width.at(r, c), d.q.at(r, c), self.lambda),
+                bbox: [0, 0, w - 1, h - 1],
+                mask_area: w * h,
+            })
+            .collect();
+        let maps = padded.iter().map(|t| Tensor::new(&[1, 1, h, w], crop(t).data)).collect::<Result<Vec<_>>>()?;
+        let decoded = vec![stack(&[d.q])?, stack(&[d.angle])?, stack(&[d.width])?];
+        Ok(GraspRun { grasps, input, maps, decoded, timings_ms: vec![("preprocess", pre), ("network", net), ("decode", ms(t2))] })
+    }
+}

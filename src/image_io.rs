@@ -1,0 +1,88 @@
+//! Reading RGB images, depth maps (16-bit PNG in depth units, float32 TIFF or `.npy` in metres)
+//! and mask images; writing PNGs atomically.
+
+use crate::error::{Error, Result};
+use crate::frame::Mask;
+use std::path::Path;
+
+fn open_image(path: &Path, what: &str) -> Result<image::DynamicImage> {
+    let bytes = std::fs::read(path).map_err(|e| Error::Input(format!("cannot read {what} {}: {e}", path.display())))?;
+    image::load_from_memory(&bytes).map_err(|e| Error::Input(format!("{what} {} is not a readable image: {e}", path.display())))
+}
+
+/// An 8-bit RGB image: (width, height, interleaved RGB).
+pub fn read_rgb(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
+    let img = open_image(path, "RGB image")?.to_rgb8();
+    Ok((img.width() as usize, img.height() as usize, img.into_raw()))
+}
+
+/// A depth map in metres: (width, height, values). A PNG must be 16-bit single-channel and is
+/// multiplied by `png_scale` (metres per unit, 0.001 for millimetres); a `.tif`/`.tiff` must be
+/// float32 metres; a `.npy` holds an `H x W` (or `H x W x 1`) array in metres.
+pub fn read_depth(path: &Path, png_scale: f32) -> Result<(usize, usize, Vec<f32>)> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_lowercase();
+    match ext.as_str() {
+        "npy" => {
+            let t = crate::io::read_npy(path)?;
+            let s = t.shape();
+            let ok = s.len() == 2 || (s.len() == 3 && s[2] == 1);
+            if !ok {
+                return Err(Error::Input(format!("depth {} has shape {s:?}, expected H x W", path.display())));
+            }
+            Ok((s[1], s[0], t.into_data()))
+        }
+        "tif" | "tiff" => read_tiff_depth(path),
+        _ => {
+            let img = open_image(path, "depth image")?;
+            match img {
+                image::DynamicImage::ImageLuma16(g) => {
+                    let (w, h) = (g.width() as usize, g.height() as usize);
+                    Ok((w, h, g.into_raw().into_iter().map(|v| v as f32 * png_scale).collect()))
+                }
+                other => Err(Error::Input(format!(
+                    "depth {} is a {:?} image; expected a 16-bit single-channel PNG (depth units, --depth-scale metres each), a float32 TIFF or a .npy in metres",
+                    path.display(),
+                    other.color()
+                ))),
+            }
+        }
+    }
+}
+
+fn read_tiff_depth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+    let bad = |m: String| Error::Input(format!("depth {}: {m}", path.display()));
+    let file = std::fs::File::open(path).map_err(|e| Error::Input(format!("cannot read depth {}: {e}", path.display())))?;
+    let mut dec = tiff::decoder::Decoder::new(std::io::BufReader::new(file)).map_err(|e| bad(e.to_string()))?;
+    let (w, h) = dec.dimensions().map_err(|e| bad(e.to_string()))?;
+    let data = match dec.read_image().map_err(|e| bad(e.to_string()))? {
+        tiff::decoder::DecodingResult::F32(v) => v,
+        tiff::decoder::DecodingResult::F64(v) => v.into_iter().map(|x| x as f32).collect(),
+        _ => return Err(bad("expected a float32 TIFF in metres".into())),
+    };
+    if data.len() != (w * h) as usize {
+        return Err(bad(format!("{} values for {w} x {h}: not a single-channel image", data.len())));
+    }
+    Ok((w as usize, h as usize, data))
+}
+
+/// A mask image (any format; non-zero pixels are set) that must be `width x height`.
+pub fn read_mask(path: &Path, width: usize, height: usize) -> Result<Mask> {
+    let img = open_image(path, "mask")?.to_luma8();
+    if (img.width() as usize, img.height() as usize) != (width, height) {
+        return Err(Error::Input(format!(
+            "mask {} is {} x {}, the image is {width} x {height}",
+            path.display(),
+            img.width(),
+            img.height()
+        )));
+    }
+    Mask::new(width, height, img.into_raw().into_iter().map(|v| v > 0).collect())
+}
+
+/// Writes an RGB image as PNG through a temporary file.
+pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<()> {
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .map_err(|e| Error::Input(format!("cannot encode {}: {e}", path.display())))?;
+    crate::io::write_atomic(path, &bytes)
+}

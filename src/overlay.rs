@@ -1,0 +1,63 @@
+//! Drawing grasps on the RGB image: each grasp's pre-grasp rectangle (the open gripper's jaws),
+//! its closing-width line, and a rank marker, in a colour per rank.
+
+use crate::frame::RgbdFrame;
+use crate::grasp::ImageGrasp;
+use image::{Rgb, RgbImage};
+
+const PALETTE: [[u8; 3]; 8] = [[255, 40, 40], [40, 220, 40], [60, 120, 255], [255, 200, 0], [255, 0, 255], [0, 230, 230], [255, 128, 0], [160, 80, 255]];
+
+/// A colour per index, cycling.
+pub fn colour(i: usize) -> [u8; 3] {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// Draws a `thickness`-pixel line from `a` to `b` (x, y).
+pub fn line(img: &mut RgbImage, a: [f32; 2], b: [f32; 2], c: [u8; 3], thickness: i32) {
+    let steps = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as i32).max(1);
+    for s in 0..=steps {
+        let t = s as f32 / steps as f32;
+        let (x, y) = ((a[0] + t * (b[0] - a[0])).round() as i32, (a[1] + t * (b[1] - a[1])).round() as i32);
+        for dy in -(thickness / 2)..=(thickness - 1) / 2 {
+            for dx in -(thickness / 2)..=(thickness - 1) / 2 {
+                let (px, py) = (x + dx, y + dy);
+                if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height() {
+                    img.put_pixel(px as u32, py as u32, Rgb(c));
+                }
+            }
+        }
+    }
+}
+
+/// Tints the pixels of `mask` with colour `c` at opacity `alpha`.
+pub fn tint(img: &mut RgbImage, mask: &[bool], c: [u8; 3], alpha: f32) {
+    for (p, &m) in img.pixels_mut().zip(mask) {
+        if m {
+            for k in 0..3 {
+                p.0[k] = ((1.0 - alpha) * p.0[k] as f32 + alpha * c[k] as f32) as u8;
+            }
+        }
+    }
+}
+
+/// The frame's RGB as an image.
+pub fn base(frame: &RgbdFrame) -> RgbImage {
+    RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb.clone()).expect("frame buffer fits its size")
+}
+
+/// Draws `g` as rank `rank` (0 = first): the rectangle's jaw sides thick, the opening sides
+/// thin, the closing-width line across the centre, and `rank + 1` dots beside the centre.
+pub fn draw_grasp(img: &mut RgbImage, g: &ImageGrasp, rank: usize) {
+    let c = colour(rank);
+    let r = g.rectangle();
+    line(img, r[0], r[1], c, 1);
+    line(img, r[1], r[2], c, 3);
+    line(img, r[2], r[3], c, 1);
+    line(img, r[3], r[0], c, 3);
+    let cl = g.closing_line();
+    line(img, cl[0], cl[1], [255, 255, 255], 2);
+    for k in 0..=rank.min(9) {
+        let p = [g.x + 4.0 + 4.0 * k as f32, g.y - 6.0];
+        line(img, p, p, c, 3);
+    }
+}
