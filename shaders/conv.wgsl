@@ -1,6 +1,9 @@
 // 2-D convolution as an implicit GEMM: per (image, group), C[cout_g, OH*OW] = W[cout_g, K] @ X[K, OH*OW]
 // with K = cin_g*KH*KW, where the X tile is gathered from the input on the fly (no im2col buffer).
 // 64x64 output tiles per workgroup of 256 threads, 4x4 register blocks, K-steps of 16.
+// With `transposed` = 1 the same GEMM computes a transposed convolution: the weight is read in
+// PyTorch's [Cin, Cout/g, KH, KW] layout and X gathers the input pixel whose stride-spaced
+// footprint covers the output pixel (zero where none does).
 // Epilogue: bias, residual add, activation.
 
 struct Params {
@@ -25,7 +28,7 @@ struct Params {
     act: u32,
     has_bias: u32,
     has_residual: u32,
-    _pad0: u32,
+    transposed: u32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -81,7 +84,13 @@ fn conv2d(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             let gm = m0 + row;
             let gk = k0 + kk;
             var wv = 0.0;
-            if (gm < cout_g && gk < kdim) { wv = w[w_base + gm * kdim + gk]; }
+            if (gm < cout_g && gk < kdim) {
+                if (p.transposed == 1u) {
+                    wv = w[((g * cin_g + gk / khw) * cout_g + gm) * khw + gk % khw];
+                } else {
+                    wv = w[w_base + gm * kdim + gk];
+                }
+            }
             w_tile[kk * TM + row] = wv;
 
             let xk = e / TN;
@@ -96,8 +105,17 @@ fn conv2d(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
                 let kx = kr % p.kw;
                 let oy = gxn / p.ow;
                 let ox = gxn % p.ow;
-                let iy = i32(oy * p.stride_h + ky * p.dil_h) - i32(p.pad_h);
-                let ix = i32(ox * p.stride_w + kx * p.dil_w) - i32(p.pad_w);
+                var iy: i32;
+                var ix: i32;
+                if (p.transposed == 1u) {
+                    let ty = i32(oy + p.pad_h) - i32(ky * p.dil_h);
+                    let tx = i32(ox + p.pad_w) - i32(kx * p.dil_w);
+                    iy = select(-1, ty / i32(p.stride_h), ty >= 0 && ty % i32(p.stride_h) == 0);
+                    ix = select(-1, tx / i32(p.stride_w), tx >= 0 && tx % i32(p.stride_w) == 0);
+                } else {
+                    iy = i32(oy * p.stride_h + ky * p.dil_h) - i32(p.pad_h);
+                    ix = i32(ox * p.stride_w + kx * p.dil_w) - i32(p.pad_w);
+                }
                 if (iy >= 0 && iy < i32(p.ih) && ix >= 0 && ix < i32(p.iw)) {
                     xv = x[x_base + (ci * p.ih + u32(iy)) * p.iw + u32(ix)];
                 }

@@ -122,9 +122,8 @@ impl Weights {
     }
 }
 
-/// Writes `tensors` as an f32 safetensors file at `path` (through a temporary file renamed when
-/// complete), with optional `__metadata__`.
-pub fn save(path: &Path, tensors: &[(String, Tensor)], metadata: Option<HashMap<String, String>>) -> Result<()> {
+/// `tensors` serialised as f32 safetensors with optional `__metadata__`.
+pub fn to_bytes(tensors: &[(String, Tensor)], metadata: Option<HashMap<String, String>>) -> Result<Vec<u8>> {
     let views: Vec<(String, safetensors::tensor::TensorView)> = tensors
         .iter()
         .map(|(n, t)| {
@@ -133,8 +132,13 @@ pub fn save(path: &Path, tensors: &[(String, Tensor)], metadata: Option<HashMap<
                 .map_err(|e| Error::Weights(format!("{n}: {e}")))
         })
         .collect::<Result<_>>()?;
-    let bytes = safetensors::serialize(views, metadata).map_err(|e| Error::Weights(e.to_string()))?;
-    crate::io::write_atomic(path, &bytes)
+    safetensors::serialize(views, metadata).map_err(|e| Error::Weights(e.to_string()))
+}
+
+/// Writes `tensors` as an f32 safetensors file at `path` (through a temporary file renamed when
+/// complete), with optional `__metadata__`.
+pub fn save(path: &Path, tensors: &[(String, Tensor)], metadata: Option<HashMap<String, String>>) -> Result<()> {
+    crate::io::write_atomic(path, &to_bytes(tensors, metadata)?)
 }
 
 /// The path of a weights file, checked to exist.

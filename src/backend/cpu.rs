@@ -73,89 +73,26 @@ impl Backend for CpuBackend {
                 return Err(crate::Error::shape("conv2d", format!("residual {:?} must be {out_shape:?}", r.shape())));
             }
         }
-        let [n, cout, oh, ow] = out_shape;
-        let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
-        let (kh, kw) = (w.shape()[2], w.shape()[3]);
-        let (cin_g, cout_g) = (cin / p.groups, cout / p.groups);
-        let (xd, wd) = (x.data(), w.data());
-        let mut out = vec![0.0f32; n * cout * oh * ow];
-        for b in 0..n {
-            for co in 0..cout {
-                let g = co / cout_g;
-                let plane = &mut out[(b * cout + co) * oh * ow..][..oh * ow];
-                if let Some(bias) = bias {
-                    plane.fill(bias.data()[co]);
-                }
-                for ci in 0..cin_g {
-                    let xin = &xd[(b * cin + g * cin_g + ci) * ih * iw..][..ih * iw];
-                    for ky in 0..kh {
-                        for kx in 0..kw {
-                            let wv = wd[((co * cin_g + ci) * kh + ky) * kw + kx];
-                            for oy in 0..oh {
-                                let iy = (oy * p.stride.0 + ky * p.dilation.0) as isize - p.padding.0 as isize;
-                                if iy < 0 || iy >= ih as isize {
-                                    continue;
-                                }
-                                let row = &xin[iy as usize * iw..][..iw];
-                                for ox in 0..ow {
-                                    let ix = (ox * p.stride.1 + kx * p.dilation.1) as isize - p.padding.1 as isize;
-                                    if ix >= 0 && ix < iw as isize {
-                                        plane[oy * ow + ox] += wv * row[ix as usize];
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        if let Some(r) = residual {
-            out.iter_mut().zip(r.data()).for_each(|(o, r)| *o += r);
-        }
-        out.iter_mut().for_each(|v| *v = activate(*v, p.activation));
-        Tensor::new(&out_shape, out)
+        let g = Geometry { stride: p.stride, padding: p.padding, dilation: p.dilation, groups: p.groups, transposed: false };
+        // The weight [Cout, Cin/g, kh, kw] is already, per group, the [cout_g, K] GEMM operand.
+        Ok(conv_gemm(x, w.data(), (w.shape()[2], w.shape()[3]), bias, residual, out_shape, &g, p.activation))
     }
 
     fn conv_transpose2d(&self, x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvTranspose2d) -> Result<Tensor> {
         let out_shape = ops::conv_transpose2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
-        let [n, cout, oh, ow] = out_shape;
-        let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
-        let (cout_g, kh, kw) = (w.shape()[1], w.shape()[2], w.shape()[3]);
+        // Reorder the weight [Cin, Cout/g, kh, kw] to per-group [cout_g, cin_g * kh * kw] rows.
+        let (cin, cout_g, khw) = (w.shape()[0], w.shape()[1], w.shape()[2] * w.shape()[3]);
         let cin_g = cin / p.groups;
-        let (xd, wd) = (x.data(), w.data());
-        let mut out = vec![0.0f32; n * cout * oh * ow];
-        for b in 0..n {
-            for ci in 0..cin {
-                let g = ci / cin_g;
-                let xin = &xd[(b * cin + ci) * ih * iw..][..ih * iw];
-                for co_g in 0..cout_g {
-                    let co = g * cout_g + co_g;
-                    let plane = &mut out[(b * cout + co) * oh * ow..][..oh * ow];
-                    for ky in 0..kh {
-                        for kx in 0..kw {
-                            let wv = wd[((ci * cout_g + co_g) * kh + ky) * kw + kx];
-                            for iy in 0..ih {
-                                let oy = (iy * p.stride.0 + ky * p.dilation.0) as isize - p.padding.0 as isize;
-                                if oy < 0 || oy >= oh as isize {
-                                    continue;
-                                }
-                                for ix in 0..iw {
-                                    let ox = (ix * p.stride.1 + kx * p.dilation.1) as isize - p.padding.1 as isize;
-                                    if ox >= 0 && ox < ow as isize {
-                                        plane[oy as usize * ow + ox as usize] += wv * xin[iy * iw + ix];
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
+        let mut wm = vec![0.0f32; w.len()];
+        for ci in 0..cin {
+            let (grp, cg) = (ci / cin_g, ci % cin_g);
+            for co in 0..cout_g {
+                let src = &w.data()[(ci * cout_g + co) * khw..][..khw];
+                wm[((grp * cout_g + co) * cin_g + cg) * khw..][..khw].copy_from_slice(src);
             }
         }
-        for (i, v) in out.iter_mut().enumerate() {
-            let b = bias.map_or(0.0, |b| b.data()[(i / (oh * ow)) % cout]);
-            *v = activate(*v + b, p.activation);
-        }
-        Tensor::new(&out_shape, out)
+        let g = Geometry { stride: p.stride, padding: p.padding, dilation: p.dilation, groups: p.groups, transposed: true };
+        Ok(conv_gemm(x, &wm, (w.shape()[2], w.shape()[3]), bias, None, out_shape, &g, p.activation))
     }
 
     fn batch_norm(&self, x: &Tensor, scale: &Tensor, shift: &Tensor) -> Result<Tensor> {
@@ -350,6 +287,88 @@ impl Backend for CpuBackend {
         strided_copy(x.data(), offset, &src_strides, &mut out, 0, &contiguous_strides(&out_shape), &out_shape);
         Tensor::new(&out_shape, out)
     }
+}
+
+/// Geometry of a convolution computed by [`conv_gemm`].
+struct Geometry {
+    stride: (usize, usize),
+    padding: (usize, usize),
+    dilation: (usize, usize),
+    groups: usize,
+    transposed: bool,
+}
+
+/// The input row (or column) that kernel tap `k` reads for output index `o`, if any: a regular
+/// convolution reads `o * s + k * d - p`; a transposed one the input whose stride-spaced
+/// footprint covers `o`, `(o + p - k * d) / s` when that divides exactly.
+fn tap(o: usize, k: usize, s: usize, p: usize, d: usize, n: usize, transposed: bool) -> Option<usize> {
+    let i = if transposed {
+        let t = (o + p) as isize - (k * d) as isize;
+        if t < 0 || t as usize % s != 0 {
+            return None;
+        }
+        t as usize / s
+    } else {
+        let t = (o * s + k * d) as isize - p as isize;
+        if t < 0 {
+            return None;
+        }
+        t as usize
+    };
+    (i < n).then_some(i)
+}
+
+/// Convolution (or transposed convolution) as a GEMM per (image, group): the input is unrolled
+/// column-block by column-block into `[K, cols]` (K = cin_g * kh * kw) and multiplied by the
+/// `[cout_g, K]` weight rows, output channels in parallel (rayon). Epilogue: bias, residual,
+/// activation.
+#[allow(clippy::too_many_arguments)]
+fn conv_gemm(x: &Tensor, wm: &[f32], k: (usize, usize), bias: Option<&Tensor>, residual: Option<&Tensor>, out_shape: [usize; 4], g: &Geometry, act: Activation) -> Tensor {
+    use rayon::prelude::*;
+    let [n, cout, oh, ow] = out_shape;
+    let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
+    let (cin_g, cout_g) = (cin / g.groups, cout / g.groups);
+    let kdim = cin_g * k.0 * k.1;
+    let npix = oh * ow;
+    // Column blocks of about 1 MiB of unrolled input, so that they stay in cache.
+    let block = (262_144 / kdim.max(1)).clamp(64, npix.max(64));
+    let mut out = vec![0.0f32; n * cout * npix];
+    let mut cols = vec![0.0f32; kdim * block];
+    for b in 0..n {
+        for grp in 0..g.groups {
+            let xin = &x.data()[(b * cin + grp * cin_g) * ih * iw..][..cin_g * ih * iw];
+            let planes = &mut out[(b * cout + grp * cout_g) * npix..][..cout_g * npix];
+            for n0 in (0..npix).step_by(block) {
+                let width = block.min(npix - n0);
+                cols.par_chunks_mut(block).enumerate().for_each(|(kk, row)| {
+                    let (ci, ky, kx) = (kk / (k.0 * k.1), (kk / k.1) % k.0, kk % k.1);
+                    for (j, v) in row[..width].iter_mut().enumerate() {
+                        let (oy, ox) = ((n0 + j) / ow, (n0 + j) % ow);
+                        *v = match (tap(oy, ky, g.stride.0, g.padding.0, g.dilation.0, ih, g.transposed), tap(ox, kx, g.stride.1, g.padding.1, g.dilation.1, iw, g.transposed)) {
+                            (Some(iy), Some(ix)) => xin[(ci * ih + iy) * iw + ix],
+                            _ => 0.0,
+                        };
+                    }
+                });
+                planes.par_chunks_mut(npix).enumerate().for_each(|(co, plane)| {
+                    let acc = &mut plane[n0..n0 + width];
+                    let wrow = &wm[(grp * cout_g + co) * kdim..][..kdim];
+                    for (kk, &wv) in wrow.iter().enumerate() {
+                        acc.iter_mut().zip(&cols[kk * block..kk * block + width]).for_each(|(a, c)| *a += wv * c);
+                    }
+                });
+            }
+        }
+    }
+    out.par_chunks_mut(npix.max(1)).enumerate().for_each(|(plane, vals)| {
+        let co = plane % cout;
+        let bv = bias.map_or(0.0, |t| t.data()[co]);
+        let res = residual.map(|r| &r.data()[plane * npix..(plane + 1) * npix]);
+        for (j, v) in vals.iter_mut().enumerate() {
+            *v = activate(*v + bv + res.map_or(0.0, |r| r[j]), act);
+        }
+    });
+    Tensor::new(&out_shape, out).expect("output sized from its shape")
 }
 
 /// PyTorch's bilinear source taps for output index `o` (align_corners=False):

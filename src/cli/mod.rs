@@ -1,5 +1,6 @@
 //! The `ssgd` command line: argument definitions and backend selection.
 
+pub mod bench;
 pub mod grasp;
 pub mod info;
 
@@ -26,6 +27,8 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Run the grasp stage alone: one grasp per given mask, or the whole image without masks.
     Grasp(grasp::GraspArgs),
+    /// Time a stage: latency median/p90/min after warm-up, throughput, peak memory.
+    Bench(bench::BenchArgs),
 }
 
 /// Where to run.
@@ -107,5 +110,6 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info(a) => info::run(&a),
         Command::Grasp(a) => grasp::run(&a),
+        Command::Bench(a) => bench::run(&a),
     }
 }

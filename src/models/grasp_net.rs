@@ -138,3 +138,62 @@ impl<B: Backend> SsgdGraspNet<B> {
         split_heads(b, &self.heads.forward(b, &h, None)?)
     }
 }
+
+/// Seeded random weights of an SS-GD grasp net with `channels` base channels and `blocks`
+/// SE-Bottleneck blocks, under the reference module's keys (for benchmarks without a trained
+/// file; batch norms get non-trivial statistics).
+pub fn random_weights(channels: usize, blocks: usize, seed: u64) -> Vec<(String, Tensor)> {
+    let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let mut uniform = move |n: usize, scale: f32| -> Vec<f32> {
+        (0..n)
+            .map(|_| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale
+            })
+            .collect()
+    };
+    let mut out: Vec<(String, Tensor)> = Vec::new();
+    let mut push = |name: String, shape: &[usize], data: Vec<f32>| out.push((name, Tensor::new(shape, data).expect("sized")));
+    let c = channels;
+    let mut conv = |push: &mut dyn FnMut(String, &[usize], Vec<f32>), name: &str, shape: [usize; 4], fan_in: usize| {
+        let n = shape.iter().product();
+        push(format!("{name}.weight"), &shape, uniform(n, (1.0 / fan_in as f32).sqrt()));
+    };
+    let bn = |push: &mut dyn FnMut(String, &[usize], Vec<f32>), name: &str, n: usize| {
+        push(format!("{name}.weight"), &[n], vec![1.0; n]);
+        push(format!("{name}.bias"), &[n], vec![0.01; n]);
+        push(format!("{name}.running_mean"), &[n], vec![0.0; n]);
+        push(format!("{name}.running_var"), &[n], vec![1.0; n]);
+    };
+    let enc = [(4, c, 9), (c, 2 * c, 4), (2 * c, 4 * c, 4), (4 * c, 8 * c, 4)];
+    for (i, (ci, co, k)) in enc.iter().enumerate() {
+        conv(&mut push, &format!("encoder.{i}.0"), [*co, *ci, *k, *k], ci * k * k);
+        bn(&mut push, &format!("encoder.{i}.1"), *co);
+    }
+    let (wide, mid, hidden) = (8 * c, 2 * c, (8 * c / 16).max(1));
+    for b in 0..blocks {
+        let p = format!("bottleneck.{b}");
+        conv(&mut push, &format!("{p}.conv1"), [mid, wide, 1, 1], wide);
+        bn(&mut push, &format!("{p}.bn1"), mid);
+        conv(&mut push, &format!("{p}.conv2"), [mid, mid, 3, 3], mid * 9);
+        bn(&mut push, &format!("{p}.bn2"), mid);
+        conv(&mut push, &format!("{p}.conv3"), [wide, mid, 1, 1], mid);
+        bn(&mut push, &format!("{p}.bn3"), wide);
+        push(format!("{p}.se.fc1.weight"), &[hidden, wide], vec![0.05; hidden * wide]);
+        push(format!("{p}.se.fc1.bias"), &[hidden], vec![0.0; hidden]);
+        push(format!("{p}.se.fc2.weight"), &[wide, hidden], vec![0.05; hidden * wide]);
+        push(format!("{p}.se.fc2.bias"), &[wide], vec![0.0; wide]);
+    }
+    let dec = [(8 * c, 4 * c), (4 * c, 2 * c), (2 * c, c)];
+    for (i, (ci, co)) in dec.iter().enumerate() {
+        conv(&mut push, &format!("decoder.{i}.0"), [*ci, *co, 4, 4], ci * 16);
+        bn(&mut push, &format!("decoder.{i}.1"), *co);
+    }
+    conv(&mut push, "decoder.3", [c, c, 9, 9], c * 81);
+    push("decoder.3.bias".into(), &[c], vec![0.0; c]);
+    for (name, k) in [("quality_head", 1), ("angle_head", 2), ("width_head", 1)] {
+        conv(&mut push, name, [k, c, 1, 1], c);
+        push(format!("{name}.bias"), &[k], vec![0.0; k]);
+    }
+    out
+}

@@ -54,6 +54,16 @@ impl GpuTensor {
     }
 }
 
+/// Geometry of one implicit-GEMM convolution dispatch.
+struct ConvGeometry {
+    stride: (usize, usize),
+    padding: (usize, usize),
+    dilation: (usize, usize),
+    groups: usize,
+    act: Activation,
+    transposed: bool,
+}
+
 /// The GPU backend on a [`GpuContext`].
 pub struct GpuBackend {
     ctx: Arc<GpuContext>,
@@ -132,6 +142,47 @@ impl GpuBackend {
         t.map_or(&self.placeholder, |t| t.buffer())
     }
 
+    /// A convolution or transposed convolution (already shape-checked) as one implicit-GEMM
+    /// dispatch of `conv.wgsl`.
+    fn conv_gemm(&self, x: &GpuTensor, w: &GpuTensor, bias: Option<&GpuTensor>, residual: Option<&GpuTensor>, out_shape: [usize; 4], g: &ConvGeometry) -> Result<GpuTensor> {
+        let out = self.alloc(&out_shape)?;
+        let cout_g = out_shape[1] / g.groups;
+        let (tiles_m, tiles_n) = (cout_g.div_ceil(64), (out_shape[2] * out_shape[3]).div_ceil(64));
+        let prm = ConvParams {
+            cin: x.shape[1] as u32,
+            ih: x.shape[2] as u32,
+            iw: x.shape[3] as u32,
+            cout: out_shape[1] as u32,
+            oh: out_shape[2] as u32,
+            ow: out_shape[3] as u32,
+            kh: w.shape[2] as u32,
+            kw: w.shape[3] as u32,
+            stride_h: g.stride.0 as u32,
+            stride_w: g.stride.1 as u32,
+            pad_h: g.padding.0 as u32,
+            pad_w: g.padding.1 as u32,
+            dil_h: g.dilation.0 as u32,
+            dil_w: g.dilation.1 as u32,
+            groups: g.groups as u32,
+            batch: x.shape[0] as u32,
+            tiles_m: tiles_m as u32,
+            tiles_n: tiles_n as u32,
+            act: g.act.code(),
+            has_bias: bias.is_some() as u32,
+            has_residual: residual.is_some() as u32,
+            transposed: g.transposed as u32,
+            ..Default::default()
+        };
+        let wgs = (tiles_m * tiles_n * x.shape[0] * g.groups) as u64;
+        self.run(
+            (Shader::Conv, "conv2d"),
+            &[(0, x.buffer()), (1, w.buffer()), (2, self.or_placeholder(bias)), (3, self.or_placeholder(residual)), (4, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            if out.is_empty() { 0 } else { wgs },
+        )?;
+        Ok(out)
+    }
+
     /// Copies the `dims`-shaped strided view of `src` into a strided view of `dst`.
     #[allow(clippy::too_many_arguments)]
     fn strided_copy(&self, src: &GpuTensor, src_offset: usize, src_strides: &[usize], dst: &GpuTensor, dst_offset: usize, dst_strides: &[usize], dims: &[usize]) -> Result<()> {
@@ -188,74 +239,14 @@ impl Backend for GpuBackend {
                 return Err(Error::shape("conv2d", format!("residual {:?} must be {out_shape:?}", r.shape)));
             }
         }
-        let out = self.alloc(&out_shape)?;
-        let cout_g = w.shape[0] / p.groups;
-        let (tiles_m, tiles_n) = (cout_g.div_ceil(64), (out_shape[2] * out_shape[3]).div_ceil(64));
-        let prm = ConvParams {
-            cin: x.shape[1] as u32,
-            ih: x.shape[2] as u32,
-            iw: x.shape[3] as u32,
-            cout: w.shape[0] as u32,
-            oh: out_shape[2] as u32,
-            ow: out_shape[3] as u32,
-            kh: w.shape[2] as u32,
-            kw: w.shape[3] as u32,
-            stride_h: p.stride.0 as u32,
-            stride_w: p.stride.1 as u32,
-            pad_h: p.padding.0 as u32,
-            pad_w: p.padding.1 as u32,
-            dil_h: p.dilation.0 as u32,
-            dil_w: p.dilation.1 as u32,
-            groups: p.groups as u32,
-            batch: x.shape[0] as u32,
-            tiles_m: tiles_m as u32,
-            tiles_n: tiles_n as u32,
-            act: p.activation.code(),
-            has_bias: bias.is_some() as u32,
-            has_residual: residual.is_some() as u32,
-            ..Default::default()
-        };
-        let wgs = (tiles_m * tiles_n * x.shape[0] * p.groups) as u64;
-        self.run(
-            (Shader::Conv, "conv2d"),
-            &[(0, x.buffer()), (1, w.buffer()), (2, self.or_placeholder(bias)), (3, self.or_placeholder(residual)), (4, out.buffer())],
-            bytemuck::bytes_of(&prm),
-            if out.is_empty() { 0 } else { wgs },
-        )?;
-        Ok(out)
+        let geometry = ConvGeometry { stride: p.stride, padding: p.padding, dilation: p.dilation, groups: p.groups, act: p.activation, transposed: false };
+        self.conv_gemm(x, w, bias, residual, out_shape, &geometry)
     }
 
     fn conv_transpose2d(&self, x: &GpuTensor, w: &GpuTensor, bias: Option<&GpuTensor>, p: &ConvTranspose2d) -> Result<GpuTensor> {
         let out_shape = ops::conv_transpose2d_shape(&x.shape, &w.shape, bias.map(|b| b.shape()), p)?;
-        let out = self.alloc(&out_shape)?;
-        let prm = ConvTransposeParams {
-            cin: x.shape[1] as u32,
-            ih: x.shape[2] as u32,
-            iw: x.shape[3] as u32,
-            cout: out_shape[1] as u32,
-            oh: out_shape[2] as u32,
-            ow: out_shape[3] as u32,
-            kh: w.shape[2] as u32,
-            kw: w.shape[3] as u32,
-            stride_h: p.stride.0 as u32,
-            stride_w: p.stride.1 as u32,
-            pad_h: p.padding.0 as u32,
-            pad_w: p.padding.1 as u32,
-            dil_h: p.dilation.0 as u32,
-            dil_w: p.dilation.1 as u32,
-            groups: p.groups as u32,
-            n: out.len() as u32,
-            act: p.activation.code(),
-            has_bias: bias.is_some() as u32,
-            ..Default::default()
-        };
-        self.run(
-            (Shader::ConvTranspose, "conv_transpose2d"),
-            &[(0, x.buffer()), (1, w.buffer()), (2, self.or_placeholder(bias)), (3, out.buffer())],
-            bytemuck::bytes_of(&prm),
-            groups(out.len()),
-        )?;
-        Ok(out)
+        let geometry = ConvGeometry { stride: p.stride, padding: p.padding, dilation: p.dilation, groups: p.groups, act: p.activation, transposed: true };
+        self.conv_gemm(x, w, bias, None, out_shape, &geometry)
     }
 
     fn batch_norm(&self, x: &GpuTensor, scale: &GpuTensor, shift: &GpuTensor) -> Result<GpuTensor> {

@@ -84,35 +84,9 @@ pub struct ConvParams {
     pub act: u32,
     pub has_bias: u32,
     pub has_residual: u32,
-    pub _pad0: u32,
+    pub transposed: u32,
     pub _pad1: u32,
     pub _pad2: u32,
-}
-
-/// `conv_transpose.wgsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Default, Pod, Zeroable)]
-pub struct ConvTransposeParams {
-    pub cin: u32,
-    pub ih: u32,
-    pub iw: u32,
-    pub cout: u32,
-    pub oh: u32,
-    pub ow: u32,
-    pub kh: u32,
-    pub kw: u32,
-    pub stride_h: u32,
-    pub stride_w: u32,
-    pub pad_h: u32,
-    pub pad_w: u32,
-    pub dil_h: u32,
-    pub dil_w: u32,
-    pub groups: u32,
-    pub n: u32,
-    pub act: u32,
-    pub has_bias: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
 }
 
 /// `norm.wgsl`.

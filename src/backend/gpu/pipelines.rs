@@ -10,10 +10,8 @@ pub enum Shader {
     Elementwise,
     /// `matmul.wgsl`: tiled batched matmul.
     Matmul,
-    /// `conv.wgsl`: implicit-GEMM convolution.
+    /// `conv.wgsl`: implicit-GEMM convolution and transposed convolution.
     Conv,
-    /// `conv_transpose.wgsl`: direct transposed convolution.
-    ConvTranspose,
     /// `norm.wgsl`: layer norm, batch norm affine.
     Norm,
     /// `softmax.wgsl`: softmax over the last axis.
@@ -39,7 +37,6 @@ impl Shader {
             Shader::Elementwise => kernel_source!("elementwise.wgsl"),
             Shader::Matmul => kernel_source!("matmul.wgsl"),
             Shader::Conv => kernel_source!("conv.wgsl"),
-            Shader::ConvTranspose => kernel_source!("conv_transpose.wgsl"),
             Shader::Norm => kernel_source!("norm.wgsl"),
             Shader::Softmax => kernel_source!("softmax.wgsl"),
             Shader::Pool => kernel_source!("pool.wgsl"),
@@ -54,7 +51,6 @@ impl Shader {
             Shader::Elementwise => 3,
             Shader::Matmul => 4,
             Shader::Conv => 5,
-            Shader::ConvTranspose => 4,
             Shader::Norm => 4,
             Shader::Softmax | Shader::Pool | Shader::Upsample | Shader::Layout => 2,
         }

@@ -1,0 +1,121 @@
+//! `ssgd bench`: per-stage latency (median, p90, min over iterations after warm-up),
+//! throughput and memory, on either backend.
+
+use super::grasp::ModelChoice;
+use super::{backend_labels, emit_json, AnyBackend, BackendChoice};
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::models::{grasp_net, GraspArch, GraspNetwork};
+use crate::weights::Weights;
+use crate::{with_backend, Tensor};
+use clap::ValueEnum;
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Which stage to time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Stage {
+    /// The grasp network on a batch of `--objects` crops (upload, forward, one readback).
+    Grasp,
+}
+
+/// Arguments of `ssgd bench`.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// Where to run.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    /// The stage to time.
+    #[arg(long, value_enum, default_value_t = Stage::Grasp)]
+    pub stage: Stage,
+    /// Grasp network weights; default: the SS-GD net, C = 32, seeded random weights.
+    #[arg(long)]
+    pub grasp_weights: Option<PathBuf>,
+    /// Architecture the weights must hold.
+    #[arg(long, value_enum)]
+    pub model: Option<ModelChoice>,
+    /// Objects in the grasp batch.
+    #[arg(long, default_value_t = 1)]
+    pub objects: usize,
+    /// Crop side, pixels.
+    #[arg(long, default_value_t = 224)]
+    pub size: usize,
+    /// Timed iterations.
+    #[arg(long, default_value_t = 10)]
+    pub iters: usize,
+    /// Untimed warm-up iterations.
+    #[arg(long, default_value_t = 2)]
+    pub warmup: usize,
+    /// Write the JSON result here instead of stdout.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// Peak resident set of this process, MiB (Linux; None elsewhere).
+pub fn peak_rss_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    Some(line.split_whitespace().nth(1)?.parse::<f64>().ok()? / 1024.0)
+}
+
+/// (median, p90, min) of `v`, milliseconds.
+pub fn summarise(v: &mut [f64]) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (at(0.5), at(0.9), v[0])
+}
+
+fn time_grasp<B: Backend>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_json::Value> {
+    let expected = a.model.map(|m| match m {
+        ModelChoice::Ssgd => GraspArch::Ssgd,
+        ModelChoice::Grconvnet => GraspArch::Grconvnet,
+    });
+    let net = GraspNetwork::load(b, w, expected)?;
+    if a.size == 0 || a.size % net.size_multiple() != 0 {
+        return Err(Error::Input(format!("--size {} must be a positive multiple of {}", a.size, net.size_multiple())));
+    }
+    let x = Tensor::from_fn(&[a.objects, 4, a.size, a.size], |i| ((i * 7919) % 2000) as f32 / 1000.0 - 1.0);
+    let mut times = Vec::with_capacity(a.iters);
+    for i in 0..a.warmup + a.iters {
+        let t = Instant::now();
+        let xi = b.upload(&x)?;
+        let maps = net.forward(b, &xi)?;
+        b.download(&maps.as_array())?;
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        if i >= a.warmup {
+            times.push(ms);
+        }
+        eprintln!("bench grasp: iteration {}/{} {:.1} ms{}", i + 1, a.warmup + a.iters, ms, if i < a.warmup { " (warm-up)" } else { "" });
+    }
+    let (median, p90, min) = summarise(&mut times);
+    let (backend, adapter) = backend_labels(b);
+    Ok(json!({
+        "stage": "grasp",
+        "backend": backend,
+        "adapter": adapter,
+        "model": net.arch(),
+        "objects": a.objects,
+        "input_shape": [a.objects, 4, a.size, a.size],
+        "iters": a.iters,
+        "warmup": a.warmup,
+        "latency_ms": { "median": median, "p90": p90, "min": min },
+        "throughput_objects_per_s": a.objects as f64 / (median / 1e3),
+        "peak_rss_mib": peak_rss_mib(),
+    }))
+}
+
+/// Runs `ssgd bench`.
+pub fn run(a: &BenchArgs) -> Result<()> {
+    if a.iters == 0 || a.objects == 0 {
+        return Err(Error::Input("--iters and --objects must be at least 1".into()));
+    }
+    let weights = match &a.grasp_weights {
+        Some(p) => Weights::open(crate::weights::existing(p)?)?,
+        None => Weights::from_bytes(crate::weights::to_bytes(&grasp_net::random_weights(32, 5, 0), None)?, "seeded random SS-GD weights (C = 32)")?,
+    };
+    let any = AnyBackend::select(a.backend)?;
+    let Stage::Grasp = a.stage;
+    let v = with_backend!(&any, b => time_grasp(b, a, &weights)?);
+    emit_json(&v, a.json.as_deref())
+}
