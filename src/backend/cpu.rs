@@ -114,19 +114,13 @@ impl Backend for CpuBackend {
             let am = &a.data()[ia * m * k..][..m * k];
             let bm = &b.data()[ib * k * n..][..k * n];
             let cm = &mut out[p * m * n..][..m * n];
-            for i in 0..m {
-                let crow = &mut cm[i * n..][..n];
-                if transpose_b {
-                    let arow = &am[i * k..][..k];
-                    for (j, c) in crow.iter_mut().enumerate() {
-                        *c = arow.iter().zip(&bm[j * k..][..k]).map(|(x, y)| x * y).sum();
-                    }
-                } else {
-                    for kk in 0..k {
-                        let av = am[i * k + kk];
-                        crow.iter_mut().zip(&bm[kk * n..][..n]).for_each(|(c, bv)| *c += av * bv);
-                    }
-                }
+            // b is [k, n] (row stride n) or, transposed, [n, k] read as k x n with strides (1, k).
+            let (rsb, csb) = if transpose_b { (1, k as isize) } else { (n as isize, 1) };
+            // SAFETY: am is m x k, bm holds k x n under (rsb, csb), cm is m x n; all in bounds.
+            unsafe {
+                matrixmultiply::sgemm(m, k, n, 1.0, am.as_ptr(), k as isize, 1, bm.as_ptr(), rsb, csb, 0.0, cm.as_mut_ptr(), n as isize, 1);
+            }
+            for crow in cm.chunks_mut(n.max(1)) {
                 for (j, c) in crow.iter_mut().enumerate() {
                     *c = activate(*c + bias.map_or(0.0, |b| b.data()[j]), act);
                 }
@@ -320,8 +314,8 @@ fn tap(o: usize, k: usize, s: usize, p: usize, d: usize, n: usize, transposed: b
 
 /// Convolution (or transposed convolution) as a GEMM per (image, group): the input is unrolled
 /// column-block by column-block into `[K, cols]` (K = cin_g * kh * kw) and multiplied by the
-/// `[cout_g, K]` weight rows, output channels in parallel (rayon). Epilogue: bias, residual,
-/// activation.
+/// `[cout_g, K]` weight rows with a blocked, multithreaded SGEMM (`matrixmultiply`). Epilogue:
+/// bias, residual, activation.
 #[allow(clippy::too_many_arguments)]
 fn conv_gemm(x: &Tensor, wm: &[f32], k: (usize, usize), bias: Option<&Tensor>, residual: Option<&Tensor>, out_shape: [usize; 4], g: &Geometry, act: Activation) -> Tensor {
     use rayon::prelude::*;
@@ -350,13 +344,13 @@ fn conv_gemm(x: &Tensor, wm: &[f32], k: (usize, usize), bias: Option<&Tensor>, r
                         };
                     }
                 });
-                planes.par_chunks_mut(npix).enumerate().for_each(|(co, plane)| {
-                    let acc = &mut plane[n0..n0 + width];
-                    let wrow = &wm[(grp * cout_g + co) * kdim..][..kdim];
-                    for (kk, &wv) in wrow.iter().enumerate() {
-                        acc.iter_mut().zip(&cols[kk * block..kk * block + width]).for_each(|(a, c)| *a += wv * c);
-                    }
-                });
+                let (w_rows, c) = (&wm[grp * cout_g * kdim..][..cout_g * kdim], &mut planes[n0..]);
+                // SAFETY: the operands are in bounds: A is cout_g x kdim (row stride kdim), B is
+                // kdim x width (row stride block) and C is cout_g x width inside the planes
+                // (row stride npix), starting at column n0.
+                unsafe {
+                    matrixmultiply::sgemm(cout_g, kdim, width, 1.0, w_rows.as_ptr(), kdim as isize, 1, cols.as_ptr(), block as isize, 1, 0.0, c.as_mut_ptr(), npix as isize, 1);
+                }
             }
         }
     }
