@@ -474,3 +474,78 @@ mod tests {
         assert_eq!(broadcast_strides(&[3, 1], &[2, 3, 4]), vec![0, 1, 0]);
     }
 }
+
+/// Shifted-window multi-head self-attention over a `[B, H, W, 3C]` tensor of q, k, v
+/// projections (torchvision's `shifted_window_attention` between its qkv and proj linears).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WindowAttention {
+    /// Attention heads.
+    pub heads: usize,
+    /// Window (rows, cols).
+    pub window: (usize, usize),
+    /// Requested cyclic shift (rows, cols); switched off per axis where the window covers the
+    /// padded map, as torchvision does.
+    pub shift: (usize, usize),
+}
+
+/// The geometry of one window-attention call after torchvision's padding and shift rules.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WindowGeometry {
+    /// Batch.
+    pub batch: usize,
+    /// Rows.
+    pub h: usize,
+    /// Columns.
+    pub w: usize,
+    /// Channels C (q, k and v each).
+    pub channels: usize,
+    /// Rows padded to a multiple of the window.
+    pub pad_h: usize,
+    /// Columns padded to a multiple of the window.
+    pub pad_w: usize,
+    /// Effective shift (rows, cols).
+    pub shift: (usize, usize),
+}
+
+/// Checks `qkv` `[B, H, W, 3C]`, the qkv bias `[3C]` (the projection of a zero padding token)
+/// and the dense relative-position bias `[heads, N, N]` (N = window area); returns the geometry.
+pub fn window_attention_shape(qkv: &[usize], qkv_bias: &[usize], rel_bias: &[usize], p: &WindowAttention) -> Result<WindowGeometry> {
+    const OP: &str = "window_attention";
+    rank(OP, "qkv", qkv, 4)?;
+    let c3 = qkv[3];
+    check(OP, c3 % 3 == 0 && (c3 / 3) % p.heads.max(1) == 0 && p.heads > 0, || {
+        format!("qkv last axis {c3} must be 3 x C with C divisible by {} heads", p.heads)
+    })?;
+    check(OP, p.window.0 > 0 && p.window.1 > 0, || "window must be at least 1 x 1".into())?;
+    check(OP, qkv_bias == [c3], || format!("qkv bias {qkv_bias:?} must be [{c3}]"))?;
+    let n = p.window.0 * p.window.1;
+    check(OP, rel_bias == [p.heads, n, n], || format!("relative position bias {rel_bias:?} must be [{}, {n}, {n}]", p.heads))?;
+    let (h, w) = (qkv[1], qkv[2]);
+    let pad_h = h.div_ceil(p.window.0) * p.window.0;
+    let pad_w = w.div_ceil(p.window.1) * p.window.1;
+    let shift = (if p.window.0 >= pad_h { 0 } else { p.shift.0 }, if p.window.1 >= pad_w { 0 } else { p.shift.1 });
+    Ok(WindowGeometry { batch: qkv[0], h, w, channels: c3 / 3, pad_h, pad_w, shift })
+}
+
+impl WindowGeometry {
+    /// Whether the attention mask of shifted regions applies (torchvision: any shift).
+    pub fn masked(&self) -> bool {
+        self.shift.0 + self.shift.1 > 0
+    }
+
+    /// The region id of shifted-frame position (ys, xs) for the attention mask.
+    pub fn region(&self, window: (usize, usize), ys: usize, xs: usize) -> usize {
+        let class = |v: usize, pad: usize, win: usize, shift: usize| {
+            if shift == 0 {
+                2
+            } else if v < pad - win {
+                0
+            } else if v < pad - shift {
+                1
+            } else {
+                2
+            }
+        };
+        3 * class(ys, self.pad_h, window.0, self.shift.0) + class(xs, self.pad_w, window.1, self.shift.1)
+    }
+}

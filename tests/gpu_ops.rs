@@ -319,3 +319,33 @@ fn shape_errors_are_reported() {
     assert_eq!(ce, ge);
     assert!(ce.contains("input channels"), "{ce}");
 }
+
+/// The fused window-attention kernel against the CPU reference: windows 7 and 12, shifted and
+/// not, maps padded to whole windows, a map smaller than the window (shift switched off).
+#[test]
+fn window_attention_matches_cpu() {
+    use ssgd::ops::WindowAttention;
+    let Some(g) = gpu("window attention") else { return };
+    let cpu = CpuBackend;
+    let mut table = ErrorTable::default();
+    // (batch, h, w, channels, heads, window, shift)
+    let cases = [
+        (1, 14, 14, 64, 2, 7, 0),
+        (2, 17, 23, 96, 3, 7, 3),
+        (1, 25, 35, 32, 2, 7, 3),
+        (1, 24, 24, 64, 2, 12, 6),
+        (2, 30, 19, 64, 4, 12, 6),
+        (1, 30, 19, 64, 2, 12, 0),
+        (1, 4, 5, 32, 2, 7, 3),
+    ];
+    for (i, &(b, h, w, c, heads, ws, shift)) in cases.iter().enumerate() {
+        let p = WindowAttention { heads, window: (ws, ws), shift: (shift, shift) };
+        let qkv = scaled(&random(&[b, h, w, 3 * c], 800 + i as u64), 2.0);
+        let bias = random(&[3 * c], 810 + i as u64);
+        let rel = random(&[heads, ws * ws, ws * ws], 820 + i as u64);
+        let expect = cpu.window_attention(&qkv, &bias, &rel, &p).unwrap();
+        let got = down(&g, &g.window_attention(&up(&g, &qkv), &up(&g, &bias), &up(&g, &rel), &p).unwrap());
+        table.record(&format!("window_attention ws{ws}"), assert_close(&format!("window attention case {i}"), &got, &expect, TOL));
+    }
+    table.print("GPU vs CPU");
+}

@@ -2,7 +2,7 @@
 
 use super::Backend;
 use crate::error::Result;
-use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis};
+use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis, WindowAttention};
 use crate::tensor::{contiguous_strides, Tensor};
 
 /// The pure-Rust reference backend. Tensors are host [`Tensor`]s.
@@ -272,6 +272,10 @@ impl Backend for CpuBackend {
         Tensor::new(&out_shape, out)
     }
 
+    fn window_attention(&self, qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &WindowAttention) -> Result<Tensor> {
+        window_attention_ref(qkv, qkv_bias, rel_bias, p)
+    }
+
     fn slice(&self, x: &Tensor, s: SliceAxis) -> Result<Tensor> {
         let out_shape = ops::slice_shape(x.shape(), &s)?;
         let mut src_strides = x.strides();
@@ -281,6 +285,68 @@ impl Backend for CpuBackend {
         strided_copy(x.data(), offset, &src_strides, &mut out, 0, &contiguous_strides(&out_shape), &out_shape);
         Tensor::new(&out_shape, out)
     }
+}
+
+/// The reference window attention (see [`Backend::window_attention`]): for each image, window
+/// and head, gathers the window's tokens from the shifted, padded frame, computes
+/// `softmax(q·kᵀ · d^-½ + bias + mask) · v` with an ordinary max-subtracted softmax, and writes
+/// each real token's output back at its unshifted position.
+fn window_attention_ref(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &WindowAttention) -> Result<Tensor> {
+    let g = ops::window_attention_shape(qkv.shape(), qkv_bias.shape(), rel_bias.shape(), p)?;
+    let (c, heads) = (g.channels, p.heads);
+    let hd = c / heads;
+    let (wh, ww) = p.window;
+    let n = wh * ww;
+    let scale = (hd as f32).powf(-0.5);
+    let mut out = vec![0.0f32; g.batch * g.h * g.w * c];
+    // Frame position of window token t of window (wy, wx): None for padding.
+    let token = |wy: usize, wx: usize, t: usize| -> (Option<(usize, usize)>, usize, usize) {
+        let (ys, xs) = (wy * wh + t / ww, wx * ww + t % ww);
+        let (y, x) = ((ys + g.shift.0) % g.pad_h, (xs + g.shift.1) % g.pad_w);
+        ((y < g.h && x < g.w).then_some((y, x)), ys, xs)
+    };
+    for b in 0..g.batch {
+        for wy in 0..g.pad_h / wh {
+            for wx in 0..g.pad_w / ww {
+                for h in 0..heads {
+                    let vec_of = |t: usize, part: usize| -> Vec<f32> {
+                        let off = part * c + h * hd;
+                        match token(wy, wx, t).0 {
+                            Some((y, x)) => qkv.data()[((b * g.h + y) * g.w + x) * 3 * c + off..][..hd].to_vec(),
+                            None => qkv_bias.data()[off..off + hd].to_vec(),
+                        }
+                    };
+                    let ks: Vec<Vec<f32>> = (0..n).map(|t| vec_of(t, 1)).collect();
+                    let vs: Vec<Vec<f32>> = (0..n).map(|t| vec_of(t, 2)).collect();
+                    for i in 0..n {
+                        let (pos, yi, xi) = token(wy, wx, i);
+                        let Some((y, x)) = pos else { continue };
+                        let q: Vec<f32> = vec_of(i, 0).iter().map(|v| v * scale).collect();
+                        let mut s: Vec<f32> = (0..n)
+                            .map(|j| {
+                                let dot: f32 = q.iter().zip(&ks[j]).map(|(a, b)| a * b).sum();
+                                let (_, yj, xj) = token(wy, wx, j);
+                                let mask = if g.masked() && g.region(p.window, yi, xi) != g.region(p.window, yj, xj) { -100.0 } else { 0.0 };
+                                dot + rel_bias.data()[(h * n + i) * n + j] + mask
+                            })
+                            .collect();
+                        let m = s.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+                        let mut sum = 0.0f32;
+                        s.iter_mut().for_each(|v| {
+                            *v = (*v - m).exp();
+                            sum += *v;
+                        });
+                        let o = &mut out[((b * g.h + y) * g.w + x) * c + h * hd..][..hd];
+                        for (j, v) in vs.iter().enumerate() {
+                            let a = s[j] / sum;
+                            o.iter_mut().zip(v).for_each(|(o, v)| *o += a * v);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Tensor::new(&[g.batch, g.h, g.w, c], out)
 }
 
 /// Geometry of a convolution computed by [`conv_gemm`].

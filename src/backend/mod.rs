@@ -8,7 +8,7 @@ pub mod cpu;
 pub mod gpu;
 
 use crate::error::Result;
-use crate::ops::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis};
+use crate::ops::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis, WindowAttention};
 use crate::tensor::Tensor;
 
 /// The operations the models need, each taking and returning backend tensors.
@@ -96,4 +96,11 @@ pub trait Backend {
 
     /// A strided slice along one axis, materialised contiguously.
     fn slice(&self, x: &Self::Tensor, s: SliceAxis) -> Result<Self::Tensor>;
+
+    /// Shifted-window attention: `qkv` `[B, H, W, 3C]` (tokens in place, unpadded), `qkv_bias`
+    /// `[3C]` (what padding tokens project to), `rel_bias` `[heads, N, N]`; returns the heads'
+    /// outputs `[B, H, W, C]` before the output projection, exactly as torchvision's
+    /// `shifted_window_attention` (zero padding to whole windows, cyclic shift, mask of -100
+    /// between shifted regions, softmax, reverse shift, crop).
+    fn window_attention(&self, qkv: &Self::Tensor, qkv_bias: &Self::Tensor, rel_bias: &Self::Tensor, p: &WindowAttention) -> Result<Self::Tensor>;
 }

@@ -11,7 +11,7 @@ pub use context::{adapters, AdapterSummary, GpuContext};
 
 use super::Backend;
 use crate::error::{Error, Result};
-use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis};
+use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis, WindowAttention};
 use crate::tensor::{contiguous_strides, Tensor};
 use params::*;
 use pipelines::{Kernel, PipelineCache, Shader};
@@ -441,6 +441,45 @@ impl Backend for GpuBackend {
             ..Default::default()
         };
         self.run((Shader::Layout, "pad"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        Ok(out)
+    }
+
+    fn window_attention(&self, qkv: &GpuTensor, qkv_bias: &GpuTensor, rel_bias: &GpuTensor, p: &WindowAttention) -> Result<GpuTensor> {
+        let g = ops::window_attention_shape(&qkv.shape, &qkv_bias.shape, &rel_bias.shape, p)?;
+        let hd = g.channels / p.heads;
+        if hd > 64 {
+            return Err(Error::shape("window_attention", format!("head dimension {hd} above the kernel's 64")));
+        }
+        let out = self.alloc(&[g.batch, g.h, g.w, g.channels])?;
+        let n = p.window.0 * p.window.1;
+        let prm = WindowAttentionParams {
+            batch: g.batch as u32,
+            h: g.h as u32,
+            w: g.w as u32,
+            c: g.channels as u32,
+            heads: p.heads as u32,
+            hd: hd as u32,
+            wh: p.window.0 as u32,
+            ww: p.window.1 as u32,
+            pad_h: g.pad_h as u32,
+            pad_w: g.pad_w as u32,
+            shift_h: g.shift.0 as u32,
+            shift_w: g.shift.1 as u32,
+            masked: g.masked() as u32,
+            n: n as u32,
+            windows_x: (g.pad_w / p.window.1) as u32,
+            windows_y: (g.pad_h / p.window.0) as u32,
+            qblocks: n.div_ceil(64) as u32,
+            scale: (hd as f32).powf(-0.5),
+            ..Default::default()
+        };
+        let wgs = (g.batch * (g.pad_h / p.window.0) * (g.pad_w / p.window.1) * p.heads * n.div_ceil(64)) as u64;
+        self.run(
+            (Shader::WindowAttention, "window_attention"),
+            &[(0, qkv.buffer()), (1, qkv_bias.buffer()), (2, rel_bias.buffer()), (3, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            if out.is_empty() { 0 } else { wgs },
+        )?;
         Ok(out)
     }
 

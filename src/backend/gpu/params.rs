@@ -163,3 +163,29 @@ pub struct LayoutParams {
     pub _pad1: u32,
     pub _pad2: u32,
 }
+
+/// `window_attention.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Default, Pod, Zeroable)]
+pub struct WindowAttentionParams {
+    pub batch: u32,
+    pub h: u32,
+    pub w: u32,
+    pub c: u32,
+    pub heads: u32,
+    pub hd: u32,
+    pub wh: u32,
+    pub ww: u32,
+    pub pad_h: u32,
+    pub pad_w: u32,
+    pub shift_h: u32,
+    pub shift_w: u32,
+    pub masked: u32,
+    pub n: u32,
+    pub windows_x: u32,
+    pub windows_y: u32,
+    pub qblocks: u32,
+    pub scale: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}

@@ -22,6 +22,8 @@ pub enum Shader {
     Upsample,
     /// `layout.wgsl`: strided copy, padding.
     Layout,
+    /// `window_attention.wgsl`: fused shifted-window attention.
+    WindowAttention,
 }
 
 macro_rules! kernel_source {
@@ -42,6 +44,7 @@ impl Shader {
             Shader::Pool => kernel_source!("pool.wgsl"),
             Shader::Upsample => kernel_source!("upsample.wgsl"),
             Shader::Layout => kernel_source!("layout.wgsl"),
+            Shader::WindowAttention => kernel_source!("window_attention.wgsl"),
         }
     }
 
@@ -51,7 +54,7 @@ impl Shader {
             Shader::Elementwise => 3,
             Shader::Matmul => 4,
             Shader::Conv => 5,
-            Shader::Norm => 4,
+            Shader::Norm | Shader::WindowAttention => 4,
             Shader::Softmax | Shader::Pool | Shader::Upsample | Shader::Layout => 2,
         }
     }
