@@ -1,7 +1,9 @@
-//! The networks, written once over [`Backend`]: the grasp networks (SS-GD's and GR-ConvNet's).
+//! The networks, written once over [`Backend`]: the grasp networks (SS-GD's and GR-ConvNet's)
+//! and the Swin backbone.
 
 pub mod grasp_net;
 pub mod grconvnet;
+pub mod swin;
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};
