@@ -3,9 +3,10 @@
 torch.inference_mode(), printing the same JSON fields (latency median/p90/min after warm-up,
 throughput, peak RSS).
 
-Usage: .venv/bin/python tools/bench_torch.py --stage grasp [--grasp-weights W] [--model ssgd|grconvnet]
-       [--objects N] [--size 224] [--iters 10] [--warmup 2] [--threads 2] [--device cpu|cuda]
-       [--save-weights W]   (write the seeded random SS-GD weights it made, for ssgd to load)
+Usage: .venv/bin/python tools/bench_torch.py --stage grasp|swin [--grasp-weights W | --seg-weights W]
+       [--model ssgd|grconvnet] [--objects N] [--crop 224] [--size 640x480] [--iters 10] [--warmup 2]
+       [--threads 2] [--device cpu|cuda]
+       [--save-weights W]   (write the seeded random weights it made, for ssgd to load)
 """
 import argparse
 import json
@@ -19,6 +20,8 @@ from safetensors.torch import load_file, save_file
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from grasp_models import GenerativeResnet, SSGDGraspNet, randomise_batch_norms, state_dict_for_export  # noqa: E402
+from swin_reference import export as export_swin  # noqa: E402
+from swin_reference import swin_t_body  # noqa: E402
 
 
 def grasp_model(args):
@@ -40,13 +43,26 @@ def grasp_model(args):
     return net.eval()
 
 
+def swin_model(args):
+    torch.manual_seed(0)
+    body = swin_t_body()
+    if args.seg_weights:
+        sd = load_file(args.seg_weights)
+        body.load_state_dict({k[len("backbone.body."):]: v for k, v in sd.items() if k.startswith("backbone.body.")}, strict=False)
+    if args.save_weights:
+        save_file(export_swin(body), args.save_weights)
+    return body.eval()
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--stage", default="grasp", choices=["grasp"])
+    ap.add_argument("--stage", default="grasp", choices=["grasp", "swin"])
     ap.add_argument("--grasp-weights")
+    ap.add_argument("--seg-weights")
     ap.add_argument("--model", choices=["ssgd", "grconvnet"])
     ap.add_argument("--objects", type=int, default=1)
-    ap.add_argument("--size", type=int, default=224)
+    ap.add_argument("--crop", type=int, default=224)
+    ap.add_argument("--size", default="640x480", help="WIDTHxHEIGHT of the swin input")
     ap.add_argument("--iters", type=int, default=10)
     ap.add_argument("--warmup", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
@@ -54,15 +70,21 @@ def main():
     ap.add_argument("--save-weights")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    net = grasp_model(args).to(args.device)
-    idx = torch.arange(args.objects * 4 * args.size * args.size, dtype=torch.int64)
-    x_host = (((idx * 7919) % 2000).float() / 1000.0 - 1.0).reshape(args.objects, 4, args.size, args.size)
+    if args.stage == "grasp":
+        net = grasp_model(args).to(args.device)
+        shape = (args.objects, 4, args.crop, args.crop)
+    else:
+        net = swin_model(args).to(args.device)
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        shape = (1, 3, h, w)
+    idx = torch.arange(shape[0] * shape[1] * shape[2] * shape[3], dtype=torch.int64)
+    x_host = (((idx * 7919) % 2000).float() / 1000.0 - 1.0).reshape(shape)
     times = []
     with torch.inference_mode():
         for i in range(args.warmup + args.iters):
             t = time.perf_counter()
             x = x_host.to(args.device)
-            outs = net(x)
+            outs = net(x) if args.stage == "grasp" else net(x)[1]
             _ = [o.cpu() for o in outs]
             ms = (time.perf_counter() - t) * 1e3
             if i >= args.warmup:
@@ -71,8 +93,9 @@ def main():
     at = lambda q: times[round((len(times) - 1) * q)]  # noqa: E731
     print(json.dumps({
         "stage": args.stage, "backend": "torch-" + args.device, "adapter": torch.cuda.get_device_name() if args.device == "cuda" else f"cpu x{args.threads} threads",
-        "torch": torch.__version__, "model": "grconvnet" if isinstance(net, GenerativeResnet) else "ssgd",
-        "objects": args.objects, "input_shape": [args.objects, 4, args.size, args.size], "iters": args.iters, "warmup": args.warmup,
+        "torch": torch.__version__,
+        "model": "swin_t" if args.stage == "swin" else ("grconvnet" if isinstance(net, GenerativeResnet) else "ssgd"),
+        "objects": shape[0], "input_shape": list(shape), "iters": args.iters, "warmup": args.warmup,
         "latency_ms": {"median": at(0.5), "p90": at(0.9), "min": times[0]},
         "throughput_objects_per_s": args.objects / (at(0.5) / 1e3),
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,

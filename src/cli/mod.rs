@@ -1,5 +1,6 @@
 //! The `ssgd` command line: argument definitions and backend selection.
 
+pub mod backbone;
 pub mod bench;
 pub mod grasp;
 pub mod info;
@@ -27,6 +28,8 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Run the grasp stage alone: one grasp per given mask, or the whole image without masks.
     Grasp(grasp::GraspArgs),
+    /// Run the Swin backbone alone on a .npy tensor and dump every stage (parity tool).
+    Backbone(backbone::BackboneArgs),
     /// Time a stage: latency median/p90/min after warm-up, throughput, peak memory.
     Bench(bench::BenchArgs),
 }
@@ -111,5 +114,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Info(a) => info::run(&a),
         Command::Grasp(a) => grasp::run(&a),
         Command::Bench(a) => bench::run(&a),
+        Command::Backbone(a) => backbone::run(&a),
     }
 }

@@ -239,3 +239,51 @@ impl<B: Backend> SwinBackbone<B> {
         Ok(SwinOutputs { features, stages })
     }
 }
+
+/// Seeded random weights of a Swin body under `{prefix}features.*` and `{prefix}norms.*` (for
+/// benchmarks without a trained file), e.g. `swin_t`: embed 96, depths [2, 2, 6, 2], heads
+/// [3, 6, 12, 24], window 7.
+pub fn random_weights(prefix: &str, embed_dim: usize, depths: &[usize], heads: &[usize], window: usize, seed: u64) -> Vec<(String, Tensor)> {
+    let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let mut rnd = move |shape: &[usize], scale: f32| -> Tensor {
+        Tensor::from_fn(shape, |_| {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale
+        })
+    };
+    let mut out = Vec::new();
+    let f = |s: String| format!("{prefix}features.{s}");
+    let ln = |out: &mut Vec<(String, Tensor)>, name: String, d: usize| {
+        out.push((format!("{name}.weight"), Tensor::full(&[d], 1.0)));
+        out.push((format!("{name}.bias"), Tensor::zeros(&[d])));
+    };
+    out.push((f("0.0.weight".into()), rnd(&[embed_dim, 3, 4, 4], 0.15)));
+    out.push((f("0.0.bias".into()), Tensor::zeros(&[embed_dim])));
+    ln(&mut out, f("0.2".into()), embed_dim);
+    let mut d = embed_dim;
+    for (s, (&depth, &h)) in depths.iter().zip(heads).enumerate() {
+        for i in 0..depth {
+            let p = f(format!("{}.{i}", 2 * s + 1));
+            ln(&mut out, format!("{p}.norm1"), d);
+            out.push((format!("{p}.attn.qkv.weight"), rnd(&[3 * d, d], (1.0 / d as f32).sqrt())));
+            out.push((format!("{p}.attn.qkv.bias"), rnd(&[3 * d], 0.02)));
+            out.push((format!("{p}.attn.proj.weight"), rnd(&[d, d], (1.0 / d as f32).sqrt())));
+            out.push((format!("{p}.attn.proj.bias"), Tensor::zeros(&[d])));
+            out.push((format!("{p}.attn.relative_position_bias_table"), rnd(&[(2 * window - 1) * (2 * window - 1), h], 0.02)));
+            ln(&mut out, format!("{p}.norm2"), d);
+            out.push((format!("{p}.mlp.0.weight"), rnd(&[4 * d, d], (1.0 / d as f32).sqrt())));
+            out.push((format!("{p}.mlp.0.bias"), Tensor::zeros(&[4 * d])));
+            out.push((format!("{p}.mlp.3.weight"), rnd(&[d, 4 * d], (0.25 / d as f32).sqrt())));
+            out.push((format!("{p}.mlp.3.bias"), Tensor::zeros(&[d])));
+        }
+        out.push((format!("{prefix}norms.{s}.weight"), Tensor::full(&[d], 1.0)));
+        out.push((format!("{prefix}norms.{s}.bias"), Tensor::zeros(&[d])));
+        if s < 3 {
+            let p = f(format!("{}", 2 * s + 2));
+            ln(&mut out, format!("{p}.norm"), 4 * d);
+            out.push((format!("{p}.reduction.weight"), rnd(&[2 * d, 4 * d], (0.25 / d as f32).sqrt())));
+            d *= 2;
+        }
+    }
+    out
+}
