@@ -549,3 +549,25 @@ impl WindowGeometry {
         3 * class(ys, self.pad_h, window.0, self.shift.0) + class(xs, self.pad_w, window.1, self.shift.1)
     }
 }
+
+/// RoIAlign parameters (torchvision `roi_align`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RoiAlign {
+    /// Output (rows, cols).
+    pub output: (usize, usize),
+    /// Feature pixels per image pixel.
+    pub spatial_scale: f32,
+    /// Samples per bin side; 0 = adaptive (ceil of the bin size).
+    pub sampling_ratio: usize,
+    /// Half-pixel offset (`aligned=True`); torchvision's MultiScaleRoIAlign uses False.
+    pub aligned: bool,
+}
+
+/// Checks features `[B, C, H, W]` and rois `[K, 5]` (batch index, x1, y1, x2, y2); returns the
+/// output shape `[K, C, oh, ow]`.
+pub fn roi_align_shape(x: &[usize], rois: &[usize], p: &RoiAlign) -> Result<[usize; 4]> {
+    rank("roi_align", "features", x, 4)?;
+    check("roi_align", rois.len() == 2 && rois[1] == 5, || format!("rois must be [K, 5], got {rois:?}"))?;
+    check("roi_align", p.output.0 > 0 && p.output.1 > 0, || "output size must be positive".into())?;
+    Ok([rois[0], x[1], p.output.0, p.output.1])
+}

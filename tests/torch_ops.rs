@@ -12,7 +12,7 @@ use serde_json::Value;
 use ssgd::backend::cpu::CpuBackend;
 use ssgd::backend::Backend;
 use ssgd::nn::{fold_batch_norm, BatchNorm};
-use ssgd::ops::{Activation, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis};
+use ssgd::ops::{Activation, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis};
 use ssgd::weights::Weights;
 use ssgd::Tensor;
 
@@ -108,6 +108,15 @@ fn run_case<B: Backend>(b: &B, w: &Weights, name: &str, op: &str, p: &Value) -> 
             let g = |k: &str| p[k].as_u64().unwrap() as usize;
             b.slice(&x, SliceAxis { dim: g("dim"), start: g("start"), end: g("end"), step: g("step") })
         }
+        "roi_align" => {
+            let r = RoiAlign {
+                output: pair(&p["output"]),
+                spatial_scale: p["spatial_scale"].as_f64().unwrap() as f32,
+                sampling_ratio: p["sampling_ratio"].as_u64().unwrap() as usize,
+                aligned: p["aligned"].as_bool().unwrap(),
+            };
+            b.roi_align(&x, &up("y").unwrap(), &r)
+        }
         other => panic!("fixture has unknown op {other}"),
     }
     .unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -117,7 +126,7 @@ fn run_case<B: Backend>(b: &B, w: &Weights, name: &str, op: &str, p: &Value) -> 
 fn check_all<B: Backend>(b: &B, label: &str) {
     let w = fixture();
     let cases: Vec<Value> = serde_json::from_str(w.meta("ssgd.cases").expect("case list")).unwrap();
-    assert!(cases.len() >= 50, "fixture holds {} cases", cases.len());
+    assert!(cases.len() >= 58, "fixture holds {} cases", cases.len());
     let mut table = ErrorTable::default();
     for c in &cases {
         let (name, op) = (c["name"].as_str().unwrap(), c["op"].as_str().unwrap());

@@ -145,6 +145,15 @@ def layout_cases():
     add("slice_0", "slice", {"dim": 1, "start": 1, "end": 8, "step": 2}, x[:, 1:8:2], x=x)
 
 
+def roi_cases():
+    from torchvision.ops import roi_align
+    x = rnd(2, 3, 17, 23)
+    rois = torch.tensor([[0, 1.5, 2.0, 14.7, 10.2], [1, -3.0, 4.0, 30.0, 20.0], [0, 5.0, 5.0, 5.2, 5.1], [1, 10.0, 0.0, 22.9, 16.9]])
+    for i, (size, scale, ratio, aligned) in enumerate([((7, 7), 1.0, 2, False), ((5, 4), 0.5, 2, False), ((3, 3), 1.0, 0, False), ((4, 4), 0.75, 2, True)]):
+        y = roi_align(x, rois, size, spatial_scale=scale, sampling_ratio=ratio, aligned=aligned)
+        add(f"roi_align_{i}", "roi_align", {"output": list(size), "spatial_scale": scale, "sampling_ratio": ratio, "aligned": aligned}, y, x=x, y=rois)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="tests/fixtures/ops.safetensors")
@@ -155,6 +164,7 @@ def main():
     dense_cases()
     spatial_cases()
     layout_cases()
+    roi_cases()
     meta = {"ssgd.cases": json.dumps(cases), "ssgd.torch": torch.__version__}
     save_file({k: v.float() for k, v in tensors.items()}, args.out, metadata=meta)
     print(f"wrote {len(cases)} cases, {len(tensors)} tensors to {args.out}")

@@ -8,7 +8,7 @@ pub mod cpu;
 pub mod gpu;
 
 use crate::error::Result;
-use crate::ops::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis, WindowAttention};
+use crate::ops::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
 use crate::tensor::Tensor;
 
 /// The operations the models need, each taking and returning backend tensors.
@@ -103,4 +103,8 @@ pub trait Backend {
     /// `shifted_window_attention` (zero padding to whole windows, cyclic shift, mask of -100
     /// between shifted regions, softmax, reverse shift, crop).
     fn window_attention(&self, qkv: &Self::Tensor, qkv_bias: &Self::Tensor, rel_bias: &Self::Tensor, p: &WindowAttention) -> Result<Self::Tensor>;
+
+    /// torchvision `roi_align` of `rois` `[K, 5]` (batch index, x1, y1, x2, y2 in image pixels)
+    /// over features `[B, C, H, W]`: `[K, C, oh, ow]`.
+    fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign) -> Result<Self::Tensor>;
 }

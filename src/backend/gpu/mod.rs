@@ -11,7 +11,7 @@ pub use context::{adapters, AdapterSummary, GpuContext};
 
 use super::Backend;
 use crate::error::{Error, Result};
-use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis, WindowAttention};
+use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
 use crate::tensor::{contiguous_strides, Tensor};
 use params::*;
 use pipelines::{Kernel, PipelineCache, Shader};
@@ -480,6 +480,26 @@ impl Backend for GpuBackend {
             bytemuck::bytes_of(&prm),
             if out.is_empty() { 0 } else { wgs },
         )?;
+        Ok(out)
+    }
+
+    fn roi_align(&self, x: &GpuTensor, rois: &GpuTensor, p: &RoiAlign) -> Result<GpuTensor> {
+        let out_shape = ops::roi_align_shape(&x.shape, &rois.shape, p)?;
+        let out = self.alloc(&out_shape)?;
+        let prm = RoiAlignParams {
+            k: out_shape[0] as u32,
+            c: out_shape[1] as u32,
+            h: x.shape[2] as u32,
+            w: x.shape[3] as u32,
+            oh: p.output.0 as u32,
+            ow: p.output.1 as u32,
+            sampling: p.sampling_ratio as u32,
+            aligned: p.aligned as u32,
+            spatial_scale: p.spatial_scale,
+            batch: x.shape[0] as u32,
+            ..Default::default()
+        };
+        self.run((Shader::RoiAlign, "roi_align"), &[(0, x.buffer()), (1, rois.buffer()), (2, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
         Ok(out)
     }
 

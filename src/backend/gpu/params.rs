@@ -189,3 +189,21 @@ pub struct WindowAttentionParams {
     pub _pad0: u32,
     pub _pad1: u32,
 }
+
+/// `roi_align.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Default, Pod, Zeroable)]
+pub struct RoiAlignParams {
+    pub k: u32,
+    pub c: u32,
+    pub h: u32,
+    pub w: u32,
+    pub oh: u32,
+    pub ow: u32,
+    pub sampling: u32,
+    pub aligned: u32,
+    pub spatial_scale: f32,
+    pub batch: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}

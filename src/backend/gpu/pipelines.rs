@@ -24,6 +24,8 @@ pub enum Shader {
     Layout,
     /// `window_attention.wgsl`: fused shifted-window attention.
     WindowAttention,
+    /// `roi_align.wgsl`: torchvision roi_align.
+    RoiAlign,
 }
 
 macro_rules! kernel_source {
@@ -45,13 +47,14 @@ impl Shader {
             Shader::Upsample => kernel_source!("upsample.wgsl"),
             Shader::Layout => kernel_source!("layout.wgsl"),
             Shader::WindowAttention => kernel_source!("window_attention.wgsl"),
+            Shader::RoiAlign => kernel_source!("roi_align.wgsl"),
         }
     }
 
     /// The binding of the file's uniform parameter block.
     pub fn uniform_binding(self) -> u32 {
         match self {
-            Shader::Elementwise => 3,
+            Shader::Elementwise | Shader::RoiAlign => 3,
             Shader::Matmul => 4,
             Shader::Conv => 5,
             Shader::Norm | Shader::WindowAttention => 4,
