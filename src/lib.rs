@@ -6,6 +6,7 @@
 
 pub mod backend;
 pub mod cli;
+pub mod detection;
 pub mod error;
 pub mod frame;
 pub mod grasp;

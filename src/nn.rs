@@ -161,6 +161,11 @@ impl<B: Backend> Linear<B> {
         Ok(Linear { weight: b.upload(&weight)?, bias, act })
     }
 
+    /// A linear layer from host tensors.
+    pub fn from_tensors(b: &B, weight: &Tensor, bias: Option<&Tensor>, act: Activation) -> Result<Self> {
+        Ok(Linear { weight: b.upload(weight)?, bias: bias.map(|t| b.upload(t)).transpose()?, act })
+    }
+
     /// `act(x @ weightᵀ + bias)` over the last axis.
     pub fn forward(&self, b: &B, x: &B::Tensor) -> Result<B::Tensor> {
         b.linear(x, &self.weight, self.bias.as_ref(), self.act)

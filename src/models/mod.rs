@@ -3,6 +3,7 @@
 
 pub mod grasp_net;
 pub mod grconvnet;
+pub mod segmentation;
 pub mod swin;
 
 use crate::backend::Backend;
