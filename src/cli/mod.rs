@@ -4,6 +4,7 @@ pub mod backbone;
 pub mod bench;
 pub mod grasp;
 pub mod info;
+pub mod segment;
 
 use crate::backend::cpu::CpuBackend;
 use crate::backend::gpu::GpuBackend;
@@ -28,6 +29,8 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Run the grasp stage alone: one grasp per given mask, or the whole image without masks.
     Grasp(grasp::GraspArgs),
+    /// Segment every object of an RGB image (class-agnostic Mask R-CNN on Swin + FPN).
+    Segment(segment::SegmentArgs),
     /// Run the Swin backbone alone on a .npy tensor and dump every stage (parity tool).
     Backbone(backbone::BackboneArgs),
     /// Time a stage: latency median/p90/min after warm-up, throughput, peak memory.
@@ -115,5 +118,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Grasp(a) => grasp::run(&a),
         Command::Bench(a) => bench::run(&a),
         Command::Backbone(a) => backbone::run(&a),
+        Command::Segment(a) => segment::run(&a),
     }
 }
