@@ -139,37 +139,59 @@ pub fn roi_level(b: &Box4, k_min: i32, k_max: i32) -> usize {
     (lvl.clamp(k_min, k_max) - k_min) as usize
 }
 
-/// torchvision `paste_masks_in_image` for one `m x m` mask probability map and its box (image
-/// pixels): pad by one, expand the box to match, truncate it to integers, bilinear-resize to
-/// the box and write it into an `h x w` image. Returns the image-sized probabilities.
-pub fn paste_mask(mask: &[f32], m: usize, b: &Box4, h: usize, w: usize) -> Vec<f32> {
-    let pm = m + 2;
-    let mut padded = vec![0.0f32; pm * pm];
-    for y in 0..m {
-        padded[(y + 1) * pm + 1..(y + 1) * pm + 1 + m].copy_from_slice(&mask[y * m..(y + 1) * m]);
+/// One mask pasted into the image as torchvision's `paste_masks_in_image` does it: the `m x m`
+/// map padded by one, its box expanded to match and truncated to integers, bilinear-resized to
+/// the box. [`PastedMask::at`] evaluates one image pixel without building the image.
+pub struct PastedMask {
+    padded: Vec<f32>,
+    pm: usize,
+    bx: [i64; 4],
+    scale: (f32, f32),
+    size: (usize, usize),
+}
+
+impl PastedMask {
+    /// The paste of `mask` (`m x m`) at box `b` (image pixels) into an `h x w` image.
+    pub fn new(mask: &[f32], m: usize, b: &Box4, h: usize, w: usize) -> Self {
+        let pm = m + 2;
+        let mut padded = vec![0.0f32; pm * pm];
+        for y in 0..m {
+            padded[(y + 1) * pm + 1..(y + 1) * pm + 1 + m].copy_from_slice(&mask[y * m..(y + 1) * m]);
+        }
+        let bx = expanded_box(b, m);
+        let bw = (bx[2] - bx[0] + 1).max(1) as usize;
+        let bh = (bx[3] - bx[1] + 1).max(1) as usize;
+        PastedMask { padded, pm, bx, scale: (pm as f32 / bh as f32, pm as f32 / bw as f32), size: (h, w) }
     }
-    let scale = pm as f32 / m as f32;
+
+    /// The pasted probability at image pixel (x, y) (0 outside the box or the image).
+    pub fn at(&self, x: usize, y: usize) -> f32 {
+        let (x, y) = (x as i64, y as i64);
+        let (h, w) = (self.size.0 as i64, self.size.1 as i64);
+        if x < self.bx[0].max(0) || x >= (self.bx[2] + 1).min(w) || y < self.bx[1].max(0) || y >= (self.bx[3] + 1).min(h) {
+            return 0.0;
+        }
+        let pm = self.pm;
+        let (ya, yb, ly) = crate::backend::cpu::bilinear_taps((y - self.bx[1]) as usize, self.scale.0, pm);
+        let (xa, xb, lx) = crate::backend::cpu::bilinear_taps((x - self.bx[0]) as usize, self.scale.1, pm);
+        let p = &self.padded;
+        (1.0 - ly) * ((1.0 - lx) * p[ya * pm + xa] + lx * p[ya * pm + xb]) + ly * ((1.0 - lx) * p[yb * pm + xa] + lx * p[yb * pm + xb])
+    }
+}
+
+/// torchvision's `expand_boxes` by (m + 2) / m then `.to(int64)` (truncation toward zero).
+pub fn expanded_box(b: &Box4, m: usize) -> [i64; 4] {
+    let scale = (m + 2) as f32 / m as f32;
     let (wh, hh) = ((b[2] - b[0]) * 0.5 * scale, (b[3] - b[1]) * 0.5 * scale);
     let (xc, yc) = ((b[2] + b[0]) * 0.5, (b[3] + b[1]) * 0.5);
-    let bx = [(xc - wh) as i64, (yc - hh) as i64, (xc + wh) as i64, (yc + hh) as i64];
-    let bw = (bx[2] - bx[0] + 1).max(1) as usize;
-    let bh = (bx[3] - bx[1] + 1).max(1) as usize;
-    let (sy, sx) = (pm as f32 / bh as f32, pm as f32 / bw as f32);
-    let mut out = vec![0.0f32; h * w];
-    let (x0, x1) = (bx[0].max(0), (bx[2] + 1).min(w as i64));
-    let (y0, y1) = (bx[1].max(0), (bx[3] + 1).min(h as i64));
-    for y in y0..y1 {
-        let my = (y - bx[1]) as usize;
-        let (ya, yb, ly) = crate::backend::cpu::bilinear_taps(my, sy, pm);
-        for x in x0..x1 {
-            let mx = (x - bx[0]) as usize;
-            let (xa, xb, lx) = crate::backend::cpu::bilinear_taps(mx, sx, pm);
-            let v = (1.0 - ly) * ((1.0 - lx) * padded[ya * pm + xa] + lx * padded[ya * pm + xb])
-                + ly * ((1.0 - lx) * padded[yb * pm + xa] + lx * padded[yb * pm + xb]);
-            out[y as usize * w + x as usize] = v;
-        }
-    }
-    out
+    [(xc - wh) as i64, (yc - hh) as i64, (xc + wh) as i64, (yc + hh) as i64]
+}
+
+/// torchvision `paste_masks_in_image` for one `m x m` mask probability map and its box (image
+/// pixels): the image-sized probabilities.
+pub fn paste_mask(mask: &[f32], m: usize, b: &Box4, h: usize, w: usize) -> Vec<f32> {
+    let p = PastedMask::new(mask, m, b, h, w);
+    (0..h * w).map(|i| p.at(i % w, i / w)).collect()
 }
 
 #[cfg(test)]

@@ -76,6 +76,12 @@ impl Mask {
     }
 }
 
+/// An interleaved 8-bit RGB image as a `[1, 3, H, W]` tensor in [0, 1].
+pub fn image_tensor(width: usize, height: usize, rgb: &[u8]) -> crate::Tensor {
+    let n = width * height;
+    crate::Tensor::from_fn(&[1, 3, height, width], |i| rgb[(i % n) * 3 + i / n] as f32 / 255.0)
+}
+
 /// Fills depth holes (0, NaN or infinite) from their nearest valid neighbours, in breadth-first
 /// order from the valid pixels (each hole takes the mean of its already-known 4-neighbours).
 /// Returns the number of pixels filled; fails when the map has no valid depth at all.

@@ -5,6 +5,7 @@
 //! encoder per forward pass.
 
 pub mod backend;
+pub mod camera;
 pub mod cli;
 pub mod detection;
 pub mod error;
@@ -15,6 +16,7 @@ pub mod io;
 pub mod models;
 pub mod nn;
 pub mod overlay;
+pub mod pipeline;
 pub mod ops;
 pub mod tensor;
 pub mod weights;

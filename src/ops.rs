@@ -571,3 +571,26 @@ pub fn roi_align_shape(x: &[usize], rois: &[usize], p: &RoiAlign) -> Result<[usi
     check("roi_align", p.output.0 > 0 && p.output.1 > 0, || "output size must be positive".into())?;
     Ok([rois[0], x[1], p.output.0, p.output.1])
 }
+
+/// Building the grasp network's per-object inputs from segmentation masks
+/// ([`crate::backend::Backend::mask_d`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MaskD {
+    /// Crop side, pixels.
+    pub size: usize,
+    /// SS-GD Mask-D (masked RGB, then depth) when true; GR-ConvNet RGB-D (depth, then RGB) when false.
+    pub masked_rgb: bool,
+    /// Mask probability threshold.
+    pub mask_thresh: f32,
+}
+
+/// Checks frame `[1, 4, H, W]` (RGB 0-255, depth m), masks `[K, M, M]`, boxes `[K, 4]`, crops
+/// `[K, 3]`; returns (K, H, W, M).
+pub fn mask_d_shape(frame: &[usize], masks: &[usize], boxes: &[usize], crops: &[usize]) -> Result<(usize, usize, usize, usize)> {
+    const OP: &str = "mask_d";
+    check(OP, frame.len() == 4 && frame[0] == 1 && frame[1] == 4, || format!("frame must be [1, 4, H, W], got {frame:?}"))?;
+    check(OP, masks.len() == 3 && masks[1] == masks[2] && masks[1] > 0, || format!("masks must be [K, M, M], got {masks:?}"))?;
+    let k = masks[0];
+    check(OP, boxes == [k, 4] && crops == [k, 3], || format!("boxes {boxes:?} and crops {crops:?} must be [{k}, 4] and [{k}, 3]"))?;
+    Ok((k, frame[2], frame[3], masks[1]))
+}

@@ -2,7 +2,7 @@
 
 use super::Backend;
 use crate::error::Result;
-use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
+use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
 use crate::tensor::{contiguous_strides, Tensor};
 
 /// The pure-Rust reference backend. Tensors are host [`Tensor`]s.
@@ -297,6 +297,10 @@ impl Backend for CpuBackend {
             }
         }
         Tensor::new(&out_shape, out)
+    }
+
+    fn mask_d(&self, frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &Tensor, p: &MaskD) -> Result<Tensor> {
+        crate::grasp::input::mask_d_reference(frame, masks, boxes, crops, p)
     }
 
     fn slice(&self, x: &Tensor, s: SliceAxis) -> Result<Tensor> {

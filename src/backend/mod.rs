@@ -8,7 +8,7 @@ pub mod cpu;
 pub mod gpu;
 
 use crate::error::Result;
-use crate::ops::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
+use crate::ops::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
 use crate::tensor::Tensor;
 
 /// The operations the models need, each taking and returning backend tensors.
@@ -107,4 +107,10 @@ pub trait Backend {
     /// torchvision `roi_align` of `rois` `[K, 5]` (batch index, x1, y1, x2, y2 in image pixels)
     /// over features `[B, C, H, W]`: `[K, C, oh, ow]`.
     fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign) -> Result<Self::Tensor>;
+
+    /// The grasp network's per-object inputs built from segmentation output on the backend:
+    /// `frame` `[1, 4, H, W]` (RGB 0-255, depth m), mask probabilities `[K, M, M]`, boxes
+    /// `[K, 4]`, crops `[K, 3]` (x0, y0, scale); returns `[K, 5, S, S]` (four input channels,
+    /// then the crop mask). See [`crate::grasp::input::mask_d_reference`].
+    fn mask_d(&self, frame: &Self::Tensor, masks: &Self::Tensor, boxes: &Self::Tensor, crops: &Self::Tensor, p: &MaskD) -> Result<Self::Tensor>;
 }

@@ -66,15 +66,18 @@ pub struct GraspArgs {
     pub dump_dir: Option<PathBuf>,
 }
 
-/// Reads the RGB and depth files into a frame with holes filled; returns it and the count filled.
-pub fn load_frame(rgb: &Path, depth: &Path, depth_scale: f32) -> Result<(RgbdFrame, usize)> {
+/// Reads the RGB and depth files into a frame (depth holes kept), checking that they have the
+/// same size and that the depth has at least one valid pixel.
+pub fn load_frame(rgb: &Path, depth: &Path, depth_scale: f32) -> Result<RgbdFrame> {
     let (w, h, rgb_data) = image_io::read_rgb(rgb)?;
-    let (dw, dh, mut d) = image_io::read_depth(depth, depth_scale)?;
+    let (dw, dh, d) = image_io::read_depth(depth, depth_scale)?;
     if (dw, dh) != (w, h) {
         return Err(Error::Input(format!("RGB {} is {w} x {h} but depth {} is {dw} x {dh}", rgb.display(), depth.display())));
     }
-    let filled = fill_depth_holes(&mut d, w, h).map_err(|e| Error::Input(format!("depth {}: {e}", depth.display())))?;
-    Ok((RgbdFrame::new(w, h, rgb_data, d)?, filled))
+    if !d.iter().any(|v| v.is_finite() && *v > 0.0) {
+        return Err(Error::Input(format!("depth {} has no valid pixel (all zero or NaN)", depth.display())));
+    }
+    RgbdFrame::new(w, h, rgb_data, d)
 }
 
 /// Writes `(name, tensor)` pairs as `DIR/name.npy`.
@@ -122,7 +125,8 @@ pub fn run(a: &GraspArgs) -> Result<()> {
     if !(a.lambda > 0.0 && a.lambda <= 1.0) {
         return Err(Error::Input(format!("--lambda {} must be in (0, 1]", a.lambda)));
     }
-    let (frame, holes) = load_frame(&a.rgb, &a.depth, a.depth_scale)?;
+    let mut frame = load_frame(&a.rgb, &a.depth, a.depth_scale)?;
+    let holes = fill_depth_holes(&mut frame.depth, frame.width, frame.height)?;
     let masks = a.mask.iter().map(|p| image_io::read_mask(p, frame.width, frame.height)).collect::<Result<Vec<_>>>()?;
     let weights = Weights::open(crate::weights::existing(&a.grasp_weights)?)?;
     let any = AnyBackend::select(a.backend)?;

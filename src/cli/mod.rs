@@ -2,6 +2,7 @@
 
 pub mod backbone;
 pub mod bench;
+pub mod detect;
 pub mod grasp;
 pub mod info;
 pub mod segment;
@@ -29,6 +30,8 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Run the grasp stage alone: one grasp per given mask, or the whole image without masks.
     Grasp(grasp::GraspArgs),
+    /// The full cascade: segment every object, one grasp each, in camera and robot coordinates.
+    Detect(detect::DetectArgs),
     /// Segment every object of an RGB image (class-agnostic Mask R-CNN on Swin + FPN).
     Segment(segment::SegmentArgs),
     /// Run the Swin backbone alone on a .npy tensor and dump every stage (parity tool).
@@ -119,5 +122,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) => bench::run(&a),
         Command::Backbone(a) => backbone::run(&a),
         Command::Segment(a) => segment::run(&a),
+        Command::Detect(a) => detect::run(&a),
     }
 }

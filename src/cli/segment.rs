@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 #[derive(clap::Args, Clone)]
 pub struct SegOptions {
     /// Segmentation weights (safetensors, the reference model's state_dict keys).
-    #[arg(long)]
+    #[arg(long, default_value = "weights/ssgd_seg.safetensors")]
     pub seg_weights: PathBuf,
     /// Resize so that the shorter side is this (unless the longer would pass --max-size).
     #[arg(long, default_value_t = 800)]
@@ -81,12 +81,6 @@ pub struct SegmentArgs {
     pub dump_dir: Option<PathBuf>,
 }
 
-/// The RGB image as a `[1, 3, H, W]` tensor in [0, 1].
-pub fn image_tensor(w: usize, h: usize, rgb: &[u8]) -> Tensor {
-    let n = w * h;
-    Tensor::from_fn(&[1, 3, h, w], |i| rgb[(i % n) * 3 + i / n] as f32 / 255.0)
-}
-
 /// Writes the segmentation tensors of `out` under their module paths.
 pub fn dump_segmentation(dir: &Path, out: &SegOutput, h: usize, w: usize) -> Result<()> {
     let k = out.detections.len();
@@ -116,7 +110,7 @@ fn run_on<B: Backend>(b: &B, a: &SegmentArgs, w: &Weights, image: &Tensor) -> Re
 pub fn run(a: &SegmentArgs) -> Result<()> {
     let (w, h, rgb) = image_io::read_rgb(&a.rgb)?;
     let weights = Weights::open(crate::weights::existing(&a.seg.seg_weights)?)?;
-    let image = image_tensor(w, h, &rgb);
+    let image = crate::frame::image_tensor(w, h, &rgb);
     let any = AnyBackend::select(a.backend)?;
     let (out, (backend, adapter)) = with_backend!(&any, b => (run_on(b, a, &weights, &image)?, backend_labels(b)));
     if let Some(dir) = &a.dump_dir {

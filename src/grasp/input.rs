@@ -56,11 +56,11 @@ fn sample(data: &[f32], w: usize, h: usize, ch: usize, c: usize, x: f32, y: f32)
     (1.0 - fy) * ((1.0 - fx) * at(x0, y0) + fx * at(x1, y0)) + fy * ((1.0 - fx) * at(x0, y1) + fx * at(x1, y1))
 }
 
-/// The frame's RGB (0-255), depth (m) and `mask` resampled over `crop`.
+/// The frame's RGB (0-255) and depth (m) resampled over `crop` (bilinear), and `mask` at the
+/// nearest pixel.
 pub fn crop_frame(frame: &RgbdFrame, mask: &Mask, crop: &Crop) -> (Vec<f32>, Vec<f32>, Vec<bool>) {
     let (w, h, s) = (frame.width, frame.height, crop.size);
     let rgb: Vec<f32> = frame.rgb.iter().map(|&v| v as f32).collect();
-    let m: Vec<f32> = mask.data.iter().map(|&b| b as u8 as f32).collect();
     let mut out_rgb = vec![0.0f32; s * s * 3];
     let mut out_d = vec![0.0f32; s * s];
     let mut out_m = vec![false; s * s];
@@ -72,7 +72,8 @@ pub fn crop_frame(frame: &RgbdFrame, mask: &Mask, crop: &Crop) -> (Vec<f32>, Vec
                 out_rgb[i * 3 + c] = sample(&rgb, w, h, 3, c, x, y);
             }
             out_d[i] = sample(&frame.depth, w, h, 1, 0, x, y);
-            out_m[i] = sample(&m, w, h, 1, 0, x, y) >= 0.5;
+            let (xi, yi) = ((x + 0.5).floor().clamp(0.0, (w - 1) as f32) as usize, (y + 0.5).floor().clamp(0.0, (h - 1) as f32) as usize);
+            out_m[i] = mask.data[yi * w + xi];
         }
     }
     (out_rgb, out_d, out_m)
@@ -106,4 +107,45 @@ pub fn mask_d_input(rgb: &[f32], depth: &[f32], mask: &[bool], h: usize, w: usiz
             0.0
         }
     })
+}
+
+/// The crops as a `[K, 3]` tensor of (x0, y0, scale).
+pub fn crops_tensor(crops: &[Crop]) -> Tensor {
+    Tensor::new(&[crops.len(), 3], crops.iter().flat_map(|c| [c.x0, c.y0, c.scale]).collect()).expect("three values per crop")
+}
+
+/// The reference of [`crate::backend::Backend::mask_d`]: for each object, its mask pasted at
+/// its box (torchvision's paste, thresholded), the frame's RGB-D resampled over its crop
+/// (bilinear; the mask at the nearest pixel) and normalised as the network expects. Output
+/// `[K, 5, S, S]`: the four input channels, then the crop mask (0 or 1).
+pub fn mask_d_reference(frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &Tensor, p: &crate::ops::MaskD) -> crate::Result<Tensor> {
+    let (k, h, w, m) = crate::ops::mask_d_shape(frame.shape(), masks.shape(), boxes.shape(), crops.shape())?;
+    let s = p.size;
+    let n = h * w;
+    let rgb: Vec<f32> = (0..n * 3).map(|i| frame.data()[(i % 3) * n + i / 3]).collect();
+    let depth = &frame.data()[3 * n..4 * n];
+    let mut out = Vec::with_capacity(k * 5 * s * s);
+    for o in 0..k {
+        let b = &boxes.data()[o * 4..o * 4 + 4];
+        let pasted = crate::detection::PastedMask::new(&masks.data()[o * m * m..(o + 1) * m * m], m, &[b[0], b[1], b[2], b[3]], h, w);
+        let c = &crops.data()[o * 3..o * 3 + 3];
+        let crop = Crop { x0: c[0], y0: c[1], scale: c[2], size: s };
+        let (mut crgb, mut cd, mut cm) = (vec![0.0f32; s * s * 3], vec![0.0f32; s * s], vec![false; s * s]);
+        for v in 0..s {
+            for u in 0..s {
+                let (x, y) = crop.to_frame(u as f32, v as f32);
+                let i = v * s + u;
+                for ch in 0..3 {
+                    crgb[i * 3 + ch] = sample(&rgb, w, h, 3, ch, x, y);
+                }
+                cd[i] = sample(depth, w, h, 1, 0, x, y);
+                let (xi, yi) = ((x + 0.5).floor().clamp(0.0, (w - 1) as f32) as usize, (y + 0.5).floor().clamp(0.0, (h - 1) as f32) as usize);
+                cm[i] = pasted.at(xi, yi) > p.mask_thresh;
+            }
+        }
+        let input = if p.masked_rgb { mask_d_input(&crgb, &cd, &cm, s, s) } else { grconvnet_input(&crgb, &cd, s, s) };
+        out.extend_from_slice(input.data());
+        out.extend(cm.iter().map(|&v| v as u8 as f32));
+    }
+    Tensor::new(&[k, 5, s, s], out)
 }

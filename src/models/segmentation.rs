@@ -193,8 +193,14 @@ impl<B: Backend> SegmentationModel<B> {
     }
 
     /// Runs the model on one `[1, 3, H, W]` image with values in [0, 1]. `keep_fpn` also
-    /// returns the FPN maps (one more readback).
+    /// returns the FPN maps (read back with the RPN outputs).
     pub fn forward(&self, b: &B, image: &Tensor, keep_fpn: bool) -> Result<SegOutput> {
+        Ok(self.forward_keeping_masks(b, image, keep_fpn)?.0)
+    }
+
+    /// [`Self::forward`], also returning the `[K, 28, 28]` mask probabilities still resident on
+    /// the backend (None without detections), for building grasp inputs there.
+    pub fn forward_keeping_masks(&self, b: &B, image: &Tensor, keep_fpn: bool) -> Result<(SegOutput, Option<B::Tensor>)> {
         let s = image.shape();
         if s.len() != 4 || s[0] != 1 || s[1] != 3 {
             return Err(Error::shape("segmentation", format!("input must be [1, 3, H, W], got {s:?}")));
@@ -223,6 +229,10 @@ impl<B: Backend> SegmentationModel<B> {
         let t_box = ms(t2);
         let t3 = std::time::Instant::now();
         let masks = self.mask_stage(b, &feats, &boxes)?;
+        let (device_masks, host_masks) = match masks {
+            Some((d, h)) => (Some(d), h),
+            None => (None, Tensor::zeros(&[0, 28, 28])),
+        };
         let (ry, rx) = (oh as f32 / rh as f32, ow as f32 / rw as f32);
         let detections = boxes
             .iter()
@@ -230,19 +240,20 @@ impl<B: Backend> SegmentationModel<B> {
             .enumerate()
             .map(|(i, (bx, &score))| {
                 let bbox = [bx[0] * rx, bx[1] * ry, bx[2] * rx, bx[3] * ry];
-                let mask_prob = detection::paste_mask(&masks.data()[i * 28 * 28..(i + 1) * 28 * 28], 28, &bbox, oh, ow);
+                let mask_prob = detection::paste_mask(&host_masks.data()[i * 28 * 28..(i + 1) * 28 * 28], 28, &bbox, oh, ow);
                 Detection { bbox, score, mask_prob }
             })
             .collect();
         let t_mask = ms(t3);
         let (fpn, input) = if keep_fpn { (host[5..10].to_vec(), host[10].clone()) } else { (Vec::new(), Tensor::zeros(&[0])) };
-        Ok(SegOutput {
+        let out = SegOutput {
             detections,
             proposals: Tensor::new(&[proposals.len(), 4], proposals.iter().flat_map(|p| p.iter().cloned()).collect())?,
             fpn,
             input,
             timings_ms: vec![("backbone_fpn_rpn_head", t_backbone), ("proposals", t_rpn), ("box_head", t_box), ("mask_head_paste", t_mask)],
-        })
+        };
+        Ok((out, device_masks))
     }
 
     /// RPN post-processing on the host: anchors, decode, per-level top-k, clip, small-box
@@ -339,10 +350,11 @@ impl<B: Backend> SegmentationModel<B> {
         Ok((keep.iter().map(|&i| boxes[i]).collect(), keep.iter().map(|&i| scores[i]).collect()))
     }
 
-    /// Mask head and predictor: `[K, 28, 28]` object-class probabilities.
-    fn mask_stage(&self, b: &B, feats: &[B::Tensor], boxes: &[Box4]) -> Result<Tensor> {
+    /// Mask head and predictor: `[K, 28, 28]` object-class probabilities, on the backend and
+    /// read back; None without boxes.
+    fn mask_stage(&self, b: &B, feats: &[B::Tensor], boxes: &[Box4]) -> Result<Option<(B::Tensor, Tensor)>> {
         if boxes.is_empty() {
-            return Ok(Tensor::zeros(&[0, 28, 28]));
+            return Ok(None);
         }
         let mut h = self.pool(b, feats, boxes, 14)?;
         for c in &self.mask_convs {
@@ -350,10 +362,10 @@ impl<B: Backend> SegmentationModel<B> {
         }
         let logits = self.mask_logits.forward(b, &self.mask_up.forward(b, &h)?, None)?;
         let object = b.slice(&logits, SliceAxis { dim: 1, start: 1, end: 2, step: 1 })?;
-        let prob = b.activation(&object, Activation::Sigmoid)?;
-        let t = b.download(&[&prob])?.remove(0);
-        let k = t.shape()[0];
-        t.reshape(&[k, 28, 28])
+        let k = b.shape(&object)[0];
+        let prob = b.reshape(&b.activation(&object, Activation::Sigmoid)?, &[k, 28, 28])?;
+        let host = b.download(&[&prob])?.remove(0);
+        Ok(Some((prob, host)))
     }
 }
 

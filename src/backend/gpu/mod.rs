@@ -11,7 +11,7 @@ pub use context::{adapters, AdapterSummary, GpuContext};
 
 use super::Backend;
 use crate::error::{Error, Result};
-use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
+use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
 use crate::tensor::{contiguous_strides, Tensor};
 use params::*;
 use pipelines::{Kernel, PipelineCache, Shader};
@@ -500,6 +500,24 @@ impl Backend for GpuBackend {
             ..Default::default()
         };
         self.run((Shader::RoiAlign, "roi_align"), &[(0, x.buffer()), (1, rois.buffer()), (2, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        Ok(out)
+    }
+
+    fn mask_d(&self, frame: &GpuTensor, masks: &GpuTensor, boxes: &GpuTensor, crops: &GpuTensor, p: &MaskD) -> Result<GpuTensor> {
+        let (k, h, w, m) = ops::mask_d_shape(&frame.shape, &masks.shape, &boxes.shape, &crops.shape)?;
+        let out = self.alloc(&[k, 5, p.size, p.size])?;
+        let stats = self.alloc(&[k, 2])?;
+        let prm = MaskDParams { k: k as u32, h: h as u32, w: w as u32, m: m as u32, s: p.size as u32, masked_rgb: p.masked_rgb as u32, thresh: p.mask_thresh, _pad0: 0 };
+        let bytes = bytemuck::bytes_of(&prm);
+        let pixels = k * p.size * p.size;
+        self.run(
+            (Shader::MaskD, "sample"),
+            &[(0, frame.buffer()), (1, masks.buffer()), (2, boxes.buffer()), (3, crops.buffer()), (4, out.buffer())],
+            bytes,
+            groups(pixels),
+        )?;
+        self.run((Shader::MaskD, "stats_pass"), &[(4, out.buffer()), (5, stats.buffer())], bytes, k as u64)?;
+        self.run((Shader::MaskD, "normalize"), &[(4, out.buffer()), (5, stats.buffer())], bytes, groups(pixels))?;
         Ok(out)
     }
 

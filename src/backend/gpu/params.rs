@@ -207,3 +207,17 @@ pub struct RoiAlignParams {
     pub _pad0: u32,
     pub _pad1: u32,
 }
+
+/// `mask_d.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Default, Pod, Zeroable)]
+pub struct MaskDParams {
+    pub k: u32,
+    pub h: u32,
+    pub w: u32,
+    pub m: u32,
+    pub s: u32,
+    pub masked_rgb: u32,
+    pub thresh: f32,
+    pub _pad0: u32,
+}

@@ -26,6 +26,8 @@ pub enum Shader {
     WindowAttention,
     /// `roi_align.wgsl`: torchvision roi_align.
     RoiAlign,
+    /// `mask_d.wgsl`: per-object grasp inputs from segmentation masks.
+    MaskD,
 }
 
 macro_rules! kernel_source {
@@ -48,6 +50,7 @@ impl Shader {
             Shader::Layout => kernel_source!("layout.wgsl"),
             Shader::WindowAttention => kernel_source!("window_attention.wgsl"),
             Shader::RoiAlign => kernel_source!("roi_align.wgsl"),
+            Shader::MaskD => kernel_source!("mask_d.wgsl"),
         }
     }
 
@@ -58,6 +61,7 @@ impl Shader {
             Shader::Matmul => 4,
             Shader::Conv => 5,
             Shader::Norm | Shader::WindowAttention => 4,
+            Shader::MaskD => 6,
             Shader::Softmax | Shader::Pool | Shader::Upsample | Shader::Layout => 2,
         }
     }

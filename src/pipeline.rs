@@ -1,0 +1,301 @@
+//! The SS-GD cascade: RGB-D frame, depth hole filling, segmentation, per-object Mask-D batch
+//! built on the backend from the masks already there, one batched grasp pass, one grasp per
+//! object in image, camera and robot coordinates, highest first.
+//!
+//! ```no_run
+//! use ssgd::backend::gpu::GpuBackend;
+//! use ssgd::frame::RgbdFrame;
+//! use ssgd::pipeline::{Detector, DetectorOptions};
+//! use ssgd::weights::Weights;
+//!
+//! # fn main() -> ssgd::Result<()> {
+//! let detector = Detector::new(
+//!     GpuBackend::new()?,
+//!     &Weights::open("weights/seg.safetensors")?,
+//!     &Weights::open("weights/grasp.safetensors")?,
+//!     DetectorOptions::default(),
+//! )?;
+//! let frame = RgbdFrame::new(640, 480, vec![0; 640 * 480 * 3], vec![0.6; 640 * 480])?;
+//! for g in detector.detect(&frame)?.grasps {
+//!     println!("object {} at {:?} m, yaw {:.2} rad, open {:.3} m", g.object, g.robot_xyz_m, g.robot_yaw_rad, g.width_open_m);
+//! }
+//! # Ok(())
+//! # }
+//! ```
+
+use crate::backend::gpu::{GpuBackend, GpuContext};
+use crate::backend::Backend;
+use crate::camera::{Extrinsic, Intrinsics};
+use crate::error::{Error, Result};
+use crate::frame::{fill_depth_holes, RgbdFrame};
+use crate::grasp::decode::{best_in_mask, decode, DecodeParams, Map};
+use crate::grasp::input::{crops_tensor, Crop};
+use crate::grasp::{ImageGrasp, DEFAULT_LAMBDA};
+use crate::models::segmentation::{Detection, SegConfig, SegmentationModel};
+use crate::models::{GraspArch, GraspNetwork};
+use crate::ops::{MaskD, SliceAxis};
+use crate::weights::Weights;
+use crate::Tensor;
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// How the cascade runs.
+#[derive(Clone, Debug)]
+pub struct DetectorOptions {
+    /// Segmentation thresholds and sizes.
+    pub seg: SegConfig,
+    /// Grasp crop side (a multiple of 8).
+    pub crop_size: usize,
+    /// Closing width / opening width.
+    pub lambda: f32,
+    /// Grasp map smoothing.
+    pub decode: DecodeParams,
+    /// Intrinsics; None: [`Intrinsics::default_for`] the frame size.
+    pub camera: Option<Intrinsics>,
+    /// Camera to robot transform.
+    pub extrinsic: Extrinsic,
+    /// Mask IoU above which two detections are the same object (the lower-scored is dropped).
+    pub duplicate_iou: f32,
+    /// Keep the intermediate tensors (for `--dump-dir`).
+    pub keep_tensors: bool,
+}
+
+impl Default for DetectorOptions {
+    fn default() -> Self {
+        DetectorOptions {
+            seg: SegConfig::default(),
+            crop_size: 224,
+            lambda: DEFAULT_LAMBDA,
+            decode: DecodeParams::default(),
+            camera: None,
+            extrinsic: Extrinsic::default(),
+            duplicate_iou: 0.5,
+            keep_tensors: false,
+        }
+    }
+}
+
+/// One grasp, as the paper defines them: the image grasp `G_i` and the robot grasp `G_r`.
+#[derive(Clone, Debug, Serialize)]
+pub struct RobotGrasp {
+    /// Index of the object among the segmentation's detections.
+    pub object: usize,
+    /// The object's segmentation score.
+    pub score: f32,
+    /// The object's box `[x1, y1, x2, y2]`, pixels.
+    pub bbox: [f32; 4],
+    /// Mask pixels.
+    pub mask_area: usize,
+    /// The image grasp.
+    #[serde(skip)]
+    pub image: ImageGrasp,
+    /// Grasp point in the camera frame, metres.
+    pub camera_xyz_m: [f64; 3],
+    /// Grasp point in the robot frame, metres.
+    pub robot_xyz_m: [f64; 3],
+    /// Gripper rotation about the robot z axis, radians in (-π/2, π/2].
+    pub robot_yaw_rad: f64,
+    /// Opening width, metres.
+    pub width_open_m: f64,
+    /// Closing width, metres.
+    pub width_close_m: f64,
+}
+
+/// What [`Detector::detect`] returns.
+pub struct Detections {
+    /// One grasp per object, highest (largest robot z) first.
+    pub grasps: Vec<RobotGrasp>,
+    /// The segmentation's detections (original image coordinates).
+    pub objects: Vec<Detection>,
+    /// Milliseconds per stage.
+    pub timings_ms: Vec<(String, f64)>,
+    /// Depth pixels filled.
+    pub depth_holes_filled: usize,
+    /// Named intermediate tensors (with [`DetectorOptions::keep_tensors`]).
+    pub tensors: Vec<(String, Tensor)>,
+}
+
+/// The loaded cascade on backend `B`; reusable across frames, `Send` for the GPU and CPU backends.
+pub struct Detector<B: Backend> {
+    backend: B,
+    seg: SegmentationModel<B>,
+    grasp: GraspNetwork<B>,
+    opts: DetectorOptions,
+}
+
+impl Detector<GpuBackend> {
+    /// A detector on the caller's wgpu device and queue (e.g. an application's renderer).
+    pub fn with_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo, seg: &Weights, grasp: &Weights, opts: DetectorOptions) -> Result<Self> {
+        Self::new(GpuBackend::with_context(Arc::new(GpuContext::from_device(device, queue, info))), seg, grasp, opts)
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Median of the valid depth values in the 5 x 5 window at (x, y) of the raw map, or None.
+fn robust_depth(raw: &[f32], w: usize, h: usize, x: usize, y: usize) -> Option<f32> {
+    let mut v: Vec<f32> = Vec::new();
+    for yy in y.saturating_sub(2)..(y + 3).min(h) {
+        for xx in x.saturating_sub(2)..(x + 3).min(w) {
+            let d = raw[yy * w + xx];
+            if d.is_finite() && d > 0.0 {
+                v.push(d);
+            }
+        }
+    }
+    v.sort_by(f32::total_cmp);
+    v.get(v.len() / 2).copied()
+}
+
+fn mask_iou(a: &[f32], b: &[f32], t: f32) -> f32 {
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (x, y) in a.iter().zip(b) {
+        let (p, q) = (*x > t, *y > t);
+        inter += (p && q) as usize;
+        union += (p || q) as usize;
+    }
+    if union == 0 { 0.0 } else { inter as f32 / union as f32 }
+}
+
+impl<B: Backend> Detector<B> {
+    /// Loads both models onto `backend`.
+    pub fn new(backend: B, seg: &Weights, grasp: &Weights, opts: DetectorOptions) -> Result<Self> {
+        let seg_model = SegmentationModel::load(&backend, seg, opts.seg.clone())?;
+        let grasp_net = GraspNetwork::load(&backend, grasp, None)?;
+        if opts.crop_size == 0 || opts.crop_size % grasp_net.size_multiple() != 0 {
+            return Err(Error::Input(format!("crop size {} must be a positive multiple of {}", opts.crop_size, grasp_net.size_multiple())));
+        }
+        Ok(Detector { backend, seg: seg_model, grasp: grasp_net, opts })
+    }
+
+    /// The backend the detector runs on.
+    pub fn backend(&self) -> &B {
+        &self.backend
+    }
+
+    /// The grasp network's architecture.
+    pub fn grasp_arch(&self) -> GraspArch {
+        self.grasp.arch()
+    }
+
+    /// Runs the cascade on one frame.
+    pub fn detect(&self, frame: &RgbdFrame) -> Result<Detections> {
+        let b = &self.backend;
+        let (w, h) = (frame.width, frame.height);
+        let t_all = Instant::now();
+        let mut timings = Vec::new();
+        let t = Instant::now();
+        let mut depth = frame.depth.clone();
+        let holes = fill_depth_holes(&mut depth, w, h)?;
+        timings.push(("depth_fill".to_string(), ms(t)));
+
+        let t = Instant::now();
+        let image = crate::frame::image_tensor(w, h, &frame.rgb);
+        let (seg, device_masks) = self.seg.forward_keeping_masks(b, &image, self.opts.keep_tensors)?;
+        timings.push(("segmentation".to_string(), ms(t)));
+        for (k, v) in &seg.timings_ms {
+            timings.push((format!("segmentation.{k}"), *v));
+        }
+        let mut tensors = Vec::new();
+        if self.opts.keep_tensors {
+            tensors.push(("transform.input".to_string(), seg.input.clone()));
+            tensors.push(("rpn.proposals".to_string(), seg.proposals.clone()));
+            for (i, f) in seg.fpn.iter().enumerate() {
+                tensors.push((format!("backbone.fpn.{}", ["0", "1", "2", "3", "pool"][i]), f.clone()));
+            }
+        }
+        let objects = seg.detections;
+        let Some(device_masks) = device_masks else {
+            timings.push(("total".to_string(), ms(t_all)));
+            return Ok(Detections { grasps: Vec::new(), objects, timings_ms: timings, depth_holes_filled: holes, tensors });
+        };
+
+        // Mask-D on the backend from the masks still there, then one batched grasp pass.
+        let t = Instant::now();
+        let s = self.opts.crop_size;
+        let crops: Vec<Crop> = objects
+            .iter()
+            .map(|d| {
+                let bb = [d.bbox[0].max(0.0) as usize, d.bbox[1].max(0.0) as usize, (d.bbox[2].ceil() as usize).clamp(1, w) - 1, (d.bbox[3].ceil() as usize).clamp(1, h) - 1];
+                let bb = [bb[0].min(bb[2]), bb[1].min(bb[3]), bb[2], bb[3]];
+                Crop::around(bb, w, h, s)
+            })
+            .collect();
+        let boxes = Tensor::new(&[objects.len(), 4], objects.iter().flat_map(|d| d.bbox).collect())?;
+        let n = w * h;
+        let frame_t = Tensor::from_fn(&[1, 4, h, w], |i| if i < 3 * n { frame.rgb[(i % n) * 3 + i / n] as f32 } else { depth[i - 3 * n] });
+        let p = MaskD { size: s, masked_rgb: self.grasp.arch() == GraspArch::Ssgd, mask_thresh: self.opts.seg.mask_thresh };
+        let batch = b.mask_d(&b.upload(&frame_t)?, &device_masks, &b.upload(&boxes)?, &b.upload(&crops_tensor(&crops))?, &p)?;
+        let input = b.slice(&batch, SliceAxis { dim: 1, start: 0, end: 4, step: 1 })?;
+        let crop_masks = b.slice(&batch, SliceAxis { dim: 1, start: 4, end: 5, step: 1 })?;
+        let maps = self.grasp.forward(b, &input)?;
+        let mut reads: Vec<&B::Tensor> = maps.as_array().to_vec();
+        reads.push(&crop_masks);
+        if self.opts.keep_tensors {
+            reads.push(&input);
+        }
+        let host = b.download(&reads)?;
+        timings.push(("mask_d_and_grasp_network".to_string(), ms(t)));
+
+        let t = Instant::now();
+        let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
+        let plane = |t: &Tensor, i: usize| Map { h: s, w: s, data: t.data()[i * s * s..(i + 1) * s * s].to_vec() };
+        let thresh = self.opts.seg.mask_thresh;
+        let mut grasps = Vec::new();
+        for (i, (d, crop)) in objects.iter().zip(&crops).enumerate() {
+            let duplicate = objects[..i].iter().any(|o| mask_iou(&o.mask_prob, &d.mask_prob, thresh) > self.opts.duplicate_iou);
+            let cm: Vec<bool> = host[4].data()[i * s * s..(i + 1) * s * s].iter().map(|&v| v > 0.5).collect();
+            if duplicate || !cm.iter().any(|&v| v) {
+                continue;
+            }
+            let dec = decode(&plane(&host[0], i), &plane(&host[1], i), &plane(&host[2], i), &plane(&host[3], i), &self.opts.decode);
+            let Some((r, c)) = best_in_mask(&dec.q, &cm) else { continue };
+            let (x, y) = crop.to_frame(c as f32, r as f32);
+            let g = ImageGrasp::new(y, x, dec.angle.at(r, c), dec.width.at(r, c) * crop.scale, dec.q.at(r, c), self.opts.lambda);
+            grasps.push(self.robot_grasp(i, d, g, &intr, &frame.depth, &depth, w, h));
+        }
+        grasps.sort_by(|a, b| b.robot_xyz_m[2].total_cmp(&a.robot_xyz_m[2]));
+        timings.push(("decode_and_transform".to_string(), ms(t)));
+        timings.push(("total".to_string(), ms(t_all)));
+        if self.opts.keep_tensors {
+            for (k, name) in ["grasp.pos", "grasp.cos", "grasp.sin", "grasp.width", "grasp.crop_mask", "grasp.input"].iter().enumerate() {
+                tensors.push((name.to_string(), host[k].clone()));
+            }
+        }
+        Ok(Detections { grasps, objects, timings_ms: timings, depth_holes_filled: holes, tensors })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn robot_grasp(&self, object: usize, d: &Detection, g: ImageGrasp, intr: &Intrinsics, raw: &[f32], filled: &[f32], w: usize, h: usize) -> RobotGrasp {
+        let (xi, yi) = ((g.x.round().max(0.0) as usize).min(w - 1), (g.y.round().max(0.0) as usize).min(h - 1));
+        let z = robust_depth(raw, w, h, xi, yi).unwrap_or(filled[yi * w + xi]) as f64;
+        let pc = intr.deproject(g.x as f64, g.y as f64, z);
+        let pr = self.opts.extrinsic.point(&pc);
+        // The gripper's opening axis in the image is (cos θ, -sin θ) (rows grow downwards).
+        let (ct, st) = ((g.angle as f64).cos(), (g.angle as f64).sin());
+        let axis = self.opts.extrinsic.direction(&Vector3::new(ct, -st, 0.0));
+        let mut yaw = axis.y.atan2(axis.x);
+        if yaw > std::f64::consts::FRAC_PI_2 {
+            yaw -= std::f64::consts::PI;
+        } else if yaw <= -std::f64::consts::FRAC_PI_2 {
+            yaw += std::f64::consts::PI;
+        }
+        let metres_per_px = z * ((ct / intr.fx).powi(2) + (st / intr.fy).powi(2)).sqrt();
+        RobotGrasp {
+            object,
+            score: d.score,
+            bbox: d.bbox,
+            mask_area: d.mask_prob.iter().filter(|&&p| p > self.opts.seg.mask_thresh).count(),
+            camera_xyz_m: [pc.x, pc.y, pc.z],
+            robot_xyz_m: [pr.x, pr.y, pr.z],
+            robot_yaw_rad: yaw,
+            width_open_m: g.width_open as f64 * metres_per_px,
+            width_close_m: g.width_close as f64 * metres_per_px,
+            image: g,
+        }
+    }
+}
