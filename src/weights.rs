@@ -108,6 +108,15 @@ impl Weights {
         Tensor::new(&info.shape, data)
     }
 
+    /// Fails unless tensor `name` exists with shape `expected` (the error names both shapes).
+    pub fn expect_shape(&self, name: &str, expected: &[usize]) -> Result<()> {
+        match self.shape_of(name) {
+            None => Err(Error::Weights(format!("{}: missing tensor {name}", self.source))),
+            Some(s) if s != expected => Err(Error::Weights(format!("{}: tensor {name} has shape {s:?}, expected {expected:?}", self.source))),
+            Some(_) => Ok(()),
+        }
+    }
+
     /// Tensor `name`, which must have shape `expected`.
     pub fn get_shaped(&self, name: &str, expected: &[usize]) -> Result<Tensor> {
         let t = self.get(name)?;

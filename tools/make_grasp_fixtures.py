@@ -44,6 +44,49 @@ def grasp_net_fixture():
     save_file({k: v.contiguous() for k, v in t.items()}, f"{OUT}/grasp_net.safetensors", metadata=meta)
 
 
+def synthetic_crop(g, size=64):
+    """One synthetic object crop: background, an ellipse or rectangle raised above the table;
+    returns (Mask-D input 4 x S x S, quality, cos, sin, width/150 targets)."""
+    from grasp_targets import grasp_maps
+    yy, xx = np.mgrid[0:size, 0:size]
+    cx, cy = size / 2 + g.uniform(-6, 6), size / 2 + g.uniform(-6, 6)
+    a, b = g.uniform(6, 22), g.uniform(4, 12)
+    t = g.uniform(0, np.pi)
+    u = (xx - cx) * np.cos(t) + (yy - cy) * np.sin(t)
+    v = -(xx - cx) * np.sin(t) + (yy - cy) * np.cos(t)
+    mask = ((u / a) ** 2 + (v / b) ** 2 <= 1) if g.random() < 0.5 else ((np.abs(u) <= a) & (np.abs(v) <= b))
+    rgb = np.ones((size, size, 3)) * g.uniform(60, 200, 3) + g.normal(0, 8, (size, size, 3))
+    rgb[mask] = g.uniform(0, 255, 3)
+    depth = 0.6 - mask * g.uniform(0.02, 0.08) + g.normal(0, 0.001, (size, size))
+    x = mask_d_input(rgb.clip(0, 255).astype(np.float32), depth.astype(np.float32), mask.astype(np.float32))[0]
+    q, ang, wid = grasp_maps(mask)
+    return x, q, np.cos(2 * ang), np.sin(2 * ang), wid / 150.0
+
+
+def trained_grasp_fixture(steps=300):
+    """An SS-GD grasp net (C = 8) trained briefly on synthetic crops, so that its quality maps
+    have clear peaks (for end-to-end tests whose grasps must not be ties)."""
+    torch.manual_seed(21)
+    g = np.random.default_rng(21)
+    net = SSGDGraspNet(channels=8)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    for step in range(steps):
+        batch = [synthetic_crop(g) for _ in range(8)]
+        x = torch.stack([b[0] for b in batch])
+        targets = [torch.tensor(np.stack([b[i] for b in batch]), dtype=torch.float32)[:, None] for i in range(1, 5)]
+        outs = net(x)
+        loss = sum(torch.nn.functional.smooth_l1_loss(o, t) for o, t in zip(outs, targets))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % 100 == 0 or step == steps - 1:
+            print(f"grasp net step {step} loss {loss.item():.4f}")
+    net.eval()
+    meta = {"ssgd.arch": "ssgd_grasp", "ssgd.config": json.dumps({"channels": 8, "blocks": 5, "se": True, "reduction": 16}),
+            "ssgd.training": f"{steps} Adam steps on synthetic ellipse/rectangle crops (tools/make_grasp_fixtures.py)"}
+    save_file(state_dict_for_export(net), f"{OUT}/grasp_net_trained.safetensors", metadata=meta)
+
+
 def grconvnet_fixture():
     g = torch.Generator().manual_seed(11)
     torch.manual_seed(11)
@@ -132,5 +175,6 @@ if __name__ == "__main__":
     grasp_net_fixture()
     grconvnet_fixture()
     postprocess_fixture()
+    trained_grasp_fixture()
     check_reference_against_golden()
     print("wrote tests/fixtures/{grasp_net,grconvnet_small,postprocess}.safetensors")

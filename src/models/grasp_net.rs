@@ -77,6 +77,7 @@ impl<B: Backend> SsgdGraspNet<B> {
             return Err(Error::Weights(format!("{}: encoder.0.0.weight has shape {s:?}, expected [C, 4, 9, 9]", w.source())));
         }
         let c = s[0];
+        Self::check_shapes(w, c)?;
         let relu = Activation::Relu;
         let encoder = vec![
             Conv::load(b, w, "encoder.0.0", Some("encoder.0.1"), Conv2d::new(1, 4).with_activation(relu))?,
@@ -105,6 +106,30 @@ impl<B: Backend> SsgdGraspNet<B> {
         let hb: Vec<f32> = [q.1.data(), a.1.data(), wd.1.data()].concat();
         let heads = Conv::from_tensors(b, &Tensor::new(&[4, c, 1, 1], hw)?, Some(&Tensor::new(&[4], hb)?), Conv2d::new(1, 0))?;
         Ok(SsgdGraspNet { encoder, blocks, decoder, heads, channels: c })
+    }
+
+    /// Checks that the encoder, blocks and decoder chain for base width `c`.
+    fn check_shapes(w: &Weights, c: usize) -> Result<()> {
+        for (i, (co, ci, k)) in [(2 * c, c, 4), (4 * c, 2 * c, 4), (8 * c, 4 * c, 4)].iter().enumerate() {
+            w.expect_shape(&format!("encoder.{}.0.weight", i + 1), &[*co, *ci, *k, *k])?;
+        }
+        let mut i = 0;
+        while let Some(s) = w.shape_of(&format!("bottleneck.{i}.conv1.weight")) {
+            let p = format!("bottleneck.{i}");
+            let mid = s[0];
+            w.expect_shape(&format!("{p}.conv1.weight"), &[mid, 8 * c, 1, 1])?;
+            w.expect_shape(&format!("{p}.conv2.weight"), &[mid, mid, 3, 3])?;
+            w.expect_shape(&format!("{p}.conv3.weight"), &[8 * c, mid, 1, 1])?;
+            if let Some(h) = w.shape_of(&format!("{p}.se.fc1.weight")) {
+                w.expect_shape(&format!("{p}.se.fc1.weight"), &[h[0], 8 * c])?;
+                w.expect_shape(&format!("{p}.se.fc2.weight"), &[8 * c, h[0]])?;
+            }
+            i += 1;
+        }
+        for (i, (ci, co)) in [(8 * c, 4 * c), (4 * c, 2 * c), (2 * c, c)].iter().enumerate() {
+            w.expect_shape(&format!("decoder.{i}.0.weight"), &[*ci, *co, 4, 4])?;
+        }
+        w.expect_shape("decoder.3.weight", &[c, c, 9, 9])
     }
 
     /// The base channel count C.

@@ -25,6 +25,22 @@ impl<B: Backend> GrConvNet<B> {
             return Err(Error::Weights(format!("{}: conv1.weight has shape {c1:?}, expected [C, 4, 9, 9]", w.source())));
         }
         let c = c1[0];
+        for (name, shape) in [
+            ("conv2.weight", [2 * c, c, 4, 4]),
+            ("conv3.weight", [4 * c, 2 * c, 4, 4]),
+            ("conv4.weight", [4 * c, 2 * c, 4, 4]),
+            ("conv5.weight", [2 * c, c, 4, 4]),
+            ("conv6.weight", [c, c, 9, 9]),
+        ] {
+            w.expect_shape(name, &shape)?;
+        }
+        for i in 1..=5 {
+            w.expect_shape(&format!("res{i}.conv1.weight"), &[4 * c, 4 * c, 3, 3])?;
+            w.expect_shape(&format!("res{i}.conv2.weight"), &[4 * c, 4 * c, 3, 3])?;
+        }
+        for head in ["pos_output", "cos_output", "sin_output", "width_output"] {
+            w.expect_shape(&format!("{head}.weight"), &[1, c, 2, 2])?;
+        }
         let relu = Activation::Relu;
         let stem = [
             Conv::load(b, w, "conv1", Some("bn1"), Conv2d::new(1, 4).with_activation(relu))?,

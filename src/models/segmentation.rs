@@ -118,6 +118,7 @@ impl<B: Backend> SegmentationModel<B> {
     /// number of mask convs come from the weights.
     pub fn load(b: &B, w: &Weights, config: SegConfig) -> Result<Self> {
         let backbone = SwinBackbone::load(b, w, "backbone.body.")?;
+        Self::check_shapes(w, backbone.out_channels())?;
         let c1 = Conv2d::new(1, 0);
         let c3 = Conv2d::new(1, 1);
         let fpn = Fpn {
@@ -158,6 +159,34 @@ impl<B: Backend> SegmentationModel<B> {
             mask_logits: Conv::load(b, w, "roi_heads.mask_predictor.mask_fcn_logits", None, c1)?,
             config,
         })
+    }
+
+    /// Checks that the FPN, RPN and RoI head tensors chain: every shape follows from the FPN
+    /// width, the box representation size and the mask head widths.
+    fn check_shapes(w: &Weights, stage_channels: [usize; 4]) -> Result<()> {
+        let f = w.shape_of("backbone.fpn.inner_blocks.0.0.weight").ok_or_else(|| Error::Weights(format!("{}: missing tensor backbone.fpn.inner_blocks.0.0.weight", w.source())))?[0];
+        for (i, c) in stage_channels.iter().enumerate() {
+            w.expect_shape(&format!("backbone.fpn.inner_blocks.{i}.0.weight"), &[f, *c, 1, 1])?;
+            w.expect_shape(&format!("backbone.fpn.layer_blocks.{i}.0.weight"), &[f, f, 3, 3])?;
+        }
+        w.expect_shape("rpn.head.conv.0.0.weight", &[f, f, 3, 3])?;
+        w.expect_shape("rpn.head.cls_logits.weight", &[RATIOS.len(), f, 1, 1])?;
+        w.expect_shape("rpn.head.bbox_pred.weight", &[4 * RATIOS.len(), f, 1, 1])?;
+        let r = w.shape_of("roi_heads.box_head.fc6.weight").ok_or_else(|| Error::Weights(format!("{}: missing tensor roi_heads.box_head.fc6.weight", w.source())))?[0];
+        w.expect_shape("roi_heads.box_head.fc6.weight", &[r, f * 49])?;
+        w.expect_shape("roi_heads.box_head.fc7.weight", &[r, r])?;
+        w.expect_shape("roi_heads.box_predictor.cls_score.weight", &[2, r])?;
+        w.expect_shape("roi_heads.box_predictor.bbox_pred.weight", &[8, r])?;
+        let mut cin = f;
+        let mut i = 0;
+        while let Some(s) = w.shape_of(&format!("roi_heads.mask_head.{i}.0.weight")) {
+            w.expect_shape(&format!("roi_heads.mask_head.{i}.0.weight"), &[s[0], cin, 3, 3])?;
+            cin = s[0];
+            i += 1;
+        }
+        let up = w.shape_of("roi_heads.mask_predictor.conv5_mask.weight").map_or(cin, |s| s[1]);
+        w.expect_shape("roi_heads.mask_predictor.conv5_mask.weight", &[cin, up, 2, 2])?;
+        w.expect_shape("roi_heads.mask_predictor.mask_fcn_logits.weight", &[2, up, 1, 1])
     }
 
     /// `GeneralizedRCNNTransform` on the backend: `[1, 3, H, W]` in [0, 1] to the normalised,

@@ -75,7 +75,11 @@ impl<B: Backend> SwinBlock<B> {
         let window = (side, side);
         let shift = if shifted { (side / 2, side / 2) } else { (0, 0) };
         let qkv_bias = w.get_shaped(&format!("{p}.attn.qkv.bias"), &[3 * dim])?;
-        w.get_shaped(&format!("{p}.attn.qkv.weight"), &[3 * dim, dim])?;
+        w.expect_shape(&format!("{p}.attn.qkv.weight"), &[3 * dim, dim])?;
+        w.expect_shape(&format!("{p}.attn.proj.weight"), &[dim, dim])?;
+        let hidden = w.shape_of(&format!("{p}.mlp.0.weight")).map_or(4 * dim, |s| s[0]);
+        w.expect_shape(&format!("{p}.mlp.0.weight"), &[hidden, dim])?;
+        w.expect_shape(&format!("{p}.mlp.3.weight"), &[dim, hidden])?;
         Ok(SwinBlock {
             norm1: LayerNorm::load(b, w, &format!("{p}.norm1"), dim)?,
             qkv: Linear::load(b, w, &format!("{p}.attn.qkv"), Activation::None)?,
@@ -184,7 +188,7 @@ impl<B: Backend> SwinBackbone<B> {
             stages.push(blocks);
             if s < 3 {
                 let m = 2 * s + 2;
-                w.get_shaped(&f(&format!("{m}.reduction.weight")), &[2 * dim, 4 * dim])?;
+                w.expect_shape(&f(&format!("{m}.reduction.weight")), &[2 * dim, 4 * dim])?;
                 merges.push(PatchMerging {
                     norm: LayerNorm::load(b, w, &f(&format!("{m}.norm")), 4 * dim)?,
                     reduction: Linear::load(b, w, &f(&format!("{m}.reduction")), Activation::None)?,

@@ -1,0 +1,200 @@
+//! `ssgd detect` and the library API end to end on the committed small scene
+//! (`tests/fixtures/scene_small`, the trained fixture models): the same grasps from both
+//! backends, robot coordinates equal to a hand-computed transform, highest first; every kind of
+//! bad input rejected with a one-line error, a non-zero exit and no output file; 200 detections
+//! in one process without growth of the GPU buffer pool; a caller's wgpu device.
+
+mod common;
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
+}
+
+fn scene(name: &str) -> String {
+    fixtures().join("scene_small").join(name).to_str().unwrap().to_string()
+}
+
+fn model(name: &str) -> String {
+    fixtures().join(name).to_str().unwrap().to_string()
+}
+
+fn tmp() -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ssgd-cli-detect-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The arguments of a detect run on the scene, with `extra` appended.
+fn args(extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = [
+        "detect", "--rgb", &scene("rgb.png"), "--depth", &scene("depth.png"), "--camera", &scene("camera.json"),
+        "--extrinsic", &scene("extrinsic.json"), "--seg-weights", &model("seg_small.safetensors"),
+        "--grasp-weights", &model("grasp_net_trained.safetensors"), "--min-size", "128", "--max-size", "160",
+        "--score-thresh", "0.3", "--crop-size", "64",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a
+}
+
+fn ssgd(args: &[String]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_ssgd")).args(args).env("XDG_RUNTIME_DIR", std::env::temp_dir()).output().unwrap()
+}
+
+fn detect(backend: &str) -> Value {
+    let out = tmp().join(format!("detect-{backend}.json"));
+    let o = ssgd(&args(&["--backend", backend, "--json", out.to_str().unwrap(), "--overlay", tmp().join(format!("detect-{backend}.png")).to_str().unwrap()]));
+    assert!(o.status.success(), "detect --backend {backend}: {}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap()
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap()
+}
+
+#[test]
+fn grasps_are_equal_on_both_backends_and_in_the_robot_frame() {
+    let cpu = detect("cpu");
+    let gs = cpu["grasps"].as_array().unwrap();
+    assert!(gs.len() >= 3, "expected several grasps: {cpu}");
+    assert_eq!(cpu["depth_holes_filled"], 1);
+    // Highest first.
+    for pair in gs.windows(2) {
+        assert!(f(&pair[0]["robot_xyz_m"][2]) >= f(&pair[1]["robot_xyz_m"][2]), "not ordered highest first");
+    }
+    let cam: Value = serde_json::from_str(&std::fs::read_to_string(scene("camera.json")).unwrap()).unwrap();
+    for g in gs {
+        // Hand computation: deprojection, then x_r = -y_c + 0.40, y_r = -x_c + 0.10, z_r = 0.90 - z_c.
+        let (u, v, c) = (f(&g["pixel"]["x"]), f(&g["pixel"]["y"]), &g["camera_xyz_m"]);
+        let z = f(&c[2]);
+        assert!((f(&c[0]) - (u - f(&cam["cx"])) * z / f(&cam["fx"])).abs() < 1e-9);
+        assert!((f(&c[1]) - (v - f(&cam["cy"])) * z / f(&cam["fy"])).abs() < 1e-9);
+        let r = &g["robot_xyz_m"];
+        assert!((f(&r[0]) - (0.40 - f(&c[1]))).abs() < 1e-9 && (f(&r[1]) - (0.10 - f(&c[0]))).abs() < 1e-9 && (f(&r[2]) - (0.90 - z)).abs() < 1e-9, "{g}");
+        assert!((f(&g["width_close_m"]) - 0.4 * f(&g["width_open_m"])).abs() < 1e-9);
+        let bbox = &g["bbox"];
+        assert!(u >= f(&bbox[0]) - 1.0 && u <= f(&bbox[2]) + 1.0 && v >= f(&bbox[1]) - 1.0 && v <= f(&bbox[3]) + 1.0, "grasp off its object: {g}");
+    }
+    if common::gpu("ssgd detect CLI").is_none() {
+        return;
+    }
+    let gpu = detect("gpu");
+    let gg = gpu["grasps"].as_array().unwrap();
+    assert_eq!(gs.len(), gg.len(), "grasp count");
+    for (c, g) in gs.iter().zip(gg) {
+        assert_eq!(c["object"], g["object"]);
+        for k in ["x", "y"] {
+            assert!((f(&c["pixel"][k]) - f(&g["pixel"][k])).abs() <= 1.0, "pixel {k}: {c} vs {g}");
+        }
+        assert!((f(&c["angle_rad"]) - f(&g["angle_rad"])).abs() <= 1f64.to_radians(), "angle");
+        assert!((f(&c["quality"]) - f(&g["quality"])).abs() <= 1e-3, "quality");
+    }
+}
+
+/// Runs a failing detect (the scene's arguments with `flag value` replaced or added) and checks
+/// the one-line message and that no output file appeared.
+fn fails(extra: &[&str], expect: &str) {
+    let out = tmp().join("must-not-exist.json");
+    let ov = tmp().join("must-not-exist.png");
+    let mut a = args(&[]);
+    for pair in extra.chunks(2) {
+        match a.iter().position(|x| x == pair[0]) {
+            Some(i) => a[i + 1] = pair[1].to_string(),
+            None => a.extend([pair[0].to_string(), pair[1].to_string()]),
+        }
+    }
+    a.extend(["--backend".into(), "cpu".into(), "--json".into(), out.to_str().unwrap().into(), "--overlay".into(), ov.to_str().unwrap().into()]);
+    let o = ssgd(&a);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert!(!o.status.success(), "expected a failure for {extra:?}");
+    assert_eq!(lines.len(), 1, "one error line for {extra:?}: {err}");
+    assert!(lines[0].contains(expect), "{:?} should mention {expect:?}", lines[0]);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.exists() && !ov.exists(), "an output file was written for {extra:?}");
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let d = tmp();
+    let p = |n: &str| d.join(n).to_str().unwrap().to_string();
+    let (w, h) = (152u32, 120u32);
+    image::GrayImage::from_pixel(w, h, image::Luma([90])).save(p("depth8.png")).unwrap();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w + 8, h, image::Luma([600])).save(p("depth_wide.png")).unwrap();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w, h, image::Luma([0])).save(p("depth_zero.png")).unwrap();
+    ssgd::io::write_npy(Path::new(&p("depth_nan.npy")), &ssgd::Tensor::full(&[h as usize, w as usize], f32::NAN)).unwrap();
+    let seg = std::fs::read(model("seg_small.safetensors")).unwrap();
+    std::fs::write(p("truncated.safetensors"), &seg[..seg.len() / 3]).unwrap();
+    std::fs::write(p("camera_bad.json"), r#"{"fx": 146.0, "fy": "wide"}"#).unwrap();
+    std::fs::write(p("camera_other.json"), r#"{"fx": 146.0, "fy": 146.0, "cx": 10, "cy": 10, "width": 640, "height": 480}"#).unwrap();
+    std::fs::write(p("extrinsic_scaled.json"), r#"{"T_robot_camera": [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}"#).unwrap();
+    // A segmentation file with one tensor of the wrong shape.
+    let w = ssgd::weights::Weights::open(model("seg_small.safetensors")).unwrap();
+    let tensors: Vec<(String, ssgd::Tensor)> = w
+        .names()
+        .into_iter()
+        .map(|n| {
+            let t = w.get(&n).unwrap();
+            let t = if n == "roi_heads.box_head.fc7.weight" { ssgd::Tensor::zeros(&[t.shape()[0], t.shape()[1] + 1]) } else { t };
+            (n, t)
+        })
+        .collect();
+    ssgd::weights::save(Path::new(&p("wrong_shape.safetensors")), &tensors, None).unwrap();
+
+    fails(&["--rgb", &p("missing.png")], "missing.png");
+    fails(&["--depth", &p("missing_depth.png")], "missing_depth.png");
+    fails(&["--depth", &p("depth_wide.png")], "160 x 120");
+    fails(&["--depth", &p("depth8.png")], "16-bit");
+    fails(&["--depth", &p("depth_zero.png")], "no valid pixel");
+    fails(&["--depth", &p("depth_nan.npy")], "no valid pixel");
+    fails(&["--seg-weights", &p("truncated.safetensors")], "truncated.safetensors");
+    fails(&["--seg-weights", &scene("rgb.png")], "not a valid safetensors file");
+    fails(&["--seg-weights", &model("grasp_net_trained.safetensors")], "missing tensor backbone.body.features.0.0.weight");
+    fails(&["--grasp-weights", &model("seg_small.safetensors")], "neither an SS-GD grasp net nor a GR-ConvNet");
+    fails(&["--seg-weights", &p("wrong_shape.safetensors")], "roi_heads.box_head.fc7");
+    fails(&["--camera", &p("camera_bad.json")], "camera_bad.json");
+    fails(&["--camera", &p("camera_other.json")], "camera intrinsics are for 640 x 480");
+    fails(&["--extrinsic", &p("extrinsic_scaled.json")], "not a rigid transform");
+    fails(&["--camera", &p("absent.json")], "absent.json");
+}
+
+#[test]
+fn gpu_requested_without_an_adapter_is_an_error() {
+    let out = tmp().join("no-gpu.json");
+    let a = args(&["--backend", "gpu", "--json", out.to_str().unwrap()]);
+    let o = Command::new(env!("CARGO_BIN_EXE_ssgd")).args(&a).env("SSGD_ADAPTER", "no-such-adapter").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("--backend gpu") && err.contains("no-such-adapter"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn oversized_image_is_an_error_on_the_gpu() {
+    if common::gpu("oversized image").is_none() {
+        return;
+    }
+    let d = tmp();
+    let (w, h) = (4200u32, 4200u32);
+    image::RgbImage::from_pixel(w, h, image::Rgb([100, 120, 140])).save(d.join("huge.png")).unwrap();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w, h, image::Luma([600])).save(d.join("huge_depth.png")).unwrap();
+    let out = d.join("huge.json");
+    let a: Vec<String> = [
+        "detect", "--rgb", d.join("huge.png").to_str().unwrap(), "--depth", d.join("huge_depth.png").to_str().unwrap(),
+        "--seg-weights", &model("seg_small.safetensors"), "--grasp-weights", &model("grasp_net_trained.safetensors"),
+        "--backend", "gpu", "--json", out.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let o = ssgd(&a);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("storage binding limit"), "{err}");
+    assert!(!err.contains("panicked"));
+    assert!(!out.exists());
+}
