@@ -1,5 +1,5 @@
-// Data movement: a strided copy between two strided views (permute, slice, concat) and constant
-// padding. Rank <= 8.
+// Data movement: a strided copy between two strided views (permute, slice, concat), constant
+// padding and a row gather. Rank <= 8.
 
 struct Params {
     n: u32,
@@ -20,6 +20,7 @@ struct Params {
 @group(0) @binding(0) var<storage, read> src: array<f32>;
 @group(0) @binding(1) var<storage, read_write> dst: array<f32>;
 @group(0) @binding(2) var<uniform> p: Params;
+@group(0) @binding(3) var<storage, read> rows: array<f32>;
 
 // Copies the `dims`-shaped view of src (src_offset, src_strides) into dst (dst_offset, dst_strides).
 @compute @workgroup_size(256)
@@ -67,4 +68,13 @@ fn pad(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3
     } else {
         dst[i] = p.value;
     }
+}
+
+// dst[i, ...] = src[rows[i], ...] with `src_offset` elements per row (rows hold exact integers).
+@compute @workgroup_size(256)
+fn gather_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let i = linear_workgroup(wid, nwg) * 256u + lid;
+    if (i >= p.n) { return; }
+    let row = i / p.src_offset;
+    dst[i] = src[u32(rows[row]) * p.src_offset + i % p.src_offset];
 }

@@ -594,3 +594,11 @@ pub fn mask_d_shape(frame: &[usize], masks: &[usize], boxes: &[usize], crops: &[
     check(OP, boxes == [k, 4] && crops == [k, 3], || format!("boxes {boxes:?} and crops {crops:?} must be [{k}, 4] and [{k}, 3]"))?;
     Ok((k, frame[2], frame[3], masks[1]))
 }
+
+/// Checks a row gather of `x` by the `[n]` index tensor `rows`; returns the output shape.
+pub fn gather_rows_shape(x: &[usize], rows: &[usize]) -> Result<Vec<usize>> {
+    check("gather_rows", !x.is_empty() && rows.len() == 1, || format!("cannot gather rows {rows:?} of {x:?}"))?;
+    let mut out = x.to_vec();
+    out[0] = rows[0];
+    Ok(out)
+}

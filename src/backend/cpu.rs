@@ -303,6 +303,20 @@ impl Backend for CpuBackend {
         crate::grasp::input::mask_d_reference(frame, masks, boxes, crops, p)
     }
 
+    fn gather_rows(&self, x: &Tensor, rows: &Tensor) -> Result<Tensor> {
+        let shape = ops::gather_rows_shape(x.shape(), rows.shape())?;
+        let per: usize = x.shape()[1..].iter().product();
+        let mut out = Vec::with_capacity(rows.len() * per);
+        for &r in rows.data() {
+            let r = r as usize;
+            if r >= x.shape()[0] {
+                return Err(crate::Error::shape("gather_rows", format!("row {r} of {:?}", x.shape())));
+            }
+            out.extend_from_slice(&x.data()[r * per..(r + 1) * per]);
+        }
+        Tensor::new(&shape, out)
+    }
+
     fn slice(&self, x: &Tensor, s: SliceAxis) -> Result<Tensor> {
         let out_shape = ops::slice_shape(x.shape(), &s)?;
         let mut src_strides = x.strides();

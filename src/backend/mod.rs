@@ -97,6 +97,9 @@ pub trait Backend {
     /// A strided slice along one axis, materialised contiguously.
     fn slice(&self, x: &Self::Tensor, s: SliceAxis) -> Result<Self::Tensor>;
 
+    /// Rows of `x` (along axis 0) in the order of `rows`, a `[n]` tensor of row indices.
+    fn gather_rows(&self, x: &Self::Tensor, rows: &Self::Tensor) -> Result<Self::Tensor>;
+
     /// Shifted-window attention: `qkv` `[B, H, W, 3C]` (tokens in place, unpadded), `qkv_bias`
     /// `[3C]` (what padding tokens project to), `rel_bias` `[heads, N, N]`; returns the heads'
     /// outputs `[B, H, W, C]` before the output projection, exactly as torchvision's

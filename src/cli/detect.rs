@@ -114,7 +114,7 @@ pub fn run(a: &DetectArgs) -> Result<()> {
     let extrinsic = a.extrinsic.as_deref().map(Extrinsic::load).transpose()?.unwrap_or_default();
     let seg = Weights::open(crate::weights::existing(&a.seg.seg_weights)?)?;
     let grasp = Weights::open(crate::weights::existing(&a.grasp_weights)?)?;
-    let opts = DetectorOptions { seg: a.seg.config()?, crop_size: a.crop_size, lambda: a.lambda, camera, extrinsic, keep_tensors: a.dump_dir.is_some(), ..Default::default() };
+    let opts = DetectorOptions { seg: a.seg.config(&seg)?, crop_size: a.crop_size, lambda: a.lambda, camera, extrinsic, keep_tensors: a.dump_dir.is_some(), ..Default::default() };
     let any = AnyBackend::select(a.backend)?;
     let (d, (backend, adapter)) = match any {
         AnyBackend::Cpu(b) => run_on(b, &seg, &grasp, opts, &frame)?,

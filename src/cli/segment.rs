@@ -15,12 +15,13 @@ pub struct SegOptions {
     /// Segmentation weights (safetensors, the reference model's state_dict keys).
     #[arg(long, default_value = "weights/ssgd_seg.safetensors")]
     pub seg_weights: PathBuf,
-    /// Resize so that the shorter side is this (unless the longer would pass --max-size).
-    #[arg(long, default_value_t = 800)]
-    pub min_size: usize,
-    /// Longest side after resizing.
-    #[arg(long, default_value_t = 1333)]
-    pub max_size: usize,
+    /// Resize so that the shorter side is this (unless the longer would pass --max-size);
+    /// default: the weights' `ssgd.config` min_size, else torchvision's 800.
+    #[arg(long)]
+    pub min_size: Option<usize>,
+    /// Longest side after resizing; default: the weights' `ssgd.config` max_size, else 1333.
+    #[arg(long)]
+    pub max_size: Option<usize>,
     /// Detection score threshold.
     #[arg(long, default_value_t = 0.05)]
     pub score_thresh: f32,
@@ -36,9 +37,14 @@ pub struct SegOptions {
 }
 
 impl SegOptions {
-    /// The model configuration these options describe.
-    pub fn config(&self) -> Result<SegConfig> {
-        if self.min_size == 0 || self.max_size == 0 {
+    /// The model configuration these options describe, sizes defaulting to those the weights
+    /// were trained at (`ssgd.config` metadata).
+    pub fn config(&self, weights: &Weights) -> Result<SegConfig> {
+        let trained: Option<serde_json::Value> = weights.meta("ssgd.config").and_then(|c| serde_json::from_str(c).ok());
+        let from_meta = |k: &str| trained.as_ref().and_then(|c| c[k].as_u64()).map(|v| v as usize);
+        let min_size = self.min_size.or_else(|| from_meta("min_size")).unwrap_or(800);
+        let max_size = self.max_size.or_else(|| from_meta("max_size")).unwrap_or(1333);
+        if min_size == 0 || max_size == 0 {
             return Err(Error::Input("--min-size and --max-size must be positive".into()));
         }
         for (name, v) in [("--score-thresh", self.score_thresh), ("--nms-thresh", self.nms_thresh), ("--mask-thresh", self.mask_thresh)] {
@@ -47,8 +53,8 @@ impl SegOptions {
             }
         }
         Ok(SegConfig {
-            min_size: self.min_size,
-            max_size: self.max_size,
+            min_size,
+            max_size,
             box_score_thresh: self.score_thresh,
             box_nms_thresh: self.nms_thresh,
             detections_per_img: self.detections,
@@ -102,7 +108,7 @@ pub fn dump_segmentation(dir: &Path, out: &SegOutput, h: usize, w: usize) -> Res
 }
 
 fn run_on<B: Backend>(b: &B, a: &SegmentArgs, w: &Weights, image: &Tensor) -> Result<SegOutput> {
-    let model = SegmentationModel::load(b, w, a.seg.config()?)?;
+    let model = SegmentationModel::load(b, w, a.seg.config(w)?)?;
     model.forward(b, image, a.dump_dir.is_some())
 }
 

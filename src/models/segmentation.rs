@@ -343,13 +343,12 @@ impl<B: Backend> SegmentationModel<B> {
         if order.iter().enumerate().all(|(i, &o)| i == o) {
             return Ok(grouped);
         }
-        // Back to the boxes' order: one row copy per level group.
-        let mut inverse = vec![0; order.len()];
+        // Back to the boxes' order in one gather.
+        let mut inverse = vec![0.0f32; order.len()];
         for (pos, &i) in order.iter().enumerate() {
-            inverse[i] = pos;
+            inverse[i] = pos as f32;
         }
-        let rows: Vec<B::Tensor> = inverse.iter().map(|&pos| b.slice(&grouped, SliceAxis { dim: 0, start: pos, end: pos + 1, step: 1 })).collect::<Result<_>>()?;
-        b.concat(&rows.iter().collect::<Vec<_>>(), 0)
+        b.gather_rows(&grouped, &b.upload(&Tensor::new(&[inverse.len()], inverse)?)?)
     }
 
     /// Box head, predictor and torchvision's `postprocess_detections` (resized coordinates).

@@ -521,6 +521,15 @@ impl Backend for GpuBackend {
         Ok(out)
     }
 
+    fn gather_rows(&self, x: &GpuTensor, rows: &GpuTensor) -> Result<GpuTensor> {
+        let shape = ops::gather_rows_shape(&x.shape, &rows.shape)?;
+        let out = self.alloc(&shape)?;
+        let per: usize = x.shape[1..].iter().product();
+        let prm = LayoutParams { n: out.len() as u32, src_offset: per as u32, ..Default::default() };
+        self.run((Shader::Layout, "gather_rows"), &[(0, x.buffer()), (1, out.buffer()), (3, rows.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        Ok(out)
+    }
+
     fn slice(&self, x: &GpuTensor, s: SliceAxis) -> Result<GpuTensor> {
         let out_shape = ops::slice_shape(&x.shape, &s)?;
         let out = self.alloc(&out_shape)?;

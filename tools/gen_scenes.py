@@ -1,0 +1,205 @@
+#!/usr/bin/env python3
+"""Synthetic cluttered-scene generator on pybullet (headless TinyRenderer).
+
+Objects from ../shared/ycb (collision mesh as the visual where the visual mesh is missing),
+pybullet_data's random_urdfs and primitive shapes are dropped into piles of 1 to 20 objects on a
+table and rendered from a top-down RGB-D camera (640 x 480, fx = fy = 615 as a RealSense D435,
+height and tilt randomised), with randomised colours, table textures, lighting, and
+RealSense-like depth noise and holes. Each scene folder gets rgb.png, depth.png (uint16 mm, 0 =
+hole), mask.png (uint16 instance ids, 0 = background), camera.json and grasps.json (one
+antipodal grasp rectangle per visible object, from its mask: tools/grasp_targets.py); the
+dataset gets annotations.json in COCO format (uncompressed RLE masks).
+
+The `test` split holds out objects (random_urdfs 900-999, three YCB models) and table colours.
+
+Usage: .venv/bin/python tools/gen_scenes.py --out data/train --count 200 --split train --seed 0
+"""
+import argparse
+import json
+import math
+import os
+import sys
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+from PIL import Image
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from grasp_targets import grasp_rectangle  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+YCB = os.path.join(HERE, "..", "..", "shared", "ycb")
+W, H, F = 640, 480, 615.0
+HELD_OUT_YCB = {"YcbPear", "YcbScissors", "YcbPowerDrill"}
+
+
+def ycb_models(split):
+    if not os.path.isdir(YCB):
+        return []
+    names = sorted(d for d in os.listdir(YCB) if os.path.isdir(os.path.join(YCB, d)))
+    return [n for n in names if (n in HELD_OUT_YCB) == (split == "test")]
+
+
+def load_ycb(name, pos, orn, rng):
+    d = os.path.join(YCB, name)
+    urdf = open(os.path.join(d, "model.urdf")).read()
+    visual = [l.split('filename="')[1].split('"')[0] for l in urdf.splitlines() if "<mesh" in l][0]
+    vis_path = os.path.join(d, visual)
+    if not os.path.exists(vis_path):
+        vis_path = os.path.join(d, "collision_vhacd.obj")
+    col = p.createCollisionShape(p.GEOM_MESH, fileName=os.path.join(d, "collision_vhacd.obj"))
+    vis = p.createVisualShape(p.GEOM_MESH, fileName=vis_path, rgbaColor=list(rng.uniform(0.1, 1.0, 3)) + [1])
+    return p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=orn)
+
+
+def load_primitive(pos, orn, rng):
+    kind = rng.integers(0, 3)
+    colour = list(rng.uniform(0.05, 1.0, 3)) + [1]
+    if kind == 0:
+        half = list(rng.uniform(0.012, 0.05, 3))
+        col, vis = p.createCollisionShape(p.GEOM_BOX, halfExtents=half), p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=colour)
+    elif kind == 1:
+        r, l = rng.uniform(0.015, 0.04), rng.uniform(0.03, 0.12)
+        col, vis = p.createCollisionShape(p.GEOM_CYLINDER, radius=r, height=l), p.createVisualShape(p.GEOM_CYLINDER, radius=r, length=l, rgbaColor=colour)
+    else:
+        r = rng.uniform(0.015, 0.04)
+        col, vis = p.createCollisionShape(p.GEOM_SPHERE, radius=r), p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=colour)
+    return p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=orn)
+
+
+def load_random_urdf(split, pos, orn, rng):
+    i = int(rng.integers(900, 1000) if split == "test" else rng.integers(0, 900))
+    path = os.path.join(pybullet_data.getDataPath(), "random_urdfs", f"{i:03d}", f"{i:03d}.urdf")
+    body = p.loadURDF(path, pos, orn, globalScaling=float(rng.uniform(0.8, 1.3)))
+    p.changeVisualShape(body, -1, rgbaColor=list(rng.uniform(0.05, 1.0, 3)) + [1])
+    return body
+
+
+def table(rng, split):
+    plane = p.loadURDF("plane.urdf")
+    # Held-out table colours for the test split: bluish; training: everything else.
+    base = rng.uniform([0.0, 0.2, 0.5], [0.3, 0.5, 0.9]) if split == "test" else rng.uniform([0.3, 0.2, 0.05], [0.95, 0.9, 0.5])
+    p.changeVisualShape(plane, -1, rgbaColor=list(base) + [1])
+    if rng.random() < 0.4:
+        tex = p.loadTexture(os.path.join(pybullet_data.getDataPath(), str(rng.choice(["checker_blue.png", "checker_grid.jpg"]))))
+        p.changeVisualShape(plane, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
+    return plane
+
+
+def render(rng):
+    height = rng.uniform(0.55, 0.8)
+    tilt = np.radians(rng.uniform(-5, 5, 2))
+    eye = [height * math.tan(tilt[0]), height * math.tan(tilt[1]), height]
+    view = p.computeViewMatrix(eye, [0, 0, 0], [0, 1, 0])
+    near, far = 0.05, 3.0
+    fov = math.degrees(2 * math.atan(H / 2 / F))
+    proj = p.computeProjectionMatrixFOV(fov, W / H, near, far)
+    light = list(rng.uniform([-1, -1, 1], [1, 1, 3]))
+    _, _, rgba, zbuf, seg = p.getCameraImage(W, H, view, proj, renderer=p.ER_TINY_RENDERER, lightDirection=light,
+                                             lightColor=list(rng.uniform(0.8, 1.0, 3)), shadow=1)
+    rgb = np.asarray(rgba, np.uint8).reshape(H, W, 4)[..., :3]
+    zbuf = np.asarray(zbuf, np.float64).reshape(H, W)
+    depth = far * near / (far - (far - near) * zbuf)
+    return rgb, depth, np.asarray(seg, np.int64).reshape(H, W)
+
+
+def realsense_noise(depth, rng):
+    """Axial noise growing with depth, dropped pixels at depth edges and a few blobs."""
+    d = depth + rng.normal(0, 1, depth.shape) * (0.001 + 0.0019 * (depth - 0.4) ** 2)
+    gy, gx = np.gradient(depth)
+    edges = np.hypot(gx, gy) > 0.01
+    d[edges & (rng.random(depth.shape) < 0.5)] = 0
+    for _ in range(rng.integers(0, 4)):
+        cy, cx, r = rng.integers(0, H), rng.integers(0, W), rng.integers(2, 8)
+        yy, xx = np.ogrid[:H, :W]
+        d[(yy - cy) ** 2 + (xx - cx) ** 2 <= r * r] = 0
+    return d
+
+
+def rle(mask):
+    """COCO uncompressed RLE (column-major run lengths, starting with zeros)."""
+    flat = mask.T.reshape(-1).astype(np.uint8)
+    counts, last, run = [], 0, 0
+    for v in flat:
+        if v != last:
+            counts.append(run)
+            run, last = 0, v
+        run += 1
+    counts.append(run)
+    return {"counts": [int(c) for c in counts], "size": [int(mask.shape[0]), int(mask.shape[1])]}
+
+
+def scene(idx, args, rng, coco):
+    p.resetSimulation()
+    p.setAdditionalSearchPath(pybullet_data.getDataPath())
+    p.setGravity(0, 0, -9.81)
+    table(rng, args.split)
+    n = int(rng.integers(args.min_objects, args.max_objects + 1))
+    ycb = ycb_models(args.split)
+    bodies = []
+    for _ in range(n):
+        pos = [rng.uniform(-0.13, 0.13), rng.uniform(-0.1, 0.1), rng.uniform(0.05, 0.35)]
+        orn = p.getQuaternionFromEuler(list(rng.uniform(0, 2 * np.pi, 3)))
+        r = rng.random()
+        if r < 0.35 and ycb:
+            bodies.append(load_ycb(ycb[rng.integers(0, len(ycb))], pos, orn, rng))
+        elif r < 0.7:
+            bodies.append(load_random_urdf(args.split, pos, orn, rng))
+        else:
+            bodies.append(load_primitive(pos, orn, rng))
+        for _ in range(60):
+            p.stepSimulation()
+    for _ in range(240):
+        p.stepSimulation()
+    rgb, depth, seg = render(rng)
+    depth_noisy = realsense_noise(depth, rng)
+    name = f"scene_{idx:05d}"
+    out = os.path.join(args.out, name)
+    os.makedirs(out, exist_ok=True)
+    inst = np.zeros((H, W), np.uint16)
+    grasps = []
+    k = 0
+    for body in bodies:
+        m = seg == body
+        if m.sum() < 150:
+            continue
+        k += 1
+        inst[m] = k
+        cx, cy, ang, wo, jaw = grasp_rectangle(m)
+        ys, xs = np.nonzero(m)
+        bbox = [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)]
+        grasps.append({"object": k, "x": cx, "y": cy, "angle_rad": ang, "width_open_px": wo, "jaw_px": jaw})
+        coco["annotations"].append({"id": len(coco["annotations"]) + 1, "image_id": idx, "category_id": 1, "bbox": bbox,
+                                    "area": int(m.sum()), "iscrowd": 0, "segmentation": rle(m)})
+    coco["images"].append({"id": idx, "file_name": f"{name}/rgb.png", "width": W, "height": H})
+    Image.fromarray(rgb).save(os.path.join(out, "rgb.png"))
+    Image.fromarray(np.clip(np.round(depth_noisy * 1000), 0, 65535).astype(np.uint16)).save(os.path.join(out, "depth.png"))
+    Image.fromarray(inst).save(os.path.join(out, "mask.png"))
+    json.dump({"fx": F, "fy": F, "cx": (W - 1) / 2, "cy": (H - 1) / 2, "width": W, "height": H}, open(os.path.join(out, "camera.json"), "w"))
+    json.dump(grasps, open(os.path.join(out, "grasps.json"), "w"), indent=1)
+    return k
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--count", type=int, default=10)
+    ap.add_argument("--split", choices=["train", "test"], default="train")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--min-objects", type=int, default=1)
+    ap.add_argument("--max-objects", type=int, default=20)
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    p.connect(p.DIRECT)
+    rng = np.random.default_rng(args.seed)
+    coco = {"images": [], "annotations": [], "categories": [{"id": 1, "name": "object"}]}
+    for i in range(args.count):
+        k = scene(i, args, rng, coco)
+        print(f"scene {i + 1}/{args.count}: {k} visible objects", flush=True)
+    json.dump(coco, open(os.path.join(args.out, "annotations.json"), "w"))
+    p.disconnect()
+
+
+if __name__ == "__main__":
+    main()
