@@ -79,6 +79,18 @@ pub fn read_mask(path: &Path, width: usize, height: usize) -> Result<Mask> {
     Mask::new(width, height, img.into_raw().into_iter().map(|v| v > 0).collect())
 }
 
+/// An instance-id image (8- or 16-bit, 0 = background) that must be `width x height`.
+pub fn read_ids(path: &Path, width: usize, height: usize) -> Result<Vec<u32>> {
+    let img = open_image(path, "instance mask")?;
+    if (img.width() as usize, img.height() as usize) != (width, height) {
+        return Err(Error::Input(format!("instance mask {} is {} x {}, the image is {width} x {height}", path.display(), img.width(), img.height())));
+    }
+    Ok(match img {
+        image::DynamicImage::ImageLuma8(g) => g.into_raw().into_iter().map(u32::from).collect(),
+        other => other.to_luma16().into_raw().into_iter().map(u32::from).collect(),
+    })
+}
+
 /// Writes an RGB image as PNG through a temporary file.
 pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<()> {
     let mut bytes = Vec::new();

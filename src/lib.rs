@@ -13,6 +13,7 @@ pub mod frame;
 pub mod grasp;
 pub mod image_io;
 pub mod io;
+pub mod metrics;
 pub mod models;
 pub mod nn;
 pub mod overlay;

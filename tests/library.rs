@@ -43,18 +43,28 @@ fn detector_is_send() {
     assert_send::<Detector<ssgd::backend::cpu::CpuBackend>>();
 }
 
+/// 200 detections on the small scene, at a reduced internal resolution (segmentation input 80
+/// pixels wide, 32-pixel grasp crops, at most 3 objects) so that the run stays short on a
+/// software GPU; what is checked, the pool's size over repeated frames, does not depend on it.
 #[test]
 fn repeated_detection_does_not_grow_gpu_memory() {
     let Some(g) = common::gpu("200 detections") else { return };
     let (seg, grasp) = weights();
-    let detector = Detector::new(g, &seg, &grasp, options()).unwrap();
+    let mut opts = options();
+    opts.seg = SegConfig { min_size: 64, max_size: 80, rpn_pre_nms_top_n: 200, rpn_post_nms_top_n: 100, detections_per_img: 3, box_score_thresh: 0.1, ..SegConfig::default() };
+    opts.crop_size = 32;
+    let detector = Detector::new(g, &seg, &grasp, opts).unwrap();
     let f = frame();
     let first = detector.detect(&f).unwrap();
     assert!(!first.grasps.is_empty());
     let after_first = detector.backend().pool_bytes();
     let mut sizes = Vec::new();
-    for _ in 1..200 {
+    for i in 1..200 {
+        let t = std::time::Instant::now();
         let d = detector.detect(&f).unwrap();
+        if i % 20 == 1 {
+            println!("detection {i}: {:.0} ms", t.elapsed().as_secs_f64() * 1e3);
+        }
         assert_eq!(d.grasps.len(), first.grasps.len());
         sizes.push(detector.backend().pool_bytes());
     }

@@ -3,6 +3,7 @@
 pub mod backbone;
 pub mod bench;
 pub mod detect;
+pub mod eval;
 pub mod grasp;
 pub mod info;
 pub mod segment;
@@ -36,6 +37,9 @@ pub enum Command {
     Segment(segment::SegmentArgs),
     /// Run the Swin backbone alone on a .npy tensor and dump every stage (parity tool).
     Backbone(backbone::BackboneArgs),
+    /// Evaluate: grasp rectangle metric on a dataset, mask AP50 / mean IoU on COCO annotations.
+    #[command(subcommand)]
+    Eval(eval::EvalCommand),
     /// Time a stage: latency median/p90/min after warm-up, throughput, peak memory.
     Bench(bench::BenchArgs),
 }
@@ -123,5 +127,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Backbone(a) => backbone::run(&a),
         Command::Segment(a) => segment::run(&a),
         Command::Detect(a) => detect::run(&a),
+        Command::Eval(c) => eval::run(&c),
     }
 }
