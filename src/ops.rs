@@ -441,7 +441,7 @@ mod tests {
     #[test]
     fn conv_shapes_follow_pytorch() {
         let p = Conv2d { stride: (2, 2), padding: (1, 1), dilation: (2, 2), groups: 2, activation: Activation::None };
-        assert_eq!(conv2d_shape(&[1, 4, 9, 8], &[6, 2, 3, 3], None, &p).unwrap(), [1, 6, 4, 4]);
+        assert_eq!(conv2d_shape(&[1, 4, 9, 8], &[6, 2, 3, 3], None, &p).unwrap(), [1, 6, 4, 3]);
         assert!(conv2d_shape(&[1, 4, 9, 8], &[6, 3, 3, 3], None, &p).is_err());
         let t = ConvTranspose2d::new(2, 1, 1);
         assert_eq!(conv_transpose2d_shape(&[2, 3, 5, 7], &[3, 4, 4, 4], None, &t).unwrap(), [2, 4, 11, 15]);

@@ -2,7 +2,7 @@
 """Runs `ssgd bench` and tools/bench_torch.py on the same stage, weights and input in one go and
 prints the ssgd/PyTorch latency ratio per configuration.
 
-Usage: .venv/bin/python tools/bench_compare.py [--stage grasp|swin] [--backend cpu|gpu] [--objects 1 10]
+Usage: .venv/bin/python tools/bench_compare.py [--stage grasp|swin|segment] [--backend cpu|gpu] [--objects 1 10]
        [--sizes 224x224 640x480] [--iters 5] [--warmup 1] [--threads 2] [--ssgd target/release/ssgd]
 """
 import argparse
@@ -22,7 +22,7 @@ def run(cmd, env=None):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--stage", default="grasp", choices=["grasp", "swin"])
+    ap.add_argument("--stage", default="grasp", choices=["grasp", "swin", "segment"])
     ap.add_argument("--backend", default="cpu")
     ap.add_argument("--sizes", nargs="+", default=["224x224", "640x480"], help="swin input sizes")
     ap.add_argument("--objects", type=int, nargs="+", default=[1, 10])

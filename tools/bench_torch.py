@@ -54,9 +54,21 @@ def swin_model(args):
     return body.eval()
 
 
+def segment_model(args):
+    from seg_reference import build, export as export_seg
+    torch.manual_seed(0)
+    model = build(min_size=480, max_size=640)
+    if args.seg_weights:
+        model.load_state_dict(load_file(args.seg_weights), strict=False)
+    if args.save_weights:
+        meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({"min_size": 480, "max_size": 640})}
+        save_file(export_seg(model), args.save_weights, metadata=meta)
+    return model.eval()
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--stage", default="grasp", choices=["grasp", "swin"])
+    ap.add_argument("--stage", default="grasp", choices=["grasp", "swin", "segment"])
     ap.add_argument("--grasp-weights")
     ap.add_argument("--seg-weights")
     ap.add_argument("--model", choices=["ssgd", "grconvnet"])
@@ -73,18 +85,29 @@ def main():
     if args.stage == "grasp":
         net = grasp_model(args).to(args.device)
         shape = (args.objects, 4, args.crop, args.crop)
-    else:
+    elif args.stage == "swin":
         net = swin_model(args).to(args.device)
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        shape = (1, 3, h, w)
+    else:
+        net = segment_model(args).to(args.device)
         w, h = (int(v) for v in args.size.lower().split("x"))
         shape = (1, 3, h, w)
     idx = torch.arange(shape[0] * shape[1] * shape[2] * shape[3], dtype=torch.int64)
     x_host = (((idx * 7919) % 2000).float() / 1000.0 - 1.0).reshape(shape)
+    if args.stage == "segment":
+        x_host = (((idx * 7919) % 1000).float() / 1000.0).reshape(shape)
     times = []
     with torch.inference_mode():
         for i in range(args.warmup + args.iters):
             t = time.perf_counter()
             x = x_host.to(args.device)
-            outs = net(x) if args.stage == "grasp" else net(x)[1]
+            if args.stage == "grasp":
+                outs = net(x)
+            elif args.stage == "swin":
+                outs = net(x)[1]
+            else:
+                outs = list(net([x[0]])[0].values())
             _ = [o.cpu() for o in outs]
             ms = (time.perf_counter() - t) * 1e3
             if i >= args.warmup:
@@ -94,7 +117,7 @@ def main():
     print(json.dumps({
         "stage": args.stage, "backend": "torch-" + args.device, "adapter": torch.cuda.get_device_name() if args.device == "cuda" else f"cpu x{args.threads} threads",
         "torch": torch.__version__,
-        "model": "swin_t" if args.stage == "swin" else ("grconvnet" if isinstance(net, GenerativeResnet) else "ssgd"),
+        "model": {"swin": "swin_t", "segment": "maskrcnn_swin_t_fpn"}.get(args.stage, "grconvnet" if isinstance(net, GenerativeResnet) else "ssgd"),
         "objects": shape[0], "input_shape": list(shape), "iters": args.iters, "warmup": args.warmup,
         "latency_ms": {"median": at(0.5), "p90": at(0.9), "min": times[0]},
         "throughput_objects_per_s": args.objects / (at(0.5) / 1e3),

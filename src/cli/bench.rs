@@ -5,6 +5,7 @@ use super::grasp::ModelChoice;
 use super::{backend_labels, emit_json, AnyBackend, BackendChoice};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
+use crate::models::segmentation::SegmentationModel;
 use crate::models::swin::{self, SwinBackbone};
 use crate::models::{grasp_net, GraspArch, GraspNetwork};
 use crate::weights::Weights;
@@ -21,6 +22,8 @@ pub enum Stage {
     Grasp,
     /// The Swin backbone on one `--size` image (upload, forward, readback of the four stages).
     Swin,
+    /// The whole segmentation (transform, backbone, FPN, RPN, heads, pasting) of one `--size` image.
+    Segment,
 }
 
 /// Arguments of `ssgd bench`.
@@ -47,7 +50,8 @@ pub struct BenchArgs {
     /// Image size WIDTHxHEIGHT for the image stages (swin).
     #[arg(long, default_value = "640x480", value_parser = parse_size)]
     pub size: (usize, usize),
-    /// Weights holding the Swin backbone under `backbone.body.`; default: seeded random `swin_t`.
+    /// Segmentation weights: for `swin`, the backbone under `backbone.body.` (default: seeded
+    /// random `swin_t`); for `segment`, the model (default: weights/ssgd_seg.safetensors).
     #[arg(long)]
     pub seg_weights: Option<PathBuf>,
     /// Timed iterations.
@@ -157,6 +161,40 @@ fn time_swin<B: Backend>(b: &B, a: &BenchArgs, w: &Weights, prefix: &str) -> Res
     }))
 }
 
+fn time_segment<B: Backend>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_json::Value> {
+    let opts = super::segment::SegOptions {
+        seg_weights: PathBuf::new(),
+        min_size: None,
+        max_size: None,
+        score_thresh: 0.05,
+        nms_thresh: 0.5,
+        detections: 100,
+        mask_thresh: 0.5,
+    };
+    let model = SegmentationModel::load(b, w, opts.config(w)?)?;
+    let (width, height) = a.size;
+    let image = Tensor::from_fn(&[1, 3, height, width], |i| ((i * 7919) % 1000) as f32 / 1000.0);
+    let mut detections = 0;
+    let (median, p90, min) = time_iterations("segment", a.warmup, a.iters, || {
+        detections = model.forward(b, &image, false)?.detections.len();
+        Ok(())
+    })?;
+    let (backend, adapter) = backend_labels(b);
+    Ok(json!({
+        "stage": "segment",
+        "backend": backend,
+        "adapter": adapter,
+        "input_shape": [1, 3, height, width],
+        "resize": { "min_size": model.config.min_size, "max_size": model.config.max_size },
+        "detections": detections,
+        "iters": a.iters,
+        "warmup": a.warmup,
+        "latency_ms": { "median": median, "p90": p90, "min": min },
+        "throughput_images_per_s": 1e3 / median,
+        "peak_rss_mib": peak_rss_mib(),
+    }))
+}
+
 /// Runs `ssgd bench`.
 pub fn run(a: &BenchArgs) -> Result<()> {
     if a.iters == 0 || a.objects == 0 {
@@ -180,6 +218,11 @@ pub fn run(a: &BenchArgs) -> Result<()> {
                 ),
             };
             with_backend!(&any, b => time_swin(b, a, &weights, prefix)?)
+        }
+        Stage::Segment => {
+            let path = a.seg_weights.clone().unwrap_or_else(|| PathBuf::from("weights/ssgd_seg.safetensors"));
+            let weights = Weights::open(crate::weights::existing(&path)?)?;
+            with_backend!(&any, b => time_segment(b, a, &weights)?)
         }
     };
     emit_json(&v, a.json.as_deref())
