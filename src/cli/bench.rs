@@ -166,7 +166,7 @@ fn time_segment<B: Backend>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_j
         seg_weights: PathBuf::new(),
         min_size: None,
         max_size: None,
-        score_thresh: 0.05,
+        score_thresh: Some(0.05),
         nms_thresh: 0.5,
         detections: 100,
         mask_thresh: 0.5,

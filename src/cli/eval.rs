@@ -136,7 +136,7 @@ fn eval_seg_on<B: Backend>(b: &B, a: &SegEvalArgs, w: &Weights) -> Result<serde_
         seg_weights: a.seg_weights.clone(),
         min_size: None,
         max_size: None,
-        score_thresh: 0.05,
+        score_thresh: Some(0.05),
         nms_thresh: 0.5,
         detections: 100,
         mask_thresh: 0.5,

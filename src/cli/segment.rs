@@ -22,9 +22,10 @@ pub struct SegOptions {
     /// Longest side after resizing; default: the weights' `ssgd.config` max_size, else 1333.
     #[arg(long)]
     pub max_size: Option<usize>,
-    /// Detection score threshold.
-    #[arg(long, default_value_t = 0.05)]
-    pub score_thresh: f32,
+    /// Detection score threshold; default: the weights' `ssgd.config` score_thresh, else
+    /// torchvision's 0.05.
+    #[arg(long)]
+    pub score_thresh: Option<f32>,
     /// Detection NMS IoU threshold.
     #[arg(long, default_value_t = 0.5)]
     pub nms_thresh: f32,
@@ -44,10 +45,11 @@ impl SegOptions {
         let from_meta = |k: &str| trained.as_ref().and_then(|c| c[k].as_u64()).map(|v| v as usize);
         let min_size = self.min_size.or_else(|| from_meta("min_size")).unwrap_or(800);
         let max_size = self.max_size.or_else(|| from_meta("max_size")).unwrap_or(1333);
+        let score_thresh = self.score_thresh.or_else(|| trained.as_ref().and_then(|c| c["score_thresh"].as_f64()).map(|v| v as f32)).unwrap_or(0.05);
         if min_size == 0 || max_size == 0 {
             return Err(Error::Input("--min-size and --max-size must be positive".into()));
         }
-        for (name, v) in [("--score-thresh", self.score_thresh), ("--nms-thresh", self.nms_thresh), ("--mask-thresh", self.mask_thresh)] {
+        for (name, v) in [("--score-thresh", score_thresh), ("--nms-thresh", self.nms_thresh), ("--mask-thresh", self.mask_thresh)] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(Error::Input(format!("{name} {v} must be in [0, 1]")));
             }
@@ -55,7 +57,7 @@ impl SegOptions {
         Ok(SegConfig {
             min_size,
             max_size,
-            box_score_thresh: self.score_thresh,
+            box_score_thresh: score_thresh,
             box_nms_thresh: self.nms_thresh,
             detections_per_img: self.detections,
             mask_thresh: self.mask_thresh,
