@@ -162,15 +162,7 @@ fn time_swin<B: Backend>(b: &B, a: &BenchArgs, w: &Weights, prefix: &str) -> Res
 }
 
 fn time_segment<B: Backend>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_json::Value> {
-    let opts = super::segment::SegOptions {
-        seg_weights: PathBuf::new(),
-        min_size: None,
-        max_size: None,
-        score_thresh: Some(0.05),
-        nms_thresh: 0.5,
-        detections: 100,
-        mask_thresh: 0.5,
-    };
+    let opts = super::segment::SegOptions::evaluation(PathBuf::new());
     let model = SegmentationModel::load(b, w, opts.config(w)?)?;
     let (width, height) = a.size;
     let image = Tensor::from_fn(&[1, 3, height, width], |i| ((i * 7919) % 1000) as f32 / 1000.0);

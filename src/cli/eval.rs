@@ -132,16 +132,7 @@ pub fn decode_rle(counts: &[u64], h: usize, w: usize) -> Result<Vec<bool>> {
 }
 
 fn eval_seg_on<B: Backend>(b: &B, a: &SegEvalArgs, w: &Weights) -> Result<serde_json::Value> {
-    let cfg = super::segment::SegOptions {
-        seg_weights: a.seg_weights.clone(),
-        min_size: None,
-        max_size: None,
-        score_thresh: Some(0.05),
-        nms_thresh: 0.5,
-        detections: 100,
-        mask_thresh: 0.5,
-    }
-    .config(w)?;
+    let cfg = super::segment::SegOptions::evaluation(a.seg_weights.clone()).config(w)?;
     let model = SegmentationModel::load(b, w, cfg)?;
     let coco: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&a.coco).map_err(|e| Error::io(&a.coco, e))?)
         .map_err(|e| Error::Input(format!("{}: {e}", a.coco.display())))?;

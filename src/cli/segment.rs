@@ -38,6 +38,12 @@ pub struct SegOptions {
 }
 
 impl SegOptions {
+    /// torchvision's evaluation thresholds (score 0.05, NMS 0.5, 100 detections, masks at 0.5)
+    /// with the sizes the weights were trained at.
+    pub fn evaluation(seg_weights: PathBuf) -> Self {
+        SegOptions { seg_weights, min_size: None, max_size: None, score_thresh: Some(0.05), nms_thresh: 0.5, detections: 100, mask_thresh: 0.5 }
+    }
+
     /// The model configuration these options describe, sizes defaulting to those the weights
     /// were trained at (`ssgd.config` metadata).
     pub fn config(&self, weights: &Weights) -> Result<SegConfig> {

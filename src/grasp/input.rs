@@ -56,11 +56,10 @@ fn sample(data: &[f32], w: usize, h: usize, ch: usize, c: usize, x: f32, y: f32)
     (1.0 - fy) * ((1.0 - fx) * at(x0, y0) + fx * at(x1, y0)) + fy * ((1.0 - fx) * at(x0, y1) + fx * at(x1, y1))
 }
 
-/// The frame's RGB (0-255) and depth (m) resampled over `crop` (bilinear), and `mask` at the
-/// nearest pixel.
-pub fn crop_frame(frame: &RgbdFrame, mask: &Mask, crop: &Crop) -> (Vec<f32>, Vec<f32>, Vec<bool>) {
-    let (w, h, s) = (frame.width, frame.height, crop.size);
-    let rgb: Vec<f32> = frame.rgb.iter().map(|&v| v as f32).collect();
+/// RGB (interleaved, 0-255) and depth (m) of a `w x h` frame resampled over `crop` (bilinear),
+/// and the mask `mask_at(x, y)` at the nearest frame pixel.
+fn sample_crop(rgb: &[f32], depth: &[f32], w: usize, h: usize, crop: &Crop, mask_at: impl Fn(usize, usize) -> bool) -> (Vec<f32>, Vec<f32>, Vec<bool>) {
+    let s = crop.size;
     let mut out_rgb = vec![0.0f32; s * s * 3];
     let mut out_d = vec![0.0f32; s * s];
     let mut out_m = vec![false; s * s];
@@ -69,14 +68,21 @@ pub fn crop_frame(frame: &RgbdFrame, mask: &Mask, crop: &Crop) -> (Vec<f32>, Vec
             let (x, y) = crop.to_frame(u as f32, v as f32);
             let i = v * s + u;
             for c in 0..3 {
-                out_rgb[i * 3 + c] = sample(&rgb, w, h, 3, c, x, y);
+                out_rgb[i * 3 + c] = sample(rgb, w, h, 3, c, x, y);
             }
-            out_d[i] = sample(&frame.depth, w, h, 1, 0, x, y);
+            out_d[i] = sample(depth, w, h, 1, 0, x, y);
             let (xi, yi) = ((x + 0.5).floor().clamp(0.0, (w - 1) as f32) as usize, (y + 0.5).floor().clamp(0.0, (h - 1) as f32) as usize);
-            out_m[i] = mask.data[yi * w + xi];
+            out_m[i] = mask_at(xi, yi);
         }
     }
     (out_rgb, out_d, out_m)
+}
+
+/// The frame's RGB (0-255) and depth (m) resampled over `crop` (bilinear), and `mask` at the
+/// nearest pixel.
+pub fn crop_frame(frame: &RgbdFrame, mask: &Mask, crop: &Crop) -> (Vec<f32>, Vec<f32>, Vec<bool>) {
+    let rgb: Vec<f32> = frame.rgb.iter().map(|&v| v as f32).collect();
+    sample_crop(&rgb, &frame.depth, frame.width, frame.height, crop, |x, y| mask.data[y * frame.width + x])
 }
 
 /// GR-ConvNet's input `[1, 4, h, w]`: channel 0 = clip(d - mean(d), -1, 1), channels 1-3 =
@@ -130,19 +136,7 @@ pub fn mask_d_reference(frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &
         let pasted = crate::detection::PastedMask::new(&masks.data()[o * m * m..(o + 1) * m * m], m, &[b[0], b[1], b[2], b[3]], h, w);
         let c = &crops.data()[o * 3..o * 3 + 3];
         let crop = Crop { x0: c[0], y0: c[1], scale: c[2], size: s };
-        let (mut crgb, mut cd, mut cm) = (vec![0.0f32; s * s * 3], vec![0.0f32; s * s], vec![false; s * s]);
-        for v in 0..s {
-            for u in 0..s {
-                let (x, y) = crop.to_frame(u as f32, v as f32);
-                let i = v * s + u;
-                for ch in 0..3 {
-                    crgb[i * 3 + ch] = sample(&rgb, w, h, 3, ch, x, y);
-                }
-                cd[i] = sample(depth, w, h, 1, 0, x, y);
-                let (xi, yi) = ((x + 0.5).floor().clamp(0.0, (w - 1) as f32) as usize, (y + 0.5).floor().clamp(0.0, (h - 1) as f32) as usize);
-                cm[i] = pasted.at(xi, yi) > p.mask_thresh;
-            }
-        }
+        let (crgb, cd, cm) = sample_crop(&rgb, depth, w, h, &crop, |x, y| pasted.at(x, y) > p.mask_thresh);
         let input = if p.masked_rgb { mask_d_input(&crgb, &cd, &cm, s, s) } else { grconvnet_input(&crgb, &cd, s, s) };
         out.extend_from_slice(input.data());
         out.extend(cm.iter().map(|&v| v as u8 as f32));
