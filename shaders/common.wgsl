@@ -1,5 +1,5 @@
-// Prelude prepended to every kernel file: activations and the linear workgroup index of
-// dispatches split over two dimensions (at most 65535 workgroups per dimension).
+// Prelude prepended to every kernel file: activations, the linear workgroup index of
+// dispatches split over two dimensions (at most 65535 workgroups per dimension), bilinear taps.
 
 // erfc(z) for z >= 0 with fractional error below 1.2e-7 everywhere (Numerical Recipes' erfcc),
 // so that GELU keeps its relative accuracy in the far negative tail too.
@@ -35,4 +35,13 @@ fn linear_workgroup(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
 // Component i of an 8-slot array packed as two vec4s.
 fn slot(a: array<vec4<u32>, 2>, i: u32) -> u32 {
     return a[i / 4u][i % 4u];
+}
+
+// PyTorch's align_corners=False source taps of output index o: (i0, i1, weight of i1).
+fn taps(o: u32, scale: f32, size: u32) -> vec3<f32> {
+    let src = max((f32(o) + 0.5) * scale - 0.5, 0.0);
+    let i0 = min(u32(src), size - 1u);
+    var i1 = i0;
+    if (i0 < size - 1u) { i1 = i0 + 1u; }
+    return vec3<f32>(f32(i0), f32(i1), src - f32(i0));
 }

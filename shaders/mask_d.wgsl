@@ -41,15 +41,6 @@ fn frame_at(c: u32, xf: f32, yf: f32) -> f32 {
          + fy * ((1.0 - fx) * frame[base + y1 * p.w + x0] + fx * frame[base + y1 * p.w + x1]);
 }
 
-// PyTorch's align_corners=False source taps: (i0, i1, weight of i1).
-fn taps(o: u32, scale: f32, size: u32) -> vec3<f32> {
-    let src = max((f32(o) + 0.5) * scale - 0.5, 0.0);
-    let i0 = min(u32(src), size - 1u);
-    var i1 = i0;
-    if (i0 < size - 1u) { i1 = i0 + 1u; }
-    return vec3<f32>(f32(i0), f32(i1), src - f32(i0));
-}
-
 // Value of the padded (M+2)^2 mask of object o at padded position (py, px); 0 on the border.
 fn padded_mask(o: u32, py: u32, px: u32) -> f32 {
     if (py == 0u || px == 0u || py > p.m || px > p.m) { return 0.0; }

@@ -16,14 +16,6 @@ struct Params {
 @group(0) @binding(1) var<storage, read_write> y: array<f32>;
 @group(0) @binding(2) var<uniform> p: Params;
 
-fn taps(o: u32, scale: f32, size: u32) -> vec3<f32> {
-    let src = max((f32(o) + 0.5) * scale - 0.5, 0.0);
-    let i0 = min(u32(src), size - 1u);
-    var i1 = i0;
-    if (i0 < size - 1u) { i1 = i0 + 1u; }
-    return vec3<f32>(f32(i0), f32(i1), src - f32(i0));
-}
-
 @compute @workgroup_size(256)
 fn resize(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let i = linear_workgroup(wid, nwg) * 256u + lid;

@@ -1,6 +1,6 @@
 //! `ssgd detect`: the full cascade on an RGB-D frame.
 
-use super::grasp::{dump, load_frame};
+use super::grasp::{check_lambda, dump, FrameArgs};
 use super::segment::SegOptions;
 use super::{backend_labels, emit_json, AnyBackend, BackendChoice};
 use crate::backend::Backend;
@@ -15,15 +15,9 @@ use std::path::PathBuf;
 /// Arguments of `ssgd detect`.
 #[derive(clap::Args)]
 pub struct DetectArgs {
-    /// RGB image (PNG or JPEG).
-    #[arg(long)]
-    pub rgb: PathBuf,
-    /// Depth: 16-bit PNG (units of --depth-scale metres), float32 TIFF or .npy in metres.
-    #[arg(long)]
-    pub depth: PathBuf,
-    /// Metres per unit of a PNG depth map.
-    #[arg(long, default_value_t = 0.001)]
-    pub depth_scale: f32,
+    /// The RGB-D input.
+    #[command(flatten)]
+    pub frame: FrameArgs,
     /// Intrinsics JSON {"fx","fy","cx","cy","width","height"}; default: the example scenes'
     /// camera (fx = fy = 615 at 640 x 480) scaled to the image.
     #[arg(long)]
@@ -101,10 +95,8 @@ fn run_on<B: Backend>(b: B, seg: &Weights, grasp: &Weights, opts: DetectorOption
 
 /// Runs `ssgd detect`.
 pub fn run(a: &DetectArgs) -> Result<()> {
-    if !(a.lambda > 0.0 && a.lambda <= 1.0) {
-        return Err(Error::Input(format!("--lambda {} must be in (0, 1]", a.lambda)));
-    }
-    let frame = load_frame(&a.rgb, &a.depth, a.depth_scale)?;
+    check_lambda(a.lambda)?;
+    let frame = a.frame.load()?;
     let camera = a.camera.as_deref().map(Intrinsics::load).transpose()?;
     if let Some(c) = &camera {
         if (c.width, c.height) != (frame.width, frame.height) {

@@ -21,15 +21,42 @@ pub enum ModelChoice {
     Grconvnet,
 }
 
-/// Arguments of `ssgd grasp`.
+/// The RGB-D input files of `grasp` and `detect`.
 #[derive(clap::Args)]
-pub struct GraspArgs {
+pub struct FrameArgs {
     /// RGB image (PNG or JPEG).
     #[arg(long)]
     pub rgb: PathBuf,
     /// Depth: 16-bit PNG (units of --depth-scale metres), float32 TIFF or .npy in metres.
     #[arg(long)]
     pub depth: PathBuf,
+    /// Metres per unit of a PNG depth map.
+    #[arg(long, default_value_t = 0.001)]
+    pub depth_scale: f32,
+}
+
+impl FrameArgs {
+    /// The frame these files hold (see [`load_frame`]).
+    pub fn load(&self) -> Result<RgbdFrame> {
+        load_frame(&self.rgb, &self.depth, self.depth_scale)
+    }
+}
+
+/// Fails unless the closing-width ratio is in (0, 1].
+pub fn check_lambda(lambda: f32) -> Result<()> {
+    if lambda > 0.0 && lambda <= 1.0 {
+        Ok(())
+    } else {
+        Err(Error::Input(format!("--lambda {lambda} must be in (0, 1]")))
+    }
+}
+
+/// Arguments of `ssgd grasp`.
+#[derive(clap::Args)]
+pub struct GraspArgs {
+    /// The RGB-D input.
+    #[command(flatten)]
+    pub frame: FrameArgs,
     /// Grasp network weights (safetensors).
     #[arg(long)]
     pub grasp_weights: PathBuf,
@@ -40,9 +67,6 @@ pub struct GraspArgs {
     /// goes through the network and GR-ConvNet's peak detection picks the grasps.
     #[arg(long, num_args = 1..)]
     pub mask: Vec<PathBuf>,
-    /// Metres per unit of a PNG depth map.
-    #[arg(long, default_value_t = 0.001)]
-    pub depth_scale: f32,
     /// Where to run.
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     pub backend: BackendChoice,
@@ -122,10 +146,8 @@ fn run_on<B: Backend>(b: &B, a: &GraspArgs, frame: &RgbdFrame, masks: &[Mask], w
 
 /// Runs `ssgd grasp`.
 pub fn run(a: &GraspArgs) -> Result<()> {
-    if !(a.lambda > 0.0 && a.lambda <= 1.0) {
-        return Err(Error::Input(format!("--lambda {} must be in (0, 1]", a.lambda)));
-    }
-    let mut frame = load_frame(&a.rgb, &a.depth, a.depth_scale)?;
+    check_lambda(a.lambda)?;
+    let mut frame = a.frame.load()?;
     let holes = fill_depth_holes(&mut frame.depth, frame.width, frame.height)?;
     let masks = a.mask.iter().map(|p| image_io::read_mask(p, frame.width, frame.height)).collect::<Result<Vec<_>>>()?;
     let weights = Weights::open(crate::weights::existing(&a.grasp_weights)?)?;
