@@ -36,7 +36,7 @@ def main():
     args = ap.parse_args()
     weights = args.grasp_weights or os.path.join(tempfile.mkdtemp(), f"{args.stage}.safetensors")
     common = ["--iters", str(args.iters), "--warmup", str(args.warmup)]
-    env = dict(os.environ, RAYON_NUM_THREADS=str(args.threads))
+    env = dict(os.environ, RAYON_NUM_THREADS=str(args.threads), MATMUL_NUM_THREADS=str(args.threads))
     torch_base = [sys.executable, os.path.join(HERE, "bench_torch.py"), "--stage", args.stage, "--threads", str(args.threads),
                   "--device", args.torch_device] + common
     ssgd_base = [args.ssgd, "bench", "--stage", args.stage, "--backend", args.backend] + common

@@ -41,6 +41,8 @@ def conv_cases():
         (2, 16, 15, 15, 32, (4, 4), (2, 2), (1, 1), (1, 1), 1, True, "none"),
         (1, 3, 7, 9, 5, (2, 3), (1, 2), (0, 1), (1, 1), 1, False, "none"),
         (1, 64, 16, 16, 65, (3, 3), (1, 1), (1, 1), (1, 1), 1, True, "none"),
+        (2, 16, 9, 10, 24, (1, 1), (1, 1), (0, 0), (1, 1), 1, True, "relu"),
+        (1, 8, 9, 10, 6, (1, 1), (2, 2), (0, 0), (1, 1), 2, True, "none"),
     ]
     for i, (n, cin, h, w, cout, k, s, p, d, g, bias, act) in enumerate(specs):
         x = rnd(n, cin, h, w)
@@ -60,6 +62,8 @@ def conv_transpose_cases():
         (1, 3, 4, 6, 5, 2, 2, 0, 0, 1, 1, False),
         (1, 4, 6, 6, 3, 9, 1, 4, 0, 1, 1, True),
         (3, 5, 5, 4, 7, 3, 1, 2, 0, 2, 1, True),
+        (1, 4, 5, 6, 6, 3, 3, 2, 1, 2, 2, True),
+        (1, 4, 6, 6, 3, 3, 1, 3, 0, 1, 1, True),
     ]
     for i, (n, cin, h, w, cout, k, s, p, op, d, g, bias) in enumerate(specs):
         x = rnd(n, cin, h, w)

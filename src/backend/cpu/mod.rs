@@ -1,9 +1,13 @@
-//! The CPU reference backend: plain Rust loops over host tensors, the oracle for the GPU path.
+//! The CPU reference backend: plain Rust loops over host tensors (convolutions and matmul on a
+//! multithreaded SGEMM), the oracle for the GPU path.
 
 use super::Backend;
 use crate::error::Result;
 use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
 use crate::tensor::{contiguous_strides, Tensor};
+
+mod attention;
+mod conv;
 
 /// The pure-Rust reference backend. Tensors are host [`Tensor`]s.
 #[derive(Clone, Copy, Debug, Default)]
@@ -16,35 +20,88 @@ impl CpuBackend {
     }
 }
 
-/// `x * Φ(x)`, Φ the standard normal CDF via the exact error function.
+/// `e^x` in f32 without a library call, so that loops over it vectorise: round-to-nearest range
+/// reduction by ln 2 (Cody-Waite, two constants) and a degree-6 Taylor polynomial on
+/// [-ln2/2, ln2/2]; relative error below 2.5e-7. Arguments are clamped to [-87, 88.7] (the
+/// result stays a normal float, 0 is never returned).
+#[inline(always)]
+pub fn exp_f32(x: f32) -> f32 {
+    const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23: adding and subtracting it rounds to an integer.
+    let x = x.clamp(-87.0, 88.7);
+    let n = (x * std::f32::consts::LOG2_E + ROUND) - ROUND;
+    let r = x - n * 0.693_145_75 - n * 1.428_606_8e-6;
+    let p = 1.0 + r * (1.0 + r * (0.5 + r * (0.166_666_67 + r * (0.041_666_668 + r * (0.008_333_334 + r * 0.001_388_889)))));
+    f32::from_bits(((n as i32 + 127) as u32) << 23) * p
+}
+
+/// `erfc(z)` for `z >= 0` with fractional error below 1.2e-7 (Numerical Recipes' erfcc, the
+/// formula of `shaders/common.wgsl`), so that GELU keeps its relative accuracy in the far negative
+/// tail too; 0 beyond z = 9 (erfc(9) < 5e-37).
+#[inline(always)]
+fn erfc_pos(z: f32) -> f32 {
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let p = -1.265_512_2
+        + t * (1.000_023_7 + t * (0.374_091_96 + t * (0.096_784_18 + t * (-0.186_288_06 + t * (0.278_868_07 + t * (-1.135_203_9 + t * (1.488_515_9 + t * (-0.822_152_2 + t * 0.170_872_77))))))));
+    let e = t * exp_f32(-z * z + p);
+    if z < 9.0 {
+        e
+    } else {
+        0.0
+    }
+}
+
+/// `x * Φ(x)` = `x/2 (1 + erf(x / √2))`, PyTorch's exact GELU.
+#[inline(always)]
 pub fn gelu(x: f32) -> f32 {
-    let x = x as f64;
-    (0.5 * x * (1.0 + libm::erf(x * std::f64::consts::FRAC_1_SQRT_2))) as f32
+    let c = erfc_pos(x.abs() * std::f32::consts::FRAC_1_SQRT_2);
+    0.5 * x * if x >= 0.0 { 2.0 - c } else { c }
 }
 
 /// Applies an activation to one value.
+#[inline(always)]
 pub fn activate(x: f32, act: Activation) -> f32 {
     match act {
         Activation::None => x,
         Activation::Relu => x.max(0.0),
         Activation::Gelu => gelu(x),
-        Activation::Sigmoid => 1.0 / (1.0 + (-x).exp()),
+        Activation::Sigmoid => 1.0 / (1.0 + exp_f32(-x)),
     }
 }
 
-/// Copies the elements of a `shape`-shaped strided view of `src` into a strided view of `dst`.
+/// Copies the elements of a `shape`-shaped strided view of `src` into a strided view of `dst`,
+/// one innermost row at a time (a slice copy where both rows are contiguous).
 fn strided_copy(src: &[f32], src_offset: usize, src_strides: &[usize], dst: &mut [f32], dst_offset: usize, dst_strides: &[usize], shape: &[usize]) {
-    let n: usize = shape.iter().product();
-    for i in 0..n {
-        let (mut rem, mut s, mut d) = (i, src_offset, dst_offset);
-        for a in (0..shape.len()).rev() {
-            let c = rem % shape[a];
-            rem /= shape[a];
+    let Some((&len, outer)) = shape.split_last() else {
+        dst[dst_offset] = src[src_offset];
+        return;
+    };
+    let (ss, ds) = (src_strides[outer.len()], dst_strides[outer.len()]);
+    let rows: usize = outer.iter().product();
+    if len == 0 {
+        return;
+    }
+    for r in 0..rows {
+        let (mut rem, mut s, mut d) = (r, src_offset, dst_offset);
+        for a in (0..outer.len()).rev() {
+            let c = rem % outer[a];
+            rem /= outer[a];
             s += c * src_strides[a];
             d += c * dst_strides[a];
         }
-        dst[d] = src[s];
+        if ss == 1 && ds == 1 {
+            dst[d..d + len].copy_from_slice(&src[s..s + len]);
+        } else {
+            for j in 0..len {
+                dst[d + j * ds] = src[s + j * ss];
+            }
+        }
     }
+}
+
+/// Applies `f` to every element in parallel chunks.
+fn map_parallel(data: &mut [f32], f: impl Fn(f32) -> f32 + Sync) {
+    use rayon::prelude::*;
+    data.par_chunks_mut(16_384).for_each(|c| c.iter_mut().for_each(|v| *v = f(*v)));
 }
 
 impl Backend for CpuBackend {
@@ -73,26 +130,12 @@ impl Backend for CpuBackend {
                 return Err(crate::Error::shape("conv2d", format!("residual {:?} must be {out_shape:?}", r.shape())));
             }
         }
-        let g = Geometry { stride: p.stride, padding: p.padding, dilation: p.dilation, groups: p.groups, transposed: false };
-        // The weight [Cout, Cin/g, kh, kw] is already, per group, the [cout_g, K] GEMM operand.
-        Ok(conv_gemm(x, w.data(), (w.shape()[2], w.shape()[3]), bias, residual, out_shape, &g, p.activation))
+        Ok(conv::conv2d(x, w, bias, residual, p, out_shape))
     }
 
     fn conv_transpose2d(&self, x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvTranspose2d) -> Result<Tensor> {
         let out_shape = ops::conv_transpose2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
-        // Reorder the weight [Cin, Cout/g, kh, kw] to per-group [cout_g, cin_g * kh * kw] rows.
-        let (cin, cout_g, khw) = (w.shape()[0], w.shape()[1], w.shape()[2] * w.shape()[3]);
-        let cin_g = cin / p.groups;
-        let mut wm = vec![0.0f32; w.len()];
-        for ci in 0..cin {
-            let (grp, cg) = (ci / cin_g, ci % cin_g);
-            for co in 0..cout_g {
-                let src = &w.data()[(ci * cout_g + co) * khw..][..khw];
-                wm[((grp * cout_g + co) * cin_g + cg) * khw..][..khw].copy_from_slice(src);
-            }
-        }
-        let g = Geometry { stride: p.stride, padding: p.padding, dilation: p.dilation, groups: p.groups, transposed: true };
-        Ok(conv_gemm(x, &wm, (w.shape()[2], w.shape()[3]), bias, None, out_shape, &g, p.activation))
+        Ok(conv::conv_transpose2d(x, w, bias, p, out_shape))
     }
 
     fn batch_norm(&self, x: &Tensor, scale: &Tensor, shift: &Tensor) -> Result<Tensor> {
@@ -120,10 +163,17 @@ impl Backend for CpuBackend {
             unsafe {
                 matrixmultiply::sgemm(m, k, n, 1.0, am.as_ptr(), k as isize, 1, bm.as_ptr(), rsb, csb, 0.0, cm.as_mut_ptr(), n as isize, 1);
             }
-            for crow in cm.chunks_mut(n.max(1)) {
-                for (j, c) in crow.iter_mut().enumerate() {
-                    *c = activate(*c + bias.map_or(0.0, |b| b.data()[j]), act);
-                }
+            if bias.is_some() || act != Activation::None {
+                use rayon::prelude::*;
+                let rows = (16_384 / n.max(1)).max(1);
+                cm.par_chunks_mut(rows * n.max(1)).for_each(|block| {
+                    for crow in block.chunks_mut(n.max(1)) {
+                        match bias {
+                            Some(b) => crow.iter_mut().zip(b.data()).for_each(|(c, b)| *c = activate(*c + b, act)),
+                            None => crow.iter_mut().for_each(|c| *c = activate(*c, act)),
+                        }
+                    }
+                });
             }
         }
         Tensor::new(&s.out, out)
@@ -132,14 +182,15 @@ impl Backend for CpuBackend {
     fn layer_norm(&self, x: &Tensor, gamma: &Tensor, beta: &Tensor, eps: f32) -> Result<Tensor> {
         let c = ops::layer_norm_check(x.shape(), gamma.shape(), beta.shape())?;
         let mut out = x.data().to_vec();
-        for row in out.chunks_mut(c.max(1)) {
+        use rayon::prelude::*;
+        out.par_chunks_mut(c.max(1)).for_each(|row| {
             let mean = row.iter().map(|&v| v as f64).sum::<f64>() / c as f64;
             let var = row.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / c as f64;
             let inv = 1.0 / (var + eps as f64).sqrt();
             for (j, v) in row.iter_mut().enumerate() {
                 *v = ((*v as f64 - mean) * inv) as f32 * gamma.data()[j] + beta.data()[j];
             }
-        }
+        });
         Tensor::new(x.shape(), out)
     }
 
@@ -150,7 +201,7 @@ impl Backend for CpuBackend {
             let max = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
             let mut sum = 0.0f64;
             for v in row.iter_mut() {
-                *v = (*v - max).exp();
+                *v = exp_f32(*v - max);
                 sum += *v as f64;
             }
             row.iter_mut().for_each(|v| *v = (*v as f64 / sum) as f32);
@@ -159,11 +210,23 @@ impl Backend for CpuBackend {
     }
 
     fn activation(&self, x: &Tensor, act: Activation) -> Result<Tensor> {
-        Ok(Tensor::from_fn(x.shape(), |i| activate(x.data()[i], act)))
+        let mut out = x.data().to_vec();
+        map_parallel(&mut out, |v| activate(v, act));
+        Tensor::new(x.shape(), out)
     }
 
     fn binary(&self, a: &Tensor, b: &Tensor, op: BinaryOp) -> Result<Tensor> {
         let out = ops::broadcast_shapes("binary", a.shape(), b.shape())?;
+        let apply = move |x: f32, y: f32| match op {
+            BinaryOp::Add => x + y,
+            BinaryOp::Mul => x * y,
+        };
+        if a.shape() == b.shape() {
+            use rayon::prelude::*;
+            let mut data = a.data().to_vec();
+            data.par_chunks_mut(16_384).zip(b.data().par_chunks(16_384)).for_each(|(x, y)| x.iter_mut().zip(y).for_each(|(x, y)| *x = apply(*x, *y)));
+            return Tensor::new(&out, data);
+        }
         let (sa, sb) = (ops::broadcast_strides(a.shape(), &out), ops::broadcast_strides(b.shape(), &out));
         Ok(Tensor::from_fn(&out, |i| {
             let (mut rem, mut ia, mut ib) = (i, 0, 0);
@@ -173,11 +236,7 @@ impl Backend for CpuBackend {
                 ia += c * sa[d];
                 ib += c * sb[d];
             }
-            let (x, y) = (a.data()[ia], b.data()[ib]);
-            match op {
-                BinaryOp::Add => x + y,
-                BinaryOp::Mul => x * y,
-            }
+            apply(a.data()[ia], b.data()[ib])
         }))
     }
 
@@ -273,7 +332,7 @@ impl Backend for CpuBackend {
     }
 
     fn window_attention(&self, qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &WindowAttention) -> Result<Tensor> {
-        window_attention_ref(qkv, qkv_bias, rel_bias, p)
+        attention::window_attention(qkv, qkv_bias, rel_bias, p)
     }
 
     fn roi_align(&self, x: &Tensor, rois: &Tensor, p: &RoiAlign) -> Result<Tensor> {
@@ -328,68 +387,6 @@ impl Backend for CpuBackend {
     }
 }
 
-/// The reference window attention (see [`Backend::window_attention`]): for each image, window
-/// and head, gathers the window's tokens from the shifted, padded frame, computes
-/// `softmax(q·kᵀ · d^-½ + bias + mask) · v` with an ordinary max-subtracted softmax, and writes
-/// each real token's output back at its unshifted position.
-fn window_attention_ref(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &WindowAttention) -> Result<Tensor> {
-    let g = ops::window_attention_shape(qkv.shape(), qkv_bias.shape(), rel_bias.shape(), p)?;
-    let (c, heads) = (g.channels, p.heads);
-    let hd = c / heads;
-    let (wh, ww) = p.window;
-    let n = wh * ww;
-    let scale = (hd as f32).powf(-0.5);
-    let mut out = vec![0.0f32; g.batch * g.h * g.w * c];
-    // Frame position of window token t of window (wy, wx): None for padding.
-    let token = |wy: usize, wx: usize, t: usize| -> (Option<(usize, usize)>, usize, usize) {
-        let (ys, xs) = (wy * wh + t / ww, wx * ww + t % ww);
-        let (y, x) = ((ys + g.shift.0) % g.pad_h, (xs + g.shift.1) % g.pad_w);
-        ((y < g.h && x < g.w).then_some((y, x)), ys, xs)
-    };
-    for b in 0..g.batch {
-        for wy in 0..g.pad_h / wh {
-            for wx in 0..g.pad_w / ww {
-                for h in 0..heads {
-                    let vec_of = |t: usize, part: usize| -> Vec<f32> {
-                        let off = part * c + h * hd;
-                        match token(wy, wx, t).0 {
-                            Some((y, x)) => qkv.data()[((b * g.h + y) * g.w + x) * 3 * c + off..][..hd].to_vec(),
-                            None => qkv_bias.data()[off..off + hd].to_vec(),
-                        }
-                    };
-                    let ks: Vec<Vec<f32>> = (0..n).map(|t| vec_of(t, 1)).collect();
-                    let vs: Vec<Vec<f32>> = (0..n).map(|t| vec_of(t, 2)).collect();
-                    for i in 0..n {
-                        let (pos, yi, xi) = token(wy, wx, i);
-                        let Some((y, x)) = pos else { continue };
-                        let q: Vec<f32> = vec_of(i, 0).iter().map(|v| v * scale).collect();
-                        let mut s: Vec<f32> = (0..n)
-                            .map(|j| {
-                                let dot: f32 = q.iter().zip(&ks[j]).map(|(a, b)| a * b).sum();
-                                let (_, yj, xj) = token(wy, wx, j);
-                                let mask = if g.masked() && g.region(p.window, yi, xi) != g.region(p.window, yj, xj) { -100.0 } else { 0.0 };
-                                dot + rel_bias.data()[(h * n + i) * n + j] + mask
-                            })
-                            .collect();
-                        let m = s.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
-                        let mut sum = 0.0f32;
-                        s.iter_mut().for_each(|v| {
-                            *v = (*v - m).exp();
-                            sum += *v;
-                        });
-                        let o = &mut out[((b * g.h + y) * g.w + x) * c + h * hd..][..hd];
-                        for (j, v) in vs.iter().enumerate() {
-                            let a = s[j] / sum;
-                            o.iter_mut().zip(v).for_each(|(o, v)| *o += a * v);
-                        }
-                    }
-                }
-            }
-        }
-    }
-    Tensor::new(&[g.batch, g.h, g.w, c], out)
-}
-
 /// torchvision's `bilinear_interpolate` of roi_align: 0 outside [-1, size], clamped inside.
 fn roi_bilinear(f: &[f32], h: usize, w: usize, mut y: f32, mut x: f32) -> f32 {
     if y < -1.0 || y > h as f32 || x < -1.0 || x > w as f32 {
@@ -441,88 +438,6 @@ fn roi_align_bin(f: &[f32], h: usize, w: usize, roi: &[f32], p: &RoiAlign, py: u
         }
     }
     sum / count
-}
-
-/// Geometry of a convolution computed by [`conv_gemm`].
-struct Geometry {
-    stride: (usize, usize),
-    padding: (usize, usize),
-    dilation: (usize, usize),
-    groups: usize,
-    transposed: bool,
-}
-
-/// The input row (or column) that kernel tap `k` reads for output index `o`, if any: a regular
-/// convolution reads `o * s + k * d - p`; a transposed one the input whose stride-spaced
-/// footprint covers `o`, `(o + p - k * d) / s` when that divides exactly.
-fn tap(o: usize, k: usize, s: usize, p: usize, d: usize, n: usize, transposed: bool) -> Option<usize> {
-    let i = if transposed {
-        let t = (o + p) as isize - (k * d) as isize;
-        if t < 0 || t as usize % s != 0 {
-            return None;
-        }
-        t as usize / s
-    } else {
-        let t = (o * s + k * d) as isize - p as isize;
-        if t < 0 {
-            return None;
-        }
-        t as usize
-    };
-    (i < n).then_some(i)
-}
-
-/// Convolution (or transposed convolution) as a GEMM per (image, group): the input is unrolled
-/// column-block by column-block into `[K, cols]` (K = cin_g * kh * kw) and multiplied by the
-/// `[cout_g, K]` weight rows with a blocked, multithreaded SGEMM (`matrixmultiply`). Epilogue:
-/// bias, residual, activation.
-#[allow(clippy::too_many_arguments)]
-fn conv_gemm(x: &Tensor, wm: &[f32], k: (usize, usize), bias: Option<&Tensor>, residual: Option<&Tensor>, out_shape: [usize; 4], g: &Geometry, act: Activation) -> Tensor {
-    use rayon::prelude::*;
-    let [n, cout, oh, ow] = out_shape;
-    let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
-    let (cin_g, cout_g) = (cin / g.groups, cout / g.groups);
-    let kdim = cin_g * k.0 * k.1;
-    let npix = oh * ow;
-    // Column blocks of about 1 MiB of unrolled input, so that they stay in cache.
-    let block = (262_144 / kdim.max(1)).clamp(64, npix.max(64));
-    let mut out = vec![0.0f32; n * cout * npix];
-    let mut cols = vec![0.0f32; kdim * block];
-    for b in 0..n {
-        for grp in 0..g.groups {
-            let xin = &x.data()[(b * cin + grp * cin_g) * ih * iw..][..cin_g * ih * iw];
-            let planes = &mut out[(b * cout + grp * cout_g) * npix..][..cout_g * npix];
-            for n0 in (0..npix).step_by(block) {
-                let width = block.min(npix - n0);
-                cols.par_chunks_mut(block).enumerate().for_each(|(kk, row)| {
-                    let (ci, ky, kx) = (kk / (k.0 * k.1), (kk / k.1) % k.0, kk % k.1);
-                    for (j, v) in row[..width].iter_mut().enumerate() {
-                        let (oy, ox) = ((n0 + j) / ow, (n0 + j) % ow);
-                        *v = match (tap(oy, ky, g.stride.0, g.padding.0, g.dilation.0, ih, g.transposed), tap(ox, kx, g.stride.1, g.padding.1, g.dilation.1, iw, g.transposed)) {
-                            (Some(iy), Some(ix)) => xin[(ci * ih + iy) * iw + ix],
-                            _ => 0.0,
-                        };
-                    }
-                });
-                let (w_rows, c) = (&wm[grp * cout_g * kdim..][..cout_g * kdim], &mut planes[n0..]);
-                // SAFETY: the operands are in bounds: A is cout_g x kdim (row stride kdim), B is
-                // kdim x width (row stride block) and C is cout_g x width inside the planes
-                // (row stride npix), starting at column n0.
-                unsafe {
-                    matrixmultiply::sgemm(cout_g, kdim, width, 1.0, w_rows.as_ptr(), kdim as isize, 1, cols.as_ptr(), block as isize, 1, 0.0, c.as_mut_ptr(), npix as isize, 1);
-                }
-            }
-        }
-    }
-    out.par_chunks_mut(npix.max(1)).enumerate().for_each(|(plane, vals)| {
-        let co = plane % cout;
-        let bv = bias.map_or(0.0, |t| t.data()[co]);
-        let res = residual.map(|r| &r.data()[plane * npix..(plane + 1) * npix]);
-        for (j, v) in vals.iter_mut().enumerate() {
-            *v = activate(*v + bv + res.map_or(0.0, |r| r[j]), act);
-        }
-    });
-    Tensor::new(&out_shape, out).expect("output sized from its shape")
 }
 
 /// PyTorch's bilinear source taps for output index `o` (align_corners=False):

@@ -1,0 +1,230 @@
+//! CPU convolutions on SGEMM (`matrixmultiply`, multithreaded): pointwise convolutions multiply
+//! the input planes directly, other convolutions unroll the input in blocks of output rows
+//! (im2col, one contiguous or strided copy per kernel tap and row), stride-1 transposed
+//! convolutions run as the equivalent convolution with the flipped kernel, and strided transposed
+//! convolutions multiply first and scatter-add the products into the output (col2im), so that
+//! no multiply-by-inserted-zero is done. Bias, residual and activation are one epilogue pass.
+
+use super::activate;
+use crate::ops::{Activation, Conv2d, ConvTranspose2d};
+use crate::Tensor;
+use rayon::prelude::*;
+
+/// Floats of unrolled input per im2col block (4 MiB: a core's L2 on common server CPUs).
+const BLOCK_FLOATS: usize = 1 << 20;
+
+/// `C[m x n] = A · B` (row-major C with row stride `ldc`) with A and B given by pointer and
+/// (row, column) strides.
+///
+/// # Safety
+/// `a` must hold `m x k` elements under strides `(rsa, csa)`, `b` `k x n` under `(rsb, csb)` and
+/// `c` `m x n` under `(ldc, 1)`.
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm(m: usize, k: usize, n: usize, a: *const f32, rsa: isize, csa: isize, b: *const f32, rsb: isize, csb: isize, c: *mut f32, ldc: usize) {
+    matrixmultiply::sgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, 0.0, c, ldc as isize, 1);
+}
+
+/// Adds bias and residual and applies the activation in place over `[N, C, H*W]` planes.
+fn epilogue(out: &mut [f32], npix: usize, cout: usize, bias: Option<&Tensor>, residual: Option<&Tensor>, act: Activation) {
+    if bias.is_none() && residual.is_none() && act == Activation::None {
+        return;
+    }
+    out.par_chunks_mut(npix.max(1)).enumerate().for_each(|(plane, vals)| {
+        let bv = bias.map_or(0.0, |t| t.data()[plane % cout]);
+        match residual {
+            Some(r) => {
+                for (v, r) in vals.iter_mut().zip(&r.data()[plane * npix..(plane + 1) * npix]) {
+                    *v = activate(*v + bv + r, act);
+                }
+            }
+            None => vals.iter_mut().for_each(|v| *v = activate(*v + bv, act)),
+        }
+    });
+}
+
+/// The output range `[lo, hi)` whose input index `o * s + off` falls inside `[0, n)`.
+fn valid_range(off: isize, s: usize, n: usize, outputs: usize) -> (usize, usize) {
+    let s = s as isize;
+    let lo = if off < 0 { (-off + s - 1) / s } else { 0 };
+    let hi = ((n as isize - off + s - 1) / s).max(0);
+    let (lo, hi) = ((lo as usize).min(outputs), (hi as usize).min(outputs));
+    (lo, hi.max(lo))
+}
+
+/// One plane's convolution geometry (single image, single group).
+struct Plane<'a> {
+    x: &'a [f32],
+    ih: usize,
+    iw: usize,
+    oh: usize,
+    ow: usize,
+    k: (usize, usize),
+    stride: (usize, usize),
+    padding: (isize, isize),
+    dilation: (usize, usize),
+}
+
+impl Plane<'_> {
+    /// Unrolls output rows `r0 .. r0 + rows` into `cols` (`[cin_g * kh * kw, rows * ow]`).
+    fn im2col(&self, r0: usize, rows: usize, cols: &mut [f32]) {
+        let width = rows * self.ow;
+        let (kh, kw) = self.k;
+        cols.par_chunks_mut(width).enumerate().for_each(|(kk, dst)| {
+            let (ci, ky, kx) = (kk / (kh * kw), (kk / kw) % kh, kk % kw);
+            let plane = &self.x[ci * self.ih * self.iw..][..self.ih * self.iw];
+            let off = (kx * self.dilation.1) as isize - self.padding.1;
+            let (lo, hi) = valid_range(off, self.stride.1, self.iw, self.ow);
+            for (r, d) in dst.chunks_mut(self.ow).enumerate() {
+                let iy = ((r0 + r) * self.stride.0 + ky * self.dilation.0) as isize - self.padding.0;
+                if iy < 0 || iy as usize >= self.ih || lo == hi {
+                    d.fill(0.0);
+                    continue;
+                }
+                let src = &plane[iy as usize * self.iw..][..self.iw];
+                d[..lo].fill(0.0);
+                d[hi..].fill(0.0);
+                let start = (lo * self.stride.1) as isize + off;
+                if self.stride.1 == 1 {
+                    d[lo..hi].copy_from_slice(&src[start as usize..][..hi - lo]);
+                } else {
+                    for (j, v) in d[lo..hi].iter_mut().enumerate() {
+                        *v = src[start as usize + j * self.stride.1];
+                    }
+                }
+            }
+        });
+    }
+
+    /// `out[cout_g, oh * ow] = wm[cout_g, K] · im2col(x)`, in blocks of output rows.
+    fn convolve(&self, cin_g: usize, wm: &[f32], cout_g: usize, out: &mut [f32], cols: &mut Vec<f32>) {
+        let (kh, kw) = self.k;
+        let kdim = cin_g * kh * kw;
+        let npix = self.oh * self.ow;
+        let pointwise = kh == 1 && kw == 1 && self.stride == (1, 1) && self.padding == (0, 0);
+        if pointwise {
+            // SAFETY: wm is cout_g x cin_g, x is cin_g x npix, out is cout_g x npix.
+            unsafe { gemm(cout_g, kdim, npix, wm.as_ptr(), kdim as isize, 1, self.x.as_ptr(), npix as isize, 1, out.as_mut_ptr(), npix) };
+            return;
+        }
+        let rows = (BLOCK_FLOATS / (kdim * self.ow).max(1)).clamp(1, self.oh.max(1));
+        cols.resize(kdim * rows * self.ow, 0.0);
+        for r0 in (0..self.oh).step_by(rows) {
+            let n = rows.min(self.oh - r0);
+            let width = n * self.ow;
+            self.im2col(r0, n, &mut cols[..kdim * width]);
+            // SAFETY: wm is cout_g x kdim, cols holds kdim x width, the output block is cout_g x
+            // width inside the planes (row stride npix) starting at column r0 * ow.
+            unsafe {
+                gemm(cout_g, kdim, width, wm.as_ptr(), kdim as isize, 1, cols.as_ptr(), width as isize, 1, out[r0 * self.ow..].as_mut_ptr(), npix);
+            }
+        }
+    }
+}
+
+/// Convolution of `[N, Cin, H, W]` by weights `[Cout, Cin/g, kh, kw]`.
+pub fn conv2d(x: &Tensor, w: &Tensor, bias: Option<&Tensor>, residual: Option<&Tensor>, p: &Conv2d, out_shape: [usize; 4]) -> Tensor {
+    let k = (w.shape()[2], w.shape()[3]);
+    let padding = (p.padding.0 as isize, p.padding.1 as isize);
+    convolution(x, w.data(), k, p.stride, padding, p.dilation, p.groups, out_shape, |out| epilogue(out, out_shape[2] * out_shape[3], out_shape[1], bias, residual, p.activation))
+}
+
+/// The per-(image, group) GEMM convolution driver; `finish` is applied to the whole output.
+#[allow(clippy::too_many_arguments)]
+fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize), padding: (isize, isize), dilation: (usize, usize), groups: usize, out_shape: [usize; 4], finish: impl FnOnce(&mut [f32])) -> Tensor {
+    let [n, cout, oh, ow] = out_shape;
+    let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
+    let (cin_g, cout_g) = (cin / groups, cout / groups);
+    let kdim = cin_g * k.0 * k.1;
+    let mut out = vec![0.0f32; n * cout * oh * ow];
+    let mut cols = Vec::new();
+    for b in 0..n {
+        for grp in 0..groups {
+            let plane = Plane { x: &x.data()[(b * cin + grp * cin_g) * ih * iw..][..cin_g * ih * iw], ih, iw, oh, ow, k, stride, padding, dilation };
+            let dst = &mut out[(b * cout + grp * cout_g) * oh * ow..][..cout_g * oh * ow];
+            plane.convolve(cin_g, &wm[grp * cout_g * kdim..][..cout_g * kdim], cout_g, dst, &mut cols);
+        }
+    }
+    finish(&mut out);
+    Tensor::new(&out_shape, out).expect("output sized from its shape")
+}
+
+/// Transposed convolution of `[N, Cin, H, W]` by weights `[Cin, Cout/g, kh, kw]`.
+pub fn conv_transpose2d(x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvTranspose2d, out_shape: [usize; 4]) -> Tensor {
+    let (cin, cout_g, kh, kw) = (w.shape()[0], w.shape()[1], w.shape()[2], w.shape()[3]);
+    let cin_g = cin / p.groups;
+    let npix = out_shape[2] * out_shape[3];
+    let finish = |out: &mut [f32]| epilogue(out, npix, out_shape[1], bias, None, p.activation);
+    let full = ((kh - 1) * p.dilation.0, (kw - 1) * p.dilation.1);
+    if p.stride == (1, 1) && full.0 >= p.padding.0 && full.1 >= p.padding.1 {
+        // out[o] = Σ x[o + p - k d] w[k] = Σ x[o + k' d - (d (K-1) - p)] w[K-1-k']: a
+        // convolution with the kernel flipped, in/out channels swapped and padding d (K-1) - p.
+        let mut wm = vec![0.0f32; w.len()];
+        for ci in 0..cin {
+            let (grp, cg) = (ci / cin_g, ci % cin_g);
+            for co in 0..cout_g {
+                let src = &w.data()[(ci * cout_g + co) * kh * kw..][..kh * kw];
+                let dst = &mut wm[((grp * cout_g + co) * cin_g + cg) * kh * kw..][..kh * kw];
+                for (d, s) in dst.iter_mut().zip(src.iter().rev()) {
+                    *d = *s;
+                }
+            }
+        }
+        let padding = ((full.0 - p.padding.0) as isize, (full.1 - p.padding.1) as isize);
+        return convolution(x, &wm, (kh, kw), (1, 1), padding, p.dilation, p.groups, out_shape, finish);
+    }
+    col2im(x, w, p, out_shape, finish)
+}
+
+/// Strided transposed convolution: per (image, group) `cols[cout_g * kh * kw, ih * iw] = Wᵀ · x`
+/// (the weight read transposed in place), then each column scatter-added at its output tap.
+fn col2im(x: &Tensor, w: &Tensor, p: &ConvTranspose2d, out_shape: [usize; 4], finish: impl FnOnce(&mut [f32])) -> Tensor {
+    let [n, cout, oh, ow] = out_shape;
+    let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
+    let (cout_g, kh, kw) = (w.shape()[1], w.shape()[2], w.shape()[3]);
+    let cin_g = cin / p.groups;
+    let (khw, ipix, opix) = (kh * kw, ih * iw, oh * ow);
+    let mut out = vec![0.0f32; n * cout * opix];
+    // Input rows per block, so that the products stay near BLOCK_FLOATS.
+    let rows = (BLOCK_FLOATS / (cout_g * khw * iw).max(1)).clamp(1, ih.max(1));
+    let mut cols = vec![0.0f32; cout_g * khw * rows * iw];
+    for b in 0..n {
+        for grp in 0..p.groups {
+            let xin = &x.data()[(b * cin + grp * cin_g) * ipix..][..cin_g * ipix];
+            let wg = &w.data()[grp * cin_g * cout_g * khw..][..cin_g * cout_g * khw];
+            let planes = &mut out[(b * cout + grp * cout_g) * opix..][..cout_g * opix];
+            for r0 in (0..ih).step_by(rows) {
+                let nr = rows.min(ih - r0);
+                let width = nr * iw;
+                // SAFETY: wg is [cin_g, cout_g * khw], read as its transpose (cout_g * khw) x cin_g
+                // with strides (1, cout_g * khw); the x block is cin_g x width with row stride
+                // ipix from column r0 * iw; cols is (cout_g * khw) x width.
+                unsafe {
+                    gemm(cout_g * khw, cin_g, width, wg.as_ptr(), 1, (cout_g * khw) as isize, xin[r0 * iw..].as_ptr(), ipix as isize, 1, cols.as_mut_ptr(), width);
+                }
+                let cols = &cols[..cout_g * khw * width];
+                planes.par_chunks_mut(opix).enumerate().for_each(|(co, plane)| {
+                    for ky in 0..kh {
+                        for kx in 0..kw {
+                            let src = &cols[(co * khw + ky * kw + kx) * width..][..width];
+                            let offx = (kx * p.dilation.1) as isize - p.padding.1 as isize;
+                            let (lo, hi) = valid_range(offx, p.stride.1, ow, iw);
+                            for r in 0..nr {
+                                let oy = ((r0 + r) * p.stride.0 + ky * p.dilation.0) as isize - p.padding.0 as isize;
+                                if oy < 0 || oy as usize >= oh {
+                                    continue;
+                                }
+                                let dst = &mut plane[oy as usize * ow..][..ow];
+                                let s = &src[r * iw..][..iw];
+                                for ix in lo..hi {
+                                    dst[(ix as isize * p.stride.1 as isize + offx) as usize] += s[ix];
+                                }
+                            }
+                        }
+                    }
+                });
+            }
+        }
+    }
+    finish(&mut out);
+    Tensor::new(&out_shape, out).expect("output sized from its shape")
+}
