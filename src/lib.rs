@@ -7,6 +7,7 @@
 pub mod backend;
 pub mod camera;
 pub mod cli;
+pub mod datasets;
 pub mod detection;
 pub mod error;
 pub mod frame;

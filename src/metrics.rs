@@ -1,5 +1,5 @@
-//! Evaluation metrics: the grasp rectangle metric (GR-ConvNet's: angle within 30 degrees and
-//! rasterised-polygon IoU above 0.25) and mask AP50 / mean IoU for instance segmentation.
+//! Evaluation metrics: the grasp rectangle metric (GR-ConvNet's `GraspRectangle.iou`: angle
+//! within 30 degrees and rasterised-polygon IoU above 0.25, in f64 as there) and mask AP50 / mean IoU for instance segmentation.
 
 /// A grasp rectangle: centre (x, y), angle (GR-ConvNet's convention), length (opening width)
 /// and width (jaw size), pixels.
@@ -17,66 +17,119 @@ pub struct Rect {
     pub width: f32,
 }
 
-impl Rect {
-    /// The four corners (x, y), as GR-ConvNet's `Grasp.as_gr`.
-    pub fn corners(&self) -> [[f32; 2]; 4] {
-        crate::grasp::ImageGrasp { x: self.x, y: self.y, angle: self.angle, width_open: self.length, width_close: 0.0, jaw: self.width, quality: 0.0 }.rectangle()
+/// A grasp rectangle as its four corners (x = column, y = row), in f64 like GR-ConvNet's
+/// `GraspRectangle` (whose points are (row, col)); the first edge runs along the opening.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GraspPolygon {
+    /// Corners (x, y) in order.
+    pub points: [[f64; 2]; 4],
+}
+
+impl GraspPolygon {
+    /// GR-ConvNet's `Grasp(center=(y, x), angle, length, width).as_gr` in f64.
+    pub fn from_f64(x: f64, y: f64, angle: f64, length: f64, width: f64) -> Self {
+        let (xo, yo) = (angle.cos(), angle.sin());
+        let (l, w) = (length / 2.0, width / 2.0);
+        let (y1, x1) = (y + l * yo, x - l * xo);
+        let (y2, x2) = (y - l * yo, x + l * xo);
+        GraspPolygon { points: [[x1 - w * yo, y1 - w * xo], [x2 - w * yo, y2 - w * xo], [x2 + w * yo, y2 + w * xo], [x1 + w * yo, y1 + w * xo]] }
+    }
+
+    /// The polygon moved by (dx, dy).
+    pub fn offset(&self, dx: f64, dy: f64) -> Self {
+        GraspPolygon { points: self.points.map(|p| [p[0] + dx, p[1] + dy]) }
     }
 }
 
-/// Pixels (row, col) whose centres lie inside a convex polygon, as skimage's `draw.polygon`.
-fn raster(poly: &[[f32; 2]; 4]) -> Vec<(i32, i32)> {
-    let (mut x0, mut x1, mut y0, mut y1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
-    for p in poly {
-        x0 = x0.min(p[0]);
-        x1 = x1.max(p[0]);
-        y0 = y0.min(p[1]);
-        y1 = y1.max(p[1]);
+impl From<&Rect> for GraspPolygon {
+    /// GR-ConvNet's `Grasp.as_gr`, in f64.
+    fn from(r: &Rect) -> Self {
+        GraspPolygon::from_f64(r.x as f64, r.y as f64, r.angle as f64, r.length as f64, r.width as f64)
     }
-    let inside = |x: f32, y: f32| {
-        let mut sign = 0i32;
-        for i in 0..4 {
-            let (a, b) = (poly[i], poly[(i + 1) % 4]);
-            let c = (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
-            let s = if c > 0.0 { 1 } else if c < 0.0 { -1 } else { 0 };
-            if s != 0 {
-                if sign != 0 && s != sign {
-                    return false;
+}
+
+impl GraspPolygon {
+    /// GR-ConvNet's `GraspRectangle.angle`: the first edge's direction, image y up, wrapped to
+    /// [-π/2, π/2).
+    pub fn angle(&self) -> f64 {
+        let [p0, p1, ..] = self.points;
+        let (dx, dy) = (p1[0] - p0[0], p1[1] - p0[1]);
+        wrap_half_turn((-dy).atan2(dx))
+    }
+
+    /// Pixels (row, col) inside or on the polygon, as skimage's `draw.polygon` (without a
+    /// shape): rows and columns from max(0, min) to ceil(max), each pixel centre kept unless
+    /// O'Rourke's crossing test (skimage's `point_in_polygon`: vertices within 1e-12, edges where
+    /// left and right crossing parities differ) puts it outside.
+    fn raster(&self) -> Vec<(i64, i64)> {
+        let (xs, ys) = (self.points.map(|p| p[0]), self.points.map(|p| p[1]));
+        let lo = |v: &[f64; 4]| v.iter().cloned().fold(f64::INFINITY, f64::min).max(0.0) as i64;
+        let hi = |v: &[f64; 4]| v.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil() as i64;
+        let covered = |x: f64, y: f64| {
+            const EPS: f64 = 1e-12;
+            let (mut right, mut left) = (0u32, 0u32);
+            let (mut x1, mut y1) = (xs[3] - x, ys[3] - y);
+            for i in 0..4 {
+                let (x0, y0) = (xs[i] - x, ys[i] - y);
+                if x0.abs() < EPS && y0.abs() < EPS {
+                    return true;
                 }
-                sign = s;
+                if (y0 > 0.0) != (y1 > 0.0) && (x0 * y1 - x1 * y0) / (y1 - y0) > 0.0 {
+                    right += 1;
+                }
+                if (y0 < 0.0) != (y1 < 0.0) && (x0 * y1 - x1 * y0) / (y1 - y0) < 0.0 {
+                    left += 1;
+                }
+                (x1, y1) = (x0, y0);
+            }
+            right % 2 == 1 || left % 2 == 1
+        };
+        let mut out = Vec::new();
+        for r in lo(&ys)..=hi(&ys) {
+            for c in lo(&xs)..=hi(&xs) {
+                if covered(c as f64, r as f64) {
+                    out.push((r, c));
+                }
             }
         }
-        true
-    };
-    let mut out = Vec::new();
-    for r in y0.floor() as i32..=y1.ceil() as i32 {
-        for c in x0.floor() as i32..=x1.ceil() as i32 {
-            if inside(c as f32, r as f32) {
-                out.push((r, c));
-            }
+        out
+    }
+
+    /// GR-ConvNet's `GraspRectangle.iou`: 0 when the angles differ by more than `max_angle`
+    /// (wrapped to π), else the IoU of the two rasterised polygons.
+    pub fn iou(&self, other: &GraspPolygon, max_angle: f64) -> f64 {
+        if wrap_half_turn(self.angle() - other.angle()).abs() > max_angle {
+            return 0.0;
+        }
+        let a: std::collections::HashSet<(i64, i64)> = self.raster().into_iter().collect();
+        let b: std::collections::HashSet<(i64, i64)> = other.raster().into_iter().collect();
+        let inter = a.intersection(&b).count();
+        let union = a.len() + b.len() - inter;
+        if union == 0 {
+            0.0
+        } else {
+            inter as f64 / union as f64
         }
     }
-    out
 }
 
-/// IoU of two rectangles' rasterised polygons.
-pub fn rect_iou(a: &Rect, b: &Rect) -> f32 {
-    let pa: std::collections::HashSet<(i32, i32)> = raster(&a.corners()).into_iter().collect();
-    let pb: std::collections::HashSet<(i32, i32)> = raster(&b.corners()).into_iter().collect();
-    let inter = pa.intersection(&pb).count();
-    let union = pa.len() + pb.len() - inter;
-    if union == 0 { 0.0 } else { inter as f32 / union as f32 }
+/// `(a + π/2) mod π - π/2` with Python's modulo (the result in [-π/2, π/2)).
+fn wrap_half_turn(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    (a + PI / 2.0).rem_euclid(PI) - PI / 2.0
 }
 
-/// Angle difference of two grasps, wrapped to [0, π/2] (a parallel gripper is symmetric).
-pub fn angle_diff(a: f32, b: f32) -> f32 {
-    let pi = std::f32::consts::PI;
-    ((a - b + pi / 2.0).rem_euclid(pi) - pi / 2.0).abs()
+/// GR-ConvNet's `Grasp.max_iou`: the best IoU of `pred` against the ground truth (0 for those
+/// more than 30 degrees off).
+pub fn max_iou(pred: &Rect, truth: &[GraspPolygon]) -> f64 {
+    let p = GraspPolygon::from(pred);
+    truth.iter().map(|t| p.iou(t, std::f64::consts::PI / 6.0)).fold(0.0, f64::max)
 }
 
-/// The rectangle metric: correct when some ground truth is within 30 degrees and above 0.25 IoU.
-pub fn grasp_correct(pred: &Rect, truth: &[Rect]) -> bool {
-    truth.iter().any(|t| angle_diff(pred.angle, t.angle) < std::f32::consts::PI / 6.0 && rect_iou(pred, t) > 0.25)
+/// The rectangle metric (GR-ConvNet's `calculate_iou_match` for one grasp): correct when some
+/// ground-truth rectangle is within 30 degrees and its IoU is above 0.25.
+pub fn grasp_correct(pred: &Rect, truth: &[GraspPolygon]) -> bool {
+    max_iou(pred, truth) > 0.25
 }
 
 /// Accumulates mask AP at IoU 0.5 and the mean best IoU of ground-truth objects.
@@ -155,15 +208,17 @@ mod tests {
     #[test]
     fn rectangle_metric_by_hand() {
         let t = Rect { x: 50.0, y: 50.0, angle: 0.0, length: 40.0, width: 20.0 };
-        assert!(grasp_correct(&t, &[t]));
-        assert!((rect_iou(&t, &t) - 1.0).abs() < 1e-6);
+        let truth = [GraspPolygon::from(&t)];
+        assert!(grasp_correct(&t, &truth));
+        assert!((max_iou(&t, &truth) - 1.0).abs() < 1e-12);
         let rot = |deg: f32| Rect { angle: deg.to_radians(), ..t };
-        assert!(angle_diff(rot(29.0).angle, 0.0) < std::f32::consts::PI / 6.0);
-        assert!(!grasp_correct(&rot(31.0), &[t]), "31 degrees off is wrong");
-        assert!((angle_diff(rot(179.0).angle, 0.0) - 1f32.to_radians()).abs() < 1e-5, "angles wrap at pi");
-        // Shifted along the length: IoU = (40 - d) / (40 + d); 0.25 at d = 24.
+        assert!(grasp_correct(&rot(29.0), &truth), "29 degrees off still overlaps enough");
+        assert!(!grasp_correct(&rot(31.0), &truth), "31 degrees off is wrong");
+        assert!(max_iou(&rot(180.0), &truth) > 0.9, "angles wrap at pi (f32 π moves a few boundary pixels)");
+        // Shifted along the length: IoU = (41 - d) / (41 + d) on the rasterised 41 x 21 pixels
+        // (skimage counts the boundary), 0.25 between d = 24 and 25.
         let shifted = |d: f32| Rect { x: 50.0 + d, ..t };
-        assert!(rect_iou(&shifted(22.0), &t) > 0.25 && rect_iou(&shifted(26.0), &t) < 0.25);
+        assert!(max_iou(&shifted(24.0), &truth) > 0.25 && max_iou(&shifted(25.0), &truth) < 0.25);
     }
 
     #[test]

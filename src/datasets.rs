@@ -1,0 +1,174 @@
+//! Grasp and segmentation dataset layouts read by `ssgd eval`: the Cornell grasp dataset, the
+//! Jacquard dataset, and GraspNet-1Billion's scenes. Rectangles are read exactly as GR-ConvNet's
+//! `GraspRectangles.load_from_cornell_file` / `load_from_jacquard_file` read them.
+
+use crate::error::{Error, Result};
+use crate::metrics::GraspPolygon;
+use std::path::{Path, PathBuf};
+
+/// One grasp-dataset sample: its files.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraspSample {
+    /// The sample's name (file prefix).
+    pub name: String,
+    /// RGB image.
+    pub rgb: PathBuf,
+    /// Float depth TIFF (metres).
+    pub depth: PathBuf,
+    /// Ground-truth rectangles.
+    pub rects: PathBuf,
+}
+
+/// All files under `root` (recursively), sorted.
+fn walk(root: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, e))? {
+            let p = e.map_err(|e| Error::io(&dir, e))?.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// The samples whose rectangle file name ends in `suffix`, with the RGB and depth files named
+/// by replacing it; an error names the first missing file.
+fn samples(root: &Path, suffix: &str, rgb: &str, depth: &str, layout: &str) -> Result<Vec<GraspSample>> {
+    let mut out = Vec::new();
+    for p in walk(root)? {
+        let Some(name) = p.file_name().and_then(|n| n.to_str()) else { continue };
+        let Some(prefix) = name.strip_suffix(suffix) else { continue };
+        let s = GraspSample { name: prefix.to_string(), rgb: p.with_file_name(format!("{prefix}{rgb}")), depth: p.with_file_name(format!("{prefix}{depth}")), rects: p.clone() };
+        for f in [&s.rgb, &s.depth] {
+            if !f.is_file() {
+                return Err(Error::Input(format!("{layout} sample {}: missing {}", p.display(), f.display())));
+            }
+        }
+        out.push(s);
+    }
+    if out.is_empty() {
+        return Err(Error::Input(format!("{} holds no {layout} samples (no *{suffix} files)", root.display())));
+    }
+    Ok(out)
+}
+
+/// Cornell samples under `root`: `pcdNNNNcpos.txt` with `pcdNNNNr.png` and `pcdNNNNd.tiff`
+/// (the float depth GR-ConvNet's `generate_cornell_depth.py` writes).
+pub fn cornell_samples(root: &Path) -> Result<Vec<GraspSample>> {
+    samples(root, "cpos.txt", "r.png", "d.tiff", "Cornell")
+}
+
+/// Jacquard samples under `root`: `*_grasps.txt` with `*_RGB.png` and `*_perfect_depth.tiff`.
+pub fn jacquard_samples(root: &Path) -> Result<Vec<GraspSample>> {
+    samples(root, "_grasps.txt", "_RGB.png", "_perfect_depth.tiff", "Jacquard")
+}
+
+fn read_text(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|e| Error::io(path, e))
+}
+
+/// Python's `int(round(float(s)))` (ties to even); None where Python raises ValueError.
+fn cornell_number(s: &str) -> Option<f64> {
+    let v: f64 = s.parse().ok()?;
+    v.is_finite().then(|| v.round_ties_even())
+}
+
+/// A Cornell `cpos.txt`: four `x y` lines per rectangle, each coordinate rounded to an integer;
+/// a rectangle with any unreadable or NaN value is skipped (as GR-ConvNet does).
+pub fn read_cornell_rects(path: &Path) -> Result<Vec<GraspPolygon>> {
+    let text = read_text(path)?;
+    let lines: Vec<&str> = text.lines().collect();
+    let point = |l: &str| -> Option<[f64; 2]> {
+        let mut it = l.split_whitespace();
+        let (x, y) = (it.next()?, it.next()?);
+        if it.next().is_some() {
+            return None;
+        }
+        Some([cornell_number(x)?, cornell_number(y)?])
+    };
+    Ok(lines
+        .chunks(4)
+        .filter_map(|c| {
+            if c.len() < 4 {
+                return None;
+            }
+            Some(GraspPolygon { points: [point(c[0])?, point(c[1])?, point(c[2])?, point(c[3])?] })
+        })
+        .collect())
+}
+
+/// A Jacquard `_grasps.txt`: `x;y;theta;w;h` per line (degrees, the angle flipped as GR-ConvNet
+/// flips it), every coordinate multiplied by `scale`. An unreadable line is an error naming it.
+pub fn read_jacquard_rects(path: &Path, scale: f64) -> Result<Vec<GraspPolygon>> {
+    let text = read_text(path)?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let v: Vec<f64> = line.split(';').map(|s| s.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| Error::Input(format!("{} line {}: expected x;y;theta;w;h, got {line:?}", path.display(), i + 1)))?;
+        let [x, y, theta, w, h] = v[..] else {
+            return Err(Error::Input(format!("{} line {}: expected 5 values x;y;theta;w;h, got {}", path.display(), i + 1, v.len())));
+        };
+        let mut p = GraspPolygon::from_f64(x, y, -theta.to_radians(), w, h);
+        p.points.iter_mut().for_each(|q| q.iter_mut().for_each(|c| *c *= scale));
+        out.push(p);
+    }
+    Ok(out)
+}
+
+/// GR-ConvNet's Cornell evaluation crop: the `size` square whose top-left corner is the
+/// rectangles' mean point (truncated to integers) minus `size / 2`, kept inside the image;
+/// returns (left, top).
+pub fn cornell_crop(rects: &[GraspPolygon], width: usize, height: usize, size: usize) -> (usize, usize) {
+    let n = (rects.len() * 4).max(1) as f64;
+    let (sx, sy) = rects.iter().flat_map(|r| r.points).fold((0.0, 0.0), |(a, b), p| (a + p[0], b + p[1]));
+    let (cx, cy) = ((sx / n) as i64, (sy / n) as i64);
+    let place = |c: i64, extent: usize| (c - (size / 2) as i64).min(extent as i64 - size as i64).max(0) as usize;
+    (place(cx, width), place(cy, height))
+}
+
+/// One GraspNet-1Billion image: RGB, depth (16-bit PNG, millimetres) and instance labels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SegSample {
+    /// RGB image.
+    pub rgb: PathBuf,
+    /// Instance-id PNG (0 = background).
+    pub label: PathBuf,
+}
+
+/// GraspNet-1Billion images under `scenes`: `scene_*/CAMERA/rgb/NNNN.png` with
+/// `scene_*/CAMERA/label/NNNN.png` (or a single scene's `CAMERA` folder, or a folder holding
+/// `rgb/` and `label/` directly).
+pub fn graspnet_samples(scenes: &Path, camera: &str) -> Result<Vec<SegSample>> {
+    let mut dirs = Vec::new();
+    for cand in [scenes.to_path_buf(), scenes.join(camera)] {
+        if cand.join("rgb").is_dir() {
+            dirs.push(cand);
+        }
+    }
+    if dirs.is_empty() {
+        let mut subs: Vec<PathBuf> = std::fs::read_dir(scenes).map_err(|e| Error::io(scenes, e))?.filter_map(|e| e.ok().map(|e| e.path().join(camera))).filter(|p| p.join("rgb").is_dir()).collect();
+        subs.sort();
+        dirs = subs;
+    }
+    let mut out = Vec::new();
+    for d in dirs {
+        let mut rgbs: Vec<PathBuf> = std::fs::read_dir(d.join("rgb")).map_err(|e| Error::io(d.join("rgb"), e))?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|e| e == "png")).collect();
+        rgbs.sort();
+        for rgb in rgbs {
+            let label = d.join("label").join(rgb.file_name().expect("a file"));
+            if !label.is_file() {
+                return Err(Error::Input(format!("GraspNet image {}: missing {}", rgb.display(), label.display())));
+            }
+            out.push(SegSample { rgb, label });
+        }
+    }
+    if out.is_empty() {
+        return Err(Error::Input(format!("{} holds no GraspNet images (scene_*/{camera}/rgb/*.png with label/)", scenes.display())));
+    }
+    Ok(out)
+}
