@@ -1,0 +1,91 @@
+"""A simulated parallel-jaw gripper on pybullet (Robotiq 2F-85-like: 85 mm stroke, force-limited
+fingers) and the grasp trial the benchmark and the label check share: approach from above at the
+grasp pose, open to w_open, close no further than w_close, lift 15 cm, hold 1 s; the grasp holds
+when an object is still between the fingers and 8 cm higher than before."""
+import numpy as np
+import pybullet as p
+
+HZ = 240
+STROKE = 0.085          # Robotiq 2F-85 opening
+FINGER_FORCE = 40.0     # N per finger
+FINGER_HALF = [0.006, 0.011, 0.025]   # half extents (x = opening axis)
+PALM_HALF = [0.06, 0.015, 0.012]
+FINGER_DROP = 0.04      # finger link origin below the palm centre
+
+
+class Gripper:
+    """A palm moved by a fixed constraint and two prismatic fingers along the palm's x axis."""
+
+    def __init__(self):
+        palm_col = p.createCollisionShape(p.GEOM_BOX, halfExtents=PALM_HALF)
+        palm_vis = p.createVisualShape(p.GEOM_BOX, halfExtents=PALM_HALF, rgbaColor=[0.3, 0.3, 0.3, 1])
+        fc = p.createCollisionShape(p.GEOM_BOX, halfExtents=FINGER_HALF)
+        fv = p.createVisualShape(p.GEOM_BOX, halfExtents=FINGER_HALF, rgbaColor=[0.8, 0.8, 0.8, 1])
+        self.body = p.createMultiBody(
+            baseMass=1.0, baseCollisionShapeIndex=palm_col, baseVisualShapeIndex=palm_vis, basePosition=[0, 0, 1.0],
+            linkMasses=[0.05, 0.05], linkCollisionShapeIndices=[fc, fc], linkVisualShapeIndices=[fv, fv],
+            linkPositions=[[0, 0, -FINGER_DROP]] * 2, linkOrientations=[[0, 0, 0, 1]] * 2,
+            linkInertialFramePositions=[[0, 0, 0]] * 2, linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2,
+            linkParentIndices=[0, 0], linkJointTypes=[p.JOINT_PRISMATIC] * 2, linkJointAxis=[[1, 0, 0]] * 2)
+        for j in (0, 1):
+            p.changeDynamics(self.body, j, lateralFriction=1.5, spinningFriction=0.01, jointLowerLimit=-STROKE / 2, jointUpperLimit=STROKE / 2)
+        self.cid = p.createConstraint(self.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 1.0])
+        self.park()
+
+    def tip_offset(self):
+        return FINGER_DROP + FINGER_HALF[2]
+
+    def teleport(self, pos, yaw, opening):
+        orn = p.getQuaternionFromEuler([0, 0, yaw])
+        p.resetBasePositionAndOrientation(self.body, pos, orn)
+        for j, s in ((0, 1), (1, -1)):
+            p.resetJointState(self.body, j, s * opening / 2)
+        self.hold_fingers(opening)
+        p.changeConstraint(self.cid, pos, orn, maxForce=2000)
+        self.orn = orn
+
+    def park(self):
+        self.teleport([0, 0, 1.5], 0.0, STROKE)
+
+    def hold_fingers(self, opening, force=200.0):
+        for j, s in ((0, 1), (1, -1)):
+            p.setJointMotorControl2(self.body, j, p.POSITION_CONTROL, targetPosition=s * opening / 2, force=force, maxVelocity=0.2)
+
+    def move(self, start, end, seconds):
+        steps = max(1, int(seconds * HZ))
+        for i in range(1, steps + 1):
+            q = np.asarray(start) + (np.asarray(end) - np.asarray(start)) * i / steps
+            p.changeConstraint(self.cid, list(q), self.orn, maxForce=2000)
+            p.stepSimulation()
+
+    def contacts(self):
+        return {c[2] for c in p.getContactPoints(bodyA=self.body) if c[3] in (0, 1)}
+
+
+def execute(grip, bodies, pose):
+    """Approach, close, lift 15 cm, hold 1 s; returns the lifted object or None."""
+    x, y, z = pose["xyz"]
+    yaw, w_open, w_close = pose["yaw"], min(max(pose["w_open"], 0.01), STROKE), pose["w_close"]
+    tip = grip.tip_offset()
+    # Fingertips a little below the grasp point's surface, never into the table.
+    z_tip = max(z - 0.02, 0.006)
+    above = [x, y, z_tip + tip + 0.15]
+    at = [x, y, z_tip + tip]
+    grip.teleport(above, yaw, w_open)
+    for _ in range(20):
+        p.stepSimulation()
+    grip.move(above, at, 0.6)
+    # Force-limited close, no further than w_close.
+    grip.hold_fingers(max(min(w_close, w_open), 0.0), force=FINGER_FORCE)
+    for _ in range(int(0.6 * HZ)):
+        p.stepSimulation()
+    start_z = {b: p.getBasePositionAndOrientation(b)[0][2] for b in bodies}
+    lifted = [at[0], at[1], at[2] + 0.15]
+    grip.move(at, lifted, 1.0)
+    for _ in range(HZ):
+        p.stepSimulation()
+    held = grip.contacts()
+    got = [b for b in bodies if b in held and p.getBasePositionAndOrientation(b)[0][2] > start_z[b] + 0.08]
+    grip.hold_fingers(STROKE)
+    grip.park()
+    return got[0] if got else None
