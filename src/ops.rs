@@ -572,14 +572,38 @@ pub fn roi_align_shape(x: &[usize], rois: &[usize], p: &RoiAlign) -> Result<[usi
     Ok([rois[0], x[1], p.output.0, p.output.1])
 }
 
+/// The channels a grasp network takes (RGB normalised as rgb/255 minus its mean, depth as
+/// clip(d - mean, -1, 1)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputLayout {
+    /// SS-GD's Mask-D: RGB zeroed outside the object's mask, then depth.
+    MaskD,
+    /// RGB (not masked), then depth: the SS-GD ablation fed RGB-D.
+    RgbD,
+    /// GR-ConvNet's RGB-D: depth, then RGB.
+    DepthRgb,
+}
+
+impl InputLayout {
+    /// The code the `mask_d` kernel reads.
+    pub fn code(self) -> u32 {
+        match self {
+            InputLayout::DepthRgb => 0,
+            InputLayout::MaskD => 1,
+            InputLayout::RgbD => 2,
+        }
+    }
+}
+
 /// Building the grasp network's per-object inputs from segmentation masks
 /// ([`crate::backend::Backend::mask_d`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MaskD {
     /// Crop side, pixels.
     pub size: usize,
-    /// SS-GD Mask-D (masked RGB, then depth) when true; GR-ConvNet RGB-D (depth, then RGB) when false.
-    pub masked_rgb: bool,
+    /// The channels to produce.
+    pub layout: InputLayout,
     /// Mask probability threshold.
     pub mask_thresh: f32,
 }

@@ -228,7 +228,7 @@ impl<B: Backend> Detector<B> {
         let boxes = Tensor::new(&[objects.len(), 4], objects.iter().flat_map(|d| d.bbox).collect())?;
         let n = w * h;
         let frame_t = Tensor::from_fn(&[1, 4, h, w], |i| if i < 3 * n { frame.rgb[(i % n) * 3 + i / n] as f32 } else { depth[i - 3 * n] });
-        let p = MaskD { size: s, masked_rgb: self.grasp.arch() == GraspArch::Ssgd, mask_thresh: self.opts.seg.mask_thresh };
+        let p = MaskD { size: s, layout: self.grasp.input_layout(), mask_thresh: self.opts.seg.mask_thresh };
         let batch = b.mask_d(&b.upload(&frame_t)?, &device_masks, &b.upload(&boxes)?, &b.upload(&crops_tensor(&crops))?, &p)?;
         let input = b.slice(&batch, SliceAxis { dim: 1, start: 0, end: 4, step: 1 })?;
         let crop_masks = b.slice(&batch, SliceAxis { dim: 1, start: 4, end: 5, step: 1 })?;

@@ -354,7 +354,7 @@ fn window_attention_matches_cpu() {
 /// crops at scale 1 and 2 and partly outside the frame, both normalisations.
 #[test]
 fn mask_d_matches_cpu() {
-    use ssgd::ops::MaskD;
+    use ssgd::ops::{InputLayout, MaskD};
     let Some(g) = gpu("mask_d") else { return };
     let cpu = CpuBackend;
     let mut table = ErrorTable::default();
@@ -365,14 +365,14 @@ fn mask_d_matches_cpu() {
     let masks = Tensor::from_fn(&[3, 28, 28], |i| ((i * 7919) % 1000) as f32 / 1000.0);
     let boxes = Tensor::new(&[3, 4], vec![5.0, 4.0, 30.5, 40.2, 40.0, 10.0, 69.0, 49.0, -3.0, 20.0, 20.0, 60.0]).unwrap();
     let crops = Tensor::new(&[3, 3], vec![0.0, 0.0, 1.0, 30.0, 10.0, 1.0, -10.0, -5.0, 2.0]).unwrap();
-    for masked_rgb in [true, false] {
-        let p = MaskD { size: 32, masked_rgb, mask_thresh: 0.5 };
+    for layout in [InputLayout::MaskD, InputLayout::RgbD, InputLayout::DepthRgb] {
+        let p = MaskD { size: 32, layout, mask_thresh: 0.5 };
         let expect = cpu.mask_d(&frame, &masks, &boxes, &crops, &p).unwrap();
         let got = down(&g, &g.mask_d(&up(&g, &frame), &up(&g, &masks), &up(&g, &boxes), &up(&g, &crops), &p).unwrap());
         let mask_of = |t: &Tensor| -> Vec<f32> { (0..3).flat_map(|k| t.data()[(k * 5 + 4) * 1024..(k * 5 + 5) * 1024].to_vec()).collect() };
         assert_eq!(mask_of(&got), mask_of(&expect), "crop masks");
         assert!(mask_of(&got).iter().any(|&v| v == 1.0) && mask_of(&got).iter().any(|&v| v == 0.0), "masks are not trivial");
-        table.record("mask_d", assert_close(&format!("mask_d masked_rgb={masked_rgb}"), &got, &expect, TOL));
+        table.record("mask_d", assert_close(&format!("mask_d {layout:?}"), &got, &expect, TOL));
     }
     table.print("GPU vs CPU");
 }

@@ -3,9 +3,13 @@
 torch.inference_mode(), printing the same JSON fields (latency median/p90/min after warm-up,
 throughput, peak RSS).
 
-Usage: .venv/bin/python tools/bench_torch.py --stage grasp|swin [--grasp-weights W | --seg-weights W]
+`--stage all` is the cascade of `ssgd detect` on an RGB-D frame: depth holes filled, the
+segmentation model, per-object 224 Mask-D crops batched through the grasp net, and the published
+decoding (skimage Gaussian filters, best quality inside each mask).
+
+Usage: .venv/bin/python tools/bench_torch.py --stage grasp|swin|segment|all [--grasp-weights W | --seg-weights W]
        [--model ssgd|grconvnet] [--objects N] [--crop 224] [--size 640x480] [--iters 10] [--warmup 2]
-       [--threads 2] [--device cpu|cuda]
+       [--threads 2] [--device cpu|cuda] [--rgb R --depth D (all)]
        [--save-weights W]   (write the seeded random weights it made, for ssgd to load)
 """
 import argparse
@@ -54,10 +58,17 @@ def swin_model(args):
     return body.eval()
 
 
-def segment_model(args):
+def segment_model(args, score_thresh=0.05):
     from seg_reference import build, export as export_seg
+    from safetensors import safe_open
     torch.manual_seed(0)
-    model = build(min_size=480, max_size=640)
+    cfg = {"min_size": 480, "max_size": 640}
+    if args.seg_weights:
+        with safe_open(args.seg_weights, "pt") as f:
+            cfg = json.loads((f.metadata() or {}).get("ssgd.config", json.dumps(cfg)))
+        score_thresh = cfg.pop("score_thresh", score_thresh) if args.stage == "all" else 0.05
+        cfg.pop("score_thresh", None)
+    model = build(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}, box_score_thresh=score_thresh)
     if args.seg_weights:
         model.load_state_dict(load_file(args.seg_weights), strict=False)
     if args.save_weights:
@@ -66,9 +77,69 @@ def segment_model(args):
     return model.eval()
 
 
+class Cascade:
+    """ssgd detect's work in PyTorch (eval, inference mode): fill depth holes, segment, one
+    Mask-D crop per detection (224, centred on the box, scaled down for large objects), one
+    batched grasp pass, skimage-Gaussian decoding and the best quality inside each mask."""
+
+    def __init__(self, args):
+        import numpy as np
+        from PIL import Image
+        self.np = np
+        self.seg = segment_model(args).to(args.device)
+        self.grasp = grasp_model(args).to(args.device)
+        self.device = args.device
+        self.rgb = np.asarray(Image.open(args.rgb).convert("RGB"), np.float32)
+        self.depth = np.asarray(Image.open(args.depth), np.float32) / 1000.0
+        self.objects = 0
+
+    def __call__(self):
+        import torch.nn.functional as F
+        from skimage.filters import gaussian
+        np = self.np
+        depth = self.depth.copy()
+        holes = depth <= 0
+        depth[holes] = np.median(depth[~holes]) if (~holes).any() else 0.0
+        h, w = depth.shape
+        img = torch.from_numpy(self.rgb).permute(2, 0, 1).to(self.device) / 255.0
+        det = self.seg([img])[0]
+        masks = (det["masks"][:, 0] > 0.5).cpu()
+        frame = torch.cat([torch.from_numpy(self.rgb).permute(2, 0, 1), torch.from_numpy(depth)[None]], 0)
+        crops, crop_masks = [], []
+        for box, m in zip(det["boxes"].cpu().tolist(), masks):
+            x0, y0, x1, y1 = box
+            side = max(224, int(x1 - x0) + 1, int(y1 - y0) + 1)
+            cx, cy = (x0 + x1 + 1) / 2, (y0 + y1 + 1) / 2
+            left = int(min(max(round(cx - side / 2), 0), max(w - side, 0)))
+            top = int(min(max(round(cy - side / 2), 0), max(h - side, 0)))
+            win = torch.cat([frame, m[None].float()], 0)[:, top:top + side, left:left + side]
+            if win.shape[1:] != (224, 224):
+                win = F.interpolate(win[None], size=(224, 224), mode="bilinear", align_corners=False)[0]
+            rgb = win[:3] / 255.0
+            d = win[3]
+            cm = win[4] > 0.5
+            x = torch.cat([(rgb - rgb.mean()) * cm, torch.clamp(d - d.mean(), -1, 1)[None]], 0)
+            crops.append(x)
+            crop_masks.append(cm.numpy())
+        self.objects = len(crops)
+        if not crops:
+            return []
+        outs = [o.cpu().numpy() for o in self.grasp(torch.stack(crops).to(self.device))]
+        grasps = []
+        for i, cm in enumerate(crop_masks):
+            q = gaussian(outs[0][i, 0].astype(np.float64), 2.0, preserve_range=True)
+            ang = gaussian(np.arctan2(outs[2][i, 0], outs[1][i, 0]) / 2.0, 2.0, preserve_range=True)
+            wid = gaussian(outs[3][i, 0] * 150.0, 1.0, preserve_range=True)
+            r, c = np.unravel_index(np.argmax(np.where(cm, q, -np.inf)), q.shape)
+            grasps.append((r, c, ang[r, c], wid[r, c]))
+        return grasps
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--stage", default="grasp", choices=["grasp", "swin", "segment"])
+    ap.add_argument("--stage", default="grasp", choices=["grasp", "swin", "segment", "all"])
+    ap.add_argument("--rgb", default="examples/scene_pile/rgb.png")
+    ap.add_argument("--depth", default="examples/scene_pile/depth.png")
     ap.add_argument("--grasp-weights")
     ap.add_argument("--seg-weights")
     ap.add_argument("--model", choices=["ssgd", "grconvnet"])
@@ -82,7 +153,13 @@ def main():
     ap.add_argument("--save-weights")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    if args.stage == "grasp":
+    if args.stage == "all":
+        args.grasp_weights = args.grasp_weights or "weights/ssgd_grasp.safetensors"
+        args.seg_weights = args.seg_weights or "weights/ssgd_seg.safetensors"
+    if args.stage == "all":
+        net = Cascade(args)
+        shape = (1, 4) + net.depth.shape
+    elif args.stage == "grasp":
         net = grasp_model(args).to(args.device)
         shape = (args.objects, 4, args.crop, args.crop)
     elif args.stage == "swin":
@@ -102,7 +179,10 @@ def main():
         for i in range(args.warmup + args.iters):
             t = time.perf_counter()
             x = x_host.to(args.device)
-            if args.stage == "grasp":
+            if args.stage == "all":
+                outs = []
+                net()
+            elif args.stage == "grasp":
                 outs = net(x)
             elif args.stage == "swin":
                 outs = net(x)[1]
@@ -117,10 +197,10 @@ def main():
     print(json.dumps({
         "stage": args.stage, "backend": "torch-" + args.device, "adapter": torch.cuda.get_device_name() if args.device == "cuda" else f"cpu x{args.threads} threads",
         "torch": torch.__version__,
-        "model": {"swin": "swin_t", "segment": "maskrcnn_swin_t_fpn"}.get(args.stage, "grconvnet" if isinstance(net, GenerativeResnet) else "ssgd"),
-        "objects": shape[0], "input_shape": list(shape), "iters": args.iters, "warmup": args.warmup,
+        "model": {"swin": "swin_t", "segment": "maskrcnn_swin_fpn", "all": "cascade"}.get(args.stage, "grconvnet" if isinstance(net, GenerativeResnet) else "ssgd"),
+        "objects": net.objects if args.stage == "all" else shape[0], "input_shape": list(shape), "iters": args.iters, "warmup": args.warmup,
         "latency_ms": {"median": at(0.5), "p90": at(0.9), "min": times[0]},
-        "throughput_objects_per_s": args.objects / (at(0.5) / 1e3),
+        "throughput_objects_per_s": (net.objects if args.stage == "all" else args.objects) / (at(0.5) / 1e3),
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }, indent=2))
 

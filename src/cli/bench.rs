@@ -1,9 +1,14 @@
 //! `ssgd bench`: per-stage latency (median, p90, min over iterations after warm-up),
-//! throughput and memory, on either backend.
+//! throughput, FLOPs and GFLOP/s, memory (host RSS, GPU buffers) and, on adapters with
+//! `TIMESTAMP_QUERY`, GPU time per kernel, on either backend.
 
 use super::grasp::ModelChoice;
 use super::{backend_labels, emit_json, AnyBackend, BackendChoice};
+use crate::backend::counting::FlopCounter;
+use crate::backend::cpu::CpuBackend;
+use crate::backend::gpu::GpuBackend;
 use crate::backend::Backend;
+use crate::pipeline::{Detector, DetectorOptions};
 use crate::error::{Error, Result};
 use crate::models::segmentation::SegmentationModel;
 use crate::models::swin::{self, SwinBackbone};
@@ -24,6 +29,10 @@ pub enum Stage {
     Swin,
     /// The whole segmentation (transform, backbone, FPN, RPN, heads, pasting) of one `--size` image.
     Segment,
+    /// The full cascade (`ssgd detect`: depth fill, segmentation, Mask-D, one batched grasp pass,
+    /// decoding) on a real RGB-D frame (`--rgb`/`--depth`, default the shipped example scene);
+    /// the objects are the ones the segmentation finds.
+    All,
 }
 
 /// Arguments of `ssgd bench`.
@@ -35,13 +44,14 @@ pub struct BenchArgs {
     /// The stage to time.
     #[arg(long, value_enum, default_value_t = Stage::Grasp)]
     pub stage: Stage,
-    /// Grasp network weights; default: the SS-GD net, C = 32, seeded random weights.
+    /// Grasp network weights; default: the SS-GD net, C = 32, seeded random weights (for
+    /// `all`: weights/ssgd_grasp.safetensors).
     #[arg(long)]
     pub grasp_weights: Option<PathBuf>,
     /// Architecture the weights must hold.
     #[arg(long, value_enum)]
     pub model: Option<ModelChoice>,
-    /// Objects in the grasp batch.
+    /// Objects in the grasp batch (`all` takes the objects the segmentation finds).
     #[arg(long, default_value_t = 1)]
     pub objects: usize,
     /// Grasp crop side, pixels.
@@ -51,7 +61,7 @@ pub struct BenchArgs {
     #[arg(long, default_value = "640x480", value_parser = parse_size)]
     pub size: (usize, usize),
     /// Segmentation weights: for `swin`, the backbone under `backbone.body.` (default: seeded
-    /// random `swin_t`); for `segment`, the model (default: weights/ssgd_seg.safetensors).
+    /// random `swin_t`); for `segment` and `all`, the model (default: weights/ssgd_seg.safetensors).
     #[arg(long)]
     pub seg_weights: Option<PathBuf>,
     /// Timed iterations.
@@ -60,9 +70,98 @@ pub struct BenchArgs {
     /// Untimed warm-up iterations.
     #[arg(long, default_value_t = 2)]
     pub warmup: usize,
+    /// RGB image for `--stage all`.
+    #[arg(long, default_value = "examples/scene_pile/rgb.png")]
+    pub rgb: PathBuf,
+    /// Depth (16-bit PNG in mm, float TIFF or .npy in m) for `--stage all`.
+    #[arg(long, default_value = "examples/scene_pile/depth.png")]
+    pub depth: PathBuf,
+    /// CPU threads (for the CPU backend's GEMM and loops); default: all cores.
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Write the JSON result here instead of stdout.
     #[arg(long)]
     pub json: Option<PathBuf>,
+}
+
+/// What only one backend can report: GPU timestamps per pass and GPU buffer memory.
+trait DeviceStats {
+    /// Starts timing every GPU pass; false where that is not possible.
+    fn start_pass_timing(&self) -> bool {
+        false
+    }
+    /// (kernel, ms) of the passes timed since the start, and stops timing.
+    fn take_pass_times(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
+    /// Bytes of GPU buffers allocated.
+    fn device_bytes(&self) -> Option<u64> {
+        None
+    }
+}
+
+impl DeviceStats for CpuBackend {}
+
+impl DeviceStats for GpuBackend {
+    fn start_pass_timing(&self) -> bool {
+        self.set_profiling(true)
+    }
+    fn take_pass_times(&self) -> Vec<(&'static str, f64)> {
+        let v = self.take_profile();
+        self.set_profiling(false);
+        v
+    }
+    fn device_bytes(&self) -> Option<u64> {
+        Some(self.pool_bytes())
+    }
+}
+
+/// GPU time per kernel over one more iteration of `f`, where the adapter has timestamps.
+fn pass_times<B: DeviceStats>(b: &B, f: &mut impl FnMut() -> Result<()>) -> Result<serde_json::Value> {
+    if !b.start_pass_timing() {
+        return Ok(json!({ "supported": false }));
+    }
+    f()?;
+    let passes = b.take_pass_times();
+    let mut per: Vec<(&str, usize, f64)> = Vec::new();
+    for (k, ms) in &passes {
+        match per.iter_mut().find(|e| e.0 == *k) {
+            Some(e) => {
+                e.1 += 1;
+                e.2 += ms;
+            }
+            None => per.push((k, 1, *ms)),
+        }
+    }
+    per.sort_by(|a, b| b.2.total_cmp(&a.2));
+    let total: f64 = passes.iter().map(|p| p.1).sum();
+    Ok(json!({ "supported": true, "passes": passes.len(), "total_ms": total,
+               "kernels": per.iter().map(|(k, n, ms)| json!({ "kernel": k, "passes": n, "ms": ms })).collect::<Vec<_>>() }))
+}
+
+/// The common fields of every stage's report.
+#[allow(clippy::too_many_arguments)]
+fn report<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, stage: &str, (median, p90, min): (f64, f64, f64), flops: u64, gpu: serde_json::Value, items: (&str, f64), extra: serde_json::Value) -> serde_json::Value {
+    let (backend, adapter) = backend_labels(b);
+    let mut v = json!({
+        "stage": stage,
+        "backend": backend,
+        "adapter": adapter,
+        "threads": rayon::current_num_threads(),
+        "iters": a.iters,
+        "warmup": a.warmup,
+        "latency_ms": { "median": median, "p90": p90, "min": min },
+        format!("throughput_{}_per_s", items.0): items.1 / (median / 1e3),
+        "flops": flops,
+        "gflop_per_s": flops as f64 / (median / 1e3) / 1e9,
+        "peak_rss_mib": peak_rss_mib(),
+        "gpu_buffers_mib": b.device_bytes().map(|x| x as f64 / (1 << 20) as f64),
+        "gpu_timestamps": gpu,
+    });
+    if let (Some(o), Some(e)) = (v.as_object_mut(), extra.as_object()) {
+        o.extend(e.clone());
+    }
+    v
 }
 
 /// Parses `WIDTHxHEIGHT` (or one number for a square).
@@ -80,7 +179,7 @@ pub fn parse_size(s: &str) -> std::result::Result<(usize, usize), String> {
 
 /// Times `iters` runs of `f` after `warmup` untimed ones, printing progress; returns the
 /// (median, p90, min) in milliseconds.
-fn time_iterations(label: &str, warmup: usize, iters: usize, mut f: impl FnMut() -> Result<()>) -> Result<(f64, f64, f64)> {
+fn time_iterations(label: &str, warmup: usize, iters: usize, f: &mut impl FnMut() -> Result<()>) -> Result<(f64, f64, f64)> {
     let mut times = Vec::with_capacity(iters);
     for i in 0..warmup + iters {
         let t = Instant::now();
@@ -108,7 +207,7 @@ pub fn summarise(v: &mut [f64]) -> (f64, f64, f64) {
     (at(0.5), at(0.9), v[0])
 }
 
-fn time_grasp<B: Backend>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_json::Value> {
+fn time_grasp<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_json::Value> {
     let expected = a.model.map(|m| match m {
         ModelChoice::Ssgd => GraspArch::Ssgd,
         ModelChoice::Grconvnet => GraspArch::Grconvnet,
@@ -118,79 +217,101 @@ fn time_grasp<B: Backend>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_jso
         return Err(Error::Input(format!("--crop {} must be a positive multiple of {}", a.crop, net.size_multiple())));
     }
     let x = Tensor::from_fn(&[a.objects, 4, a.crop, a.crop], |i| ((i * 7919) % 2000) as f32 / 1000.0 - 1.0);
-    let (median, p90, min) = time_iterations("grasp", a.warmup, a.iters, || {
+    let mut run = || {
         let maps = net.forward(b, &b.upload(&x)?)?;
         b.download(&maps.as_array()).map(|_| ())
-    })?;
-    let (backend, adapter) = backend_labels(b);
-    Ok(json!({
-        "stage": "grasp",
-        "backend": backend,
-        "adapter": adapter,
-        "model": net.arch(),
-        "objects": a.objects,
-        "input_shape": [a.objects, 4, a.crop, a.crop],
-        "iters": a.iters,
-        "warmup": a.warmup,
-        "latency_ms": { "median": median, "p90": p90, "min": min },
-        "throughput_objects_per_s": a.objects as f64 / (median / 1e3),
-        "peak_rss_mib": peak_rss_mib(),
-    }))
+    };
+    let times = time_iterations("grasp", a.warmup, a.iters, &mut run)?;
+    let gpu = pass_times(b, &mut run)?;
+    let counter = FlopCounter::new(CpuBackend);
+    GraspNetwork::load(&counter, w, expected)?.forward(&counter, &x)?;
+    let extra = json!({ "model": net.arch(), "objects": a.objects, "input_shape": [a.objects, 4, a.crop, a.crop] });
+    Ok(report(b, a, "grasp", times, counter.flops(), gpu, ("objects", a.objects as f64), extra))
 }
 
-fn time_swin<B: Backend>(b: &B, a: &BenchArgs, w: &Weights, prefix: &str) -> Result<serde_json::Value> {
+fn time_swin<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights, prefix: &str) -> Result<serde_json::Value> {
     let net = SwinBackbone::load(b, w, prefix)?;
     let (width, height) = a.size;
     let x = Tensor::from_fn(&[1, 3, height, width], |i| ((i * 7919) % 2000) as f32 / 1000.0 - 1.0);
-    let (median, p90, min) = time_iterations("swin", a.warmup, a.iters, || {
+    let mut run = || {
         let out = net.forward(b, &b.upload(&x)?)?;
         b.download(&out.stages.iter().collect::<Vec<_>>()).map(|_| ())
-    })?;
-    let (backend, adapter) = backend_labels(b);
-    Ok(json!({
-        "stage": "swin",
-        "backend": backend,
-        "adapter": adapter,
-        "config": net.config(),
-        "input_shape": [1, 3, height, width],
-        "iters": a.iters,
-        "warmup": a.warmup,
-        "latency_ms": { "median": median, "p90": p90, "min": min },
-        "throughput_images_per_s": 1e3 / median,
-        "peak_rss_mib": peak_rss_mib(),
-    }))
+    };
+    let times = time_iterations("swin", a.warmup, a.iters, &mut run)?;
+    let gpu = pass_times(b, &mut run)?;
+    let counter = FlopCounter::new(CpuBackend);
+    SwinBackbone::load(&counter, w, prefix)?.forward(&counter, &counter.upload(&x)?)?;
+    let extra = json!({ "config": net.config(), "input_shape": [1, 3, height, width] });
+    Ok(report(b, a, "swin", times, counter.flops(), gpu, ("images", 1.0), extra))
 }
 
-fn time_segment<B: Backend>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_json::Value> {
+fn time_segment<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_json::Value> {
     let opts = super::segment::SegOptions::evaluation(PathBuf::new());
     let model = SegmentationModel::load(b, w, opts.config(w)?)?;
     let (width, height) = a.size;
     let image = Tensor::from_fn(&[1, 3, height, width], |i| ((i * 7919) % 1000) as f32 / 1000.0);
     let mut detections = 0;
-    let (median, p90, min) = time_iterations("segment", a.warmup, a.iters, || {
+    let mut run = || {
         detections = model.forward(b, &image, false)?.detections.len();
         Ok(())
-    })?;
-    let (backend, adapter) = backend_labels(b);
-    Ok(json!({
-        "stage": "segment",
-        "backend": backend,
-        "adapter": adapter,
-        "input_shape": [1, 3, height, width],
-        "resize": { "min_size": model.config.min_size, "max_size": model.config.max_size },
-        "detections": detections,
-        "iters": a.iters,
-        "warmup": a.warmup,
-        "latency_ms": { "median": median, "p90": p90, "min": min },
-        "throughput_images_per_s": 1e3 / median,
-        "peak_rss_mib": peak_rss_mib(),
-    }))
+    };
+    let times = time_iterations("segment", a.warmup, a.iters, &mut run)?;
+    let gpu = pass_times(b, &mut run)?;
+    let counter = FlopCounter::new(CpuBackend);
+    SegmentationModel::load(&counter, w, opts.config(w)?)?.forward(&counter, &image, false)?;
+    let extra = json!({ "input_shape": [1, 3, height, width], "resize": { "min_size": model.config.min_size, "max_size": model.config.max_size }, "detections": detections });
+    Ok(report(b, a, "segment", times, counter.flops(), gpu, ("images", 1.0), extra))
+}
+
+/// The cascade's own per-step timings (`Detections::timings_ms`), median over the iterations.
+fn median_steps(runs: &[Vec<(String, f64)>]) -> serde_json::Value {
+    let Some(first) = runs.first() else { return json!({}) };
+    let steps: serde_json::Map<String, serde_json::Value> = first
+        .iter()
+        .map(|(k, _)| {
+            let mut v: Vec<f64> = runs.iter().filter_map(|r| r.iter().find(|(n, _)| n == k).map(|e| e.1)).collect();
+            (k.clone(), json!(summarise(&mut v).0))
+        })
+        .collect();
+    serde_json::Value::Object(steps)
+}
+
+fn time_all<B: Backend + DeviceStats>(b: B, a: &BenchArgs, seg: &Weights, grasp: &Weights) -> Result<serde_json::Value> {
+    let frame = super::grasp::load_frame(&a.rgb, &a.depth, 0.001)?;
+    // `ssgd detect`'s defaults: the score threshold the weights declare.
+    let seg_opts = super::segment::SegOptions { score_thresh: None, ..super::segment::SegOptions::evaluation(PathBuf::new()) };
+    let opts = || -> Result<DetectorOptions> { Ok(DetectorOptions { seg: seg_opts.config(seg)?, ..Default::default() }) };
+    let det = Detector::new(b, seg, grasp, opts()?)?;
+    let mut steps = Vec::new();
+    let (mut objects, mut grasps) = (0, 0);
+    let mut run = || {
+        let d = det.detect(&frame)?;
+        (objects, grasps) = (d.objects.len(), d.grasps.len());
+        steps.push(d.timings_ms);
+        Ok(())
+    };
+    let times = time_iterations("all", a.warmup, a.iters, &mut run)?;
+    let gpu = pass_times(det.backend(), &mut run)?;
+    let timed: Vec<_> = steps[a.warmup..a.warmup + a.iters].to_vec();
+    let counter = Detector::new(FlopCounter::new(CpuBackend), seg, grasp, opts()?)?;
+    counter.detect(&frame)?;
+    let extra = json!({ "input_shape": [1, 4, frame.height, frame.width], "frame": a.rgb, "objects_detected": objects, "grasps": grasps,
+                        "grasp_model": det.grasp_arch(), "steps_median_ms": median_steps(&timed) });
+    Ok(report(det.backend(), a, "all", times, counter.backend().flops(), gpu, ("frames", 1.0), extra))
 }
 
 /// Runs `ssgd bench`.
 pub fn run(a: &BenchArgs) -> Result<()> {
     if a.iters == 0 || a.objects == 0 {
         return Err(Error::Input("--iters and --objects must be at least 1".into()));
+    }
+    if let Some(n) = a.threads {
+        if n == 0 {
+            return Err(Error::Input("--threads must be at least 1".into()));
+        }
+        // Both thread pools read their size once, on first use: set them before any work.
+        std::env::set_var("MATMUL_NUM_THREADS", n.to_string());
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| Error::Input(format!("--threads {n}: {e}")))?;
     }
     let any = AnyBackend::select(a.backend)?;
     let v = match a.stage {
@@ -215,6 +336,16 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             let path = a.seg_weights.clone().unwrap_or_else(|| PathBuf::from("weights/ssgd_seg.safetensors"));
             let weights = Weights::open(crate::weights::existing(&path)?)?;
             with_backend!(&any, b => time_segment(b, a, &weights)?)
+        }
+        Stage::All => {
+            let seg_path = a.seg_weights.clone().unwrap_or_else(|| PathBuf::from("weights/ssgd_seg.safetensors"));
+            let seg = Weights::open(crate::weights::existing(&seg_path)?)?;
+            let grasp_path = a.grasp_weights.clone().unwrap_or_else(|| PathBuf::from("weights/ssgd_grasp.safetensors"));
+            let grasp = Weights::open(crate::weights::existing(&grasp_path)?)?;
+            match any {
+                AnyBackend::Cpu(b) => time_all(b, a, &seg, &grasp)?,
+                AnyBackend::Gpu(b) => time_all(*b, a, &seg, &grasp)?,
+            }
         }
     };
     emit_json(&v, a.json.as_deref())

@@ -115,6 +115,15 @@ pub fn mask_d_input(rgb: &[f32], depth: &[f32], mask: &[bool], h: usize, w: usiz
     })
 }
 
+/// The `[1, 4, h, w]` input of `layout` for one crop.
+pub fn network_input(layout: crate::ops::InputLayout, rgb: &[f32], depth: &[f32], mask: &[bool], h: usize, w: usize) -> Tensor {
+    match layout {
+        crate::ops::InputLayout::MaskD => mask_d_input(rgb, depth, mask, h, w),
+        crate::ops::InputLayout::RgbD => mask_d_input(rgb, depth, &vec![true; h * w], h, w),
+        crate::ops::InputLayout::DepthRgb => grconvnet_input(rgb, depth, h, w),
+    }
+}
+
 /// The crops as a `[K, 3]` tensor of (x0, y0, scale).
 pub fn crops_tensor(crops: &[Crop]) -> Tensor {
     Tensor::new(&[crops.len(), 3], crops.iter().flat_map(|c| [c.x0, c.y0, c.scale]).collect()).expect("three values per crop")
@@ -137,7 +146,7 @@ pub fn mask_d_reference(frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &
         let c = &crops.data()[o * 3..o * 3 + 3];
         let crop = Crop { x0: c[0], y0: c[1], scale: c[2], size: s };
         let (crgb, cd, cm) = sample_crop(&rgb, depth, w, h, &crop, |x, y| pasted.at(x, y) > p.mask_thresh);
-        let input = if p.masked_rgb { mask_d_input(&crgb, &cd, &cm, s, s) } else { grconvnet_input(&crgb, &cd, s, s) };
+        let input = network_input(p.layout, &crgb, &cd, &cm, s, s);
         out.extend_from_slice(input.data());
         out.extend(cm.iter().map(|&v| v as u8 as f32));
     }

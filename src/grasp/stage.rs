@@ -3,12 +3,12 @@
 //! image with GR-ConvNet's peak detection.
 
 use super::decode::{best_in_mask, decode, peak_local_max, DecodeParams, Map};
-use super::input::{crop_frame, grconvnet_input, mask_d_input, Crop};
+use super::input::{crop_frame, network_input, Crop};
 use super::{ImageGrasp, DEFAULT_LAMBDA};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::frame::{Mask, RgbdFrame};
-use crate::models::{GraspArch, GraspNetwork};
+use crate::models::GraspNetwork;
 use crate::Tensor;
 use std::time::Instant;
 
@@ -71,10 +71,7 @@ impl<B: Backend> GraspStage<B> {
     }
 
     fn input_for(&self, rgb: &[f32], depth: &[f32], mask: &[bool], h: usize, w: usize) -> Tensor {
-        match self.net.arch() {
-            GraspArch::Ssgd => mask_d_input(rgb, depth, mask, h, w),
-            GraspArch::Grconvnet => grconvnet_input(rgb, depth, h, w),
-        }
+        network_input(self.net.input_layout(), rgb, depth, mask, h, w)
     }
 
     fn run_network(&self, b: &B, input: &Tensor) -> Result<Vec<Tensor>> {

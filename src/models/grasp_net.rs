@@ -67,6 +67,7 @@ pub struct SsgdGraspNet<B: Backend> {
     decoder: Vec<Deconv<B>>,
     heads: Conv<B>,
     channels: usize,
+    rgbd_input: bool,
 }
 
 impl<B: Backend> SsgdGraspNet<B> {
@@ -105,7 +106,10 @@ impl<B: Backend> SsgdGraspNet<B> {
         let hw: Vec<f32> = [q.0.data(), a.0.data(), wd.0.data()].concat();
         let hb: Vec<f32> = [q.1.data(), a.1.data(), wd.1.data()].concat();
         let heads = Conv::from_tensors(b, &Tensor::new(&[4, c, 1, 1], hw)?, Some(&Tensor::new(&[4], hb)?), Conv2d::new(1, 0))?;
-        Ok(SsgdGraspNet { encoder, blocks, decoder, heads, channels: c })
+        // The RGB-D ablation's weights say so in their training config.
+        let config: Option<serde_json::Value> = w.meta("ssgd.config").and_then(|s| serde_json::from_str(s).ok());
+        let rgbd_input = config.as_ref().and_then(|c| c["input"].as_str()) == Some("rgbd");
+        Ok(SsgdGraspNet { encoder, blocks, decoder, heads, channels: c, rgbd_input })
     }
 
     /// Checks that the encoder, blocks and decoder chain for base width `c`.
@@ -140,6 +144,11 @@ impl<B: Backend> SsgdGraspNet<B> {
     /// Number of SE-Bottleneck blocks.
     pub fn blocks(&self) -> usize {
         self.blocks.len()
+    }
+
+    /// Whether the weights were trained on plain RGB-D rather than Mask-D (the ablation).
+    pub fn rgbd_input(&self) -> bool {
+        self.rgbd_input
     }
 
     /// Whether the blocks have squeeze-and-excitation (false for the ablation without SE).

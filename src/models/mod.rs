@@ -8,7 +8,7 @@ pub mod swin;
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};
-use crate::ops::SliceAxis;
+use crate::ops::{InputLayout, SliceAxis};
 use crate::weights::Weights;
 
 /// The four raw per-pixel output maps of a grasp network, each `[N, 1, H, W]`.
@@ -93,6 +93,16 @@ impl<B: Backend> GraspNetwork<B> {
         match self {
             GraspNetwork::Ssgd(_) => GraspArch::Ssgd,
             GraspNetwork::Grconvnet(_) => GraspArch::Grconvnet,
+        }
+    }
+
+    /// The channels the network takes: GR-ConvNet's depth-then-RGB, SS-GD's Mask-D, or plain
+    /// RGB-D for SS-GD weights trained on it (`"input": "rgbd"` in their `ssgd.config`).
+    pub fn input_layout(&self) -> InputLayout {
+        match self {
+            GraspNetwork::Ssgd(n) if n.rgbd_input() => InputLayout::RgbD,
+            GraspNetwork::Ssgd(_) => InputLayout::MaskD,
+            GraspNetwork::Grconvnet(_) => InputLayout::DepthRgb,
         }
     }
 

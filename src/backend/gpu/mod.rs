@@ -117,6 +117,17 @@ impl GpuBackend {
         self.recorder().pending_dispatches()
     }
 
+    /// Starts (or stops) timing every compute pass with GPU timestamps; false when the adapter
+    /// has no `TIMESTAMP_QUERY`.
+    pub fn set_profiling(&self, on: bool) -> bool {
+        self.recorder().set_profiling(&self.ctx, on)
+    }
+
+    /// (kernel, GPU milliseconds) of every pass timed and read back since the last call.
+    pub fn take_profile(&self) -> Vec<(&'static str, f64)> {
+        self.recorder().take_profile()
+    }
+
     fn recorder(&self) -> MutexGuard<'_, Recorder> {
         self.recorder.lock().unwrap_or_else(|e| e.into_inner())
     }
@@ -507,7 +518,7 @@ impl Backend for GpuBackend {
         let (k, h, w, m) = ops::mask_d_shape(&frame.shape, &masks.shape, &boxes.shape, &crops.shape)?;
         let out = self.alloc(&[k, 5, p.size, p.size])?;
         let stats = self.alloc(&[k, 2])?;
-        let prm = MaskDParams { k: k as u32, h: h as u32, w: w as u32, m: m as u32, s: p.size as u32, masked_rgb: p.masked_rgb as u32, thresh: p.mask_thresh, _pad0: 0 };
+        let prm = MaskDParams { k: k as u32, h: h as u32, w: w as u32, m: m as u32, s: p.size as u32, layout: p.layout.code(), thresh: p.mask_thresh, _pad0: 0 };
         let bytes = bytemuck::bytes_of(&prm);
         let pixels = k * p.size * p.size;
         self.run(

@@ -15,6 +15,39 @@ struct ParamChunk {
     bytes: Vec<u8>,
 }
 
+/// Passes timed per submit at most (two timestamps each; wgpu allows 4096 queries per set).
+const TIMED_PASSES: u32 = 2048;
+
+/// GPU timestamps at the start and end of every pass (adapters with `TIMESTAMP_QUERY`).
+struct Timestamps {
+    set: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    read: wgpu::Buffer,
+    /// Kernel of each timed pass since the last submit.
+    labels: Vec<&'static str>,
+    /// (kernel, milliseconds) of the passes of earlier submits.
+    done: Vec<(&'static str, f64)>,
+}
+
+impl Timestamps {
+    fn new(ctx: &GpuContext) -> Self {
+        let bytes = TIMED_PASSES as u64 * 16;
+        let buffer = |label, usage| ctx.device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes, usage, mapped_at_creation: false });
+        Timestamps {
+            set: ctx.device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("ssgd timestamps"), ty: wgpu::QueryType::Timestamp, count: 2 * TIMED_PASSES }),
+            resolve: buffer("ssgd timestamp resolve", wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC),
+            read: buffer("ssgd timestamp readback", wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
+            labels: Vec::new(),
+            done: Vec::new(),
+        }
+    }
+}
+
+/// The encoder in `slot`, created there on first use after a submit.
+fn open_encoder<'a>(slot: &'a mut Option<wgpu::CommandEncoder>, ctx: &GpuContext) -> &'a mut wgpu::CommandEncoder {
+    slot.get_or_insert_with(|| ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ssgd forward") }))
+}
+
 /// Work recorded since the last submit.
 pub struct Recorder {
     encoder: Option<wgpu::CommandEncoder>,
@@ -22,18 +55,36 @@ pub struct Recorder {
     used_chunks: usize,
     staging: Option<wgpu::Buffer>,
     dispatches: usize,
+    timestamps: Option<Timestamps>,
 }
 
 impl Recorder {
     /// An empty recorder.
     pub fn new() -> Self {
-        Recorder { encoder: None, chunks: Vec::new(), used_chunks: 0, staging: None, dispatches: 0 }
+        Recorder { encoder: None, chunks: Vec::new(), used_chunks: 0, staging: None, dispatches: 0, timestamps: None }
+    }
+
+    /// Starts (or stops) timing every pass with GPU timestamps; false when the adapter cannot.
+    pub fn set_profiling(&mut self, ctx: &GpuContext, on: bool) -> bool {
+        if !on {
+            self.timestamps = None;
+            return true;
+        }
+        if !ctx.features.contains(wgpu::Features::TIMESTAMP_QUERY) {
+            return false;
+        }
+        self.timestamps.get_or_insert_with(|| Timestamps::new(ctx));
+        true
+    }
+
+    /// (kernel, GPU milliseconds) of every pass timed and read back since the last call.
+    pub fn take_profile(&mut self) -> Vec<(&'static str, f64)> {
+        self.timestamps.as_mut().map(|t| std::mem::take(&mut t.done)).unwrap_or_default()
     }
 
     /// The open command encoder, created on first use after a submit.
     pub fn encoder(&mut self, ctx: &GpuContext) -> &mut wgpu::CommandEncoder {
-        self.encoder
-            .get_or_insert_with(|| ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ssgd forward") }))
+        open_encoder(&mut self.encoder, ctx)
     }
 
     /// Dispatches recorded since the last submit.
@@ -109,8 +160,19 @@ impl Recorder {
             layout: &pipeline.get_bind_group_layout(0),
             entries: &entries,
         });
-        let encoder = self.encoder(ctx);
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.1), timestamp_writes: None });
+        let timed = match &mut self.timestamps {
+            Some(t) if (t.labels.len() as u32) < TIMED_PASSES => {
+                t.labels.push(kernel.1);
+                Some(t.labels.len() as u32 - 1)
+            }
+            _ => None,
+        };
+        let encoder = open_encoder(&mut self.encoder, ctx);
+        let timestamp_writes = match (&self.timestamps, timed) {
+            (Some(t), Some(i)) => Some(wgpu::ComputePassTimestampWrites { query_set: &t.set, beginning_of_pass_write_index: Some(2 * i), end_of_pass_write_index: Some(2 * i + 1) }),
+            _ => None,
+        };
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.1), timestamp_writes });
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind_group, &[]);
         pass.dispatch_workgroups(x as u32, y as u32, 1);
@@ -138,13 +200,18 @@ impl Recorder {
             }));
         }
         let staging = self.staging.clone().expect("staging buffer created above");
-        let encoder = self.encoder(ctx);
+        open_encoder(&mut self.encoder, ctx);
+        let mut encoder = self.encoder.take().expect("encoder opened above");
         for ((buf, len), off) in reads.iter().zip(&offsets) {
             if *len > 0 {
                 encoder.copy_buffer_to_buffer(buf, 0, &staging, *off, *len);
             }
         }
-        let encoder = self.encoder.take().expect("encoder opened above");
+        let timed = self.timestamps.as_ref().map_or(0, |t| t.labels.len() as u64);
+        if let (Some(t), true) = (&self.timestamps, timed > 0) {
+            encoder.resolve_query_set(&t.set, 0..2 * timed as u32, &t.resolve, 0);
+            encoder.copy_buffer_to_buffer(&t.resolve, 0, &t.read, 0, 16 * timed);
+        }
         for chunk in &mut self.chunks[..self.used_chunks] {
             ctx.queue.write_buffer(&chunk.buffer, 0, &chunk.bytes);
             chunk.bytes.clear();
@@ -157,6 +224,12 @@ impl Recorder {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
+        let (ttx, trx) = std::sync::mpsc::channel();
+        if let (Some(t), true) = (&self.timestamps, timed > 0) {
+            t.read.slice(..16 * timed).map_async(wgpu::MapMode::Read, move |r| {
+                let _ = ttx.send(r);
+            });
+        }
         ctx.device
             .poll(wgpu::PollType::wait_indefinitely())
             .map_err(|e| Error::Gpu(format!("waiting for the GPU failed: {e}")))?;
@@ -173,6 +246,20 @@ impl Recorder {
                 .collect()
         };
         staging.unmap();
+        if let (Some(t), true) = (&mut self.timestamps, timed > 0) {
+            trx.recv()
+                .map_err(|_| Error::Gpu("timestamp readback callback dropped".into()))?
+                .map_err(|e| Error::Gpu(format!("timestamp readback failed: {e}")))?;
+            let period_ms = ctx.queue.get_timestamp_period() as f64 * 1e-6;
+            {
+                let view = t.read.slice(..16 * timed).get_mapped_range().map_err(|e| Error::Gpu(format!("timestamp mapping failed: {e}")))?;
+                let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&view[..]);
+                for (i, label) in t.labels.drain(..).enumerate() {
+                    t.done.push((label, ticks[2 * i + 1].saturating_sub(ticks[2 * i]) as f64 * period_ms));
+                }
+            }
+            t.read.unmap();
+        }
         Ok(out)
     }
 }
