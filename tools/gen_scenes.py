@@ -3,22 +3,30 @@
 
 Objects from ../shared/ycb (collision mesh as the visual where the visual mesh is missing),
 pybullet_data's random_urdfs and primitive shapes are dropped into piles of 1 to 20 objects on a
-table and rendered from a top-down RGB-D camera (640 x 480, fx = fy = 615 as a RealSense D435,
-height and tilt randomised), with randomised colours, table textures, lighting, and
-RealSense-like depth noise and holes. Each scene folder gets rgb.png, depth.png (uint16 mm, 0 =
-hole), mask.png (uint16 instance ids, 0 = background), camera.json and grasps.json (one
-antipodal grasp rectangle per visible object, from its mask: tools/grasp_targets.py); the
-dataset gets annotations.json in COCO format (uncompressed RLE masks).
+table or in a tray and rendered from a top-down RGB-D camera (640 x 480, fx = fy = 615 as a
+RealSense D435, height and tilt randomised), with randomised colours, backgrounds (plain,
+textured, or a wrinkled cloth-like sheet), lighting, and RealSense-like depth noise and holes.
+Each scene folder gets rgb.png, depth.png (uint16 mm, 0 = hole), mask.png (uint16 instance ids,
+0 = background), camera.json and grasps.json (one antipodal grasp rectangle per visible object,
+from its mask: tools/grasp_targets.py), the same rectangles in the Cornell format
+(grasps_cpos.txt: four "x y" corner lines each; with --check-grasps, rectangles the simulated
+gripper failed with go to grasps_cneg.txt), and the dataset gets annotations.json in COCO format
+(uncompressed RLE masks). `--check-grasps` executes every label with the simulated parallel-jaw
+gripper (tools/sim_gripper.py: approach, close, lift 15 cm, hold 1 s) and records the outcome as
+"sim_success" in grasps.json.
 
 The `test` split holds out objects (random_urdfs 900-999, three YCB models) and table colours.
 
 Usage: .venv/bin/python tools/gen_scenes.py --out data/train --count 200 --split train --seed 0
+       [--check-grasps] [--tray-prob 0.3] [--cloth-prob 0.3]
 """
 import argparse
 import json
 import math
 import os
 import sys
+
+import tempfile
 
 import numpy as np
 import pybullet as p
@@ -27,6 +35,7 @@ from PIL import Image
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from grasp_targets import grasp_rectangle  # noqa: E402
+from sim_gripper import Gripper, execute  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 YCB = os.path.join(HERE, "..", "..", "shared", "ycb")
@@ -76,15 +85,57 @@ def load_random_urdf(split, pos, orn, rng):
     return body
 
 
-def table(rng, split):
+def cloth_texture(rng, base):
+    """A wrinkled-cloth texture: random folds (sums of oriented sinusoids) shading the colour,
+    plus fine weave noise; written to a temporary PNG for pybullet."""
+    n = 256
+    yy, xx = np.mgrid[:n, :n] / n
+    shade = np.zeros((n, n))
+    for _ in range(6):
+        a, f, ph = rng.uniform(0, np.pi), rng.uniform(2, 9), rng.uniform(0, 2 * np.pi)
+        shade += rng.uniform(0.3, 1.0) * np.sin(2 * np.pi * f * (np.cos(a) * xx + np.sin(a) * yy) + ph)
+    shade = 0.75 + 0.25 * shade / np.abs(shade).max() + rng.normal(0, 0.03, (n, n))
+    img = np.clip(np.asarray(base)[None, None, :] * shade[..., None] * 255, 0, 255).astype(np.uint8)
+    path = os.path.join(tempfile.gettempdir(), f"ssgd_cloth_{os.getpid()}.png")
+    Image.fromarray(img).save(path)
+    return path
+
+
+def cloth_sheet(rng, base):
+    """A cloth-like sheet lying on the table: a heightfield with smooth wrinkles up to ~6 mm."""
+    rows = cols = 64
+    yy, xx = np.mgrid[:rows, :cols] / rows
+    h = np.zeros((rows, cols))
+    for _ in range(5):
+        a, f, ph = rng.uniform(0, np.pi), rng.uniform(1.5, 6), rng.uniform(0, 2 * np.pi)
+        h += np.sin(2 * np.pi * f * (np.cos(a) * xx + np.sin(a) * yy) + ph)
+    h = (h - h.min()) / max(np.ptp(h), 1e-6) * 0.006
+    shape = p.createCollisionShape(p.GEOM_HEIGHTFIELD, meshScale=[0.9 / rows, 0.9 / cols, 1.0], heightfieldData=h.reshape(-1).tolist(),
+                                   numHeightfieldRows=rows, numHeightfieldColumns=cols)
+    sheet = p.createMultiBody(0, shape, -1, [0, 0, 0.003])
+    tex = p.loadTexture(cloth_texture(rng, base))
+    p.changeVisualShape(sheet, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
+    return sheet
+
+
+def table(rng, split, cloth_prob=0.0):
     plane = p.loadURDF("plane.urdf")
     # Held-out table colours for the test split: bluish; training: everything else.
     base = rng.uniform([0.0, 0.2, 0.5], [0.3, 0.5, 0.9]) if split == "test" else rng.uniform([0.3, 0.2, 0.05], [0.95, 0.9, 0.5])
     p.changeVisualShape(plane, -1, rgbaColor=list(base) + [1])
-    if rng.random() < 0.4:
+    if cloth_prob > 0 and rng.random() < cloth_prob:
+        cloth_sheet(rng, base)
+    elif rng.random() < 0.4:
         tex = p.loadTexture(os.path.join(pybullet_data.getDataPath(), str(rng.choice(["checker_blue.png", "checker_grid.jpg"]))))
         p.changeVisualShape(plane, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
     return plane
+
+
+def tray(rng):
+    """pybullet_data's tray, scaled to 0.42 m, in a random colour; returns its inner half-extent."""
+    body = p.loadURDF(os.path.join(pybullet_data.getDataPath(), "tray", "traybox.urdf"), [0, 0, 0], globalScaling=0.7)
+    p.changeVisualShape(body, -1, rgbaColor=list(rng.uniform(0.2, 0.9, 3)) + [1])
+    return 0.14
 
 
 def render(rng):
@@ -101,7 +152,7 @@ def render(rng):
     rgb = np.asarray(rgba, np.uint8).reshape(H, W, 4)[..., :3]
     zbuf = np.asarray(zbuf, np.float64).reshape(H, W)
     depth = far * near / (far - (far - near) * zbuf)
-    return rgb, depth, np.asarray(seg, np.int64).reshape(H, W)
+    return rgb, depth, np.asarray(seg, np.int64).reshape(H, W), view
 
 
 def realsense_noise(depth, rng):
@@ -115,6 +166,42 @@ def realsense_noise(depth, rng):
         yy, xx = np.ogrid[:H, :W]
         d[(yy - cy) ** 2 + (xx - cx) ** 2 <= r * r] = 0
     return d
+
+
+def deproject(view, u, v, z):
+    """World point of pixel (u, v) at optical depth z for pybullet view matrix `view`."""
+    cam = np.array([(u - (W - 1) / 2) * z / F, -(v - (H - 1) / 2) * z / F, -z, 1.0])
+    world = np.linalg.inv(np.asarray(view).reshape(4, 4).T) @ cam
+    return world[:3]
+
+
+def world_grasp(view, depth, mask, cx, cy, ang, wo):
+    """The image rectangle as a top-down gripper pose: position at the median depth of the mask
+    around the centre, yaw of the opening axis, opening width in metres."""
+    r = 6
+    yy, xx = np.ogrid[:H, :W]
+    near = mask & ((yy - cy) ** 2 + (xx - cx) ** 2 <= r * r)
+    z = float(np.median(depth[near])) if near.any() else float(np.median(depth[mask]))
+    c = deproject(view, cx, cy, z)
+    tip = deproject(view, cx + np.cos(ang) * 10, cy - np.sin(ang) * 10, z) - c
+    w_open = wo * z / F
+    return {"xyz": list(c), "yaw": float(np.arctan2(tip[1], tip[0])), "w_open": w_open, "w_close": 0.4 * w_open}
+
+
+def corners(cx, cy, ang, wo, jaw):
+    """GR-ConvNet's Grasp.as_gr corners as (x, y)."""
+    xo, yo = np.cos(ang), np.sin(ang)
+    y1, x1 = cy + wo / 2 * yo, cx - wo / 2 * xo
+    y2, x2 = cy - wo / 2 * yo, cx + wo / 2 * xo
+    return [(x1 - jaw / 2 * yo, y1 - jaw / 2 * xo), (x2 - jaw / 2 * yo, y2 - jaw / 2 * xo),
+            (x2 + jaw / 2 * yo, y2 + jaw / 2 * xo), (x1 + jaw / 2 * yo, y1 + jaw / 2 * xo)]
+
+
+def check_grasp(grip, state, pose, body, bodies):
+    """Executes a label with the simulated gripper, then restores the scene to `state`."""
+    got = execute(grip, bodies, pose)
+    p.restoreState(state)
+    return got == body
 
 
 def rle(mask):
@@ -134,12 +221,16 @@ def scene(idx, args, rng, coco):
     p.resetSimulation()
     p.setAdditionalSearchPath(pybullet_data.getDataPath())
     p.setGravity(0, 0, -9.81)
-    table(rng, args.split)
+    table(rng, args.split, args.cloth_prob)
+    spread = (0.13, 0.1)
+    if args.tray_prob > 0 and rng.random() < args.tray_prob:
+        half = tray(rng)
+        spread = (half - 0.03, half - 0.03)
     n = int(rng.integers(args.min_objects, args.max_objects + 1))
     ycb = ycb_models(args.split)
     bodies = []
     for _ in range(n):
-        pos = [rng.uniform(-0.13, 0.13), rng.uniform(-0.1, 0.1), rng.uniform(0.05, 0.35)]
+        pos = [rng.uniform(-spread[0], spread[0]), rng.uniform(-spread[1], spread[1]), rng.uniform(0.05, 0.35)]
         orn = p.getQuaternionFromEuler(list(rng.uniform(0, 2 * np.pi, 3)))
         r = rng.random()
         if r < 0.35 and ycb:
@@ -152,13 +243,17 @@ def scene(idx, args, rng, coco):
             p.stepSimulation()
     for _ in range(240):
         p.stepSimulation()
-    rgb, depth, seg = render(rng)
+    rgb, depth, seg, view = render(rng)
     depth_noisy = realsense_noise(depth, rng)
     name = f"scene_{idx:05d}"
     out = os.path.join(args.out, name)
     os.makedirs(out, exist_ok=True)
     inst = np.zeros((H, W), np.uint16)
     grasps = []
+    cpos, cneg = [], []
+    if args.check_grasps:
+        grip = Gripper()
+        state = p.saveState()
     k = 0
     for body in bodies:
         m = seg == body
@@ -169,7 +264,13 @@ def scene(idx, args, rng, coco):
         cx, cy, ang, wo, jaw = grasp_rectangle(m)
         ys, xs = np.nonzero(m)
         bbox = [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)]
-        grasps.append({"object": k, "x": cx, "y": cy, "angle_rad": ang, "width_open_px": wo, "jaw_px": jaw})
+        label = {"object": k, "x": cx, "y": cy, "angle_rad": ang, "width_open_px": wo, "jaw_px": jaw}
+        ok = True
+        if args.check_grasps:
+            ok = check_grasp(grip, state, world_grasp(view, depth, m, cx, cy, ang, wo), body, bodies)
+            label["sim_success"] = ok
+        grasps.append(label)
+        (cpos if ok else cneg).extend(f"{x:.2f} {y:.2f}" for x, y in corners(cx, cy, ang, wo, jaw))
         coco["annotations"].append({"id": len(coco["annotations"]) + 1, "image_id": idx, "category_id": 1, "bbox": bbox,
                                     "area": int(m.sum()), "iscrowd": 0, "segmentation": rle(m)})
     coco["images"].append({"id": idx, "file_name": f"{name}/rgb.png", "width": W, "height": H})
@@ -178,6 +279,9 @@ def scene(idx, args, rng, coco):
     Image.fromarray(inst).save(os.path.join(out, "mask.png"))
     json.dump({"fx": F, "fy": F, "cx": (W - 1) / 2, "cy": (H - 1) / 2, "width": W, "height": H}, open(os.path.join(out, "camera.json"), "w"))
     json.dump(grasps, open(os.path.join(out, "grasps.json"), "w"), indent=1)
+    for name, lines in (("grasps_cpos.txt", cpos), ("grasps_cneg.txt", cneg)):
+        if lines or name == "grasps_cpos.txt":
+            open(os.path.join(out, name), "w").write("".join(line + "\n" for line in lines))
     return k
 
 
@@ -189,14 +293,26 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--min-objects", type=int, default=1)
     ap.add_argument("--max-objects", type=int, default=20)
+    ap.add_argument("--tray-prob", type=float, default=0.0, help="probability of a tray under the pile")
+    ap.add_argument("--cloth-prob", type=float, default=0.0, help="probability of a wrinkled cloth-like sheet as background")
+    ap.add_argument("--check-grasps", action="store_true", help="execute every label with the simulated gripper")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     p.connect(p.DIRECT)
     rng = np.random.default_rng(args.seed)
     coco = {"images": [], "annotations": [], "categories": [{"id": 1, "name": "object"}]}
+    checked = held = 0
     for i in range(args.count):
         k = scene(i, args, rng, coco)
-        print(f"scene {i + 1}/{args.count}: {k} visible objects", flush=True)
+        line = f"scene {i + 1}/{args.count}: {k} visible objects"
+        if args.check_grasps:
+            labels = json.load(open(os.path.join(args.out, f"scene_{i:05d}", "grasps.json")))
+            checked += len(labels)
+            held += sum(g["sim_success"] for g in labels)
+            line += f", {sum(g['sim_success'] for g in labels)} labels held in simulation"
+        print(line, flush=True)
+    if args.check_grasps:
+        print(f"simulated label check: {held} / {checked} grasps held ({100 * held / max(1, checked):.1f} %)")
     json.dump(coco, open(os.path.join(args.out, "annotations.json"), "w"))
     p.disconnect()
 
