@@ -11,12 +11,13 @@ from above at the grasp pose, open to w_open, close no further than w_close, lif
 A grasp succeeds when an object is still between the fingers after the hold; it is removed. A
 scene ends when it is cleared or after 3 consecutive failures (or 2 x objects + 5 rounds).
 
-Methods (all through the ssgd CLI, CPU backend):
-  ssgd        `ssgd detect` (segmentation + SS-GD on every object); executes the top object's grasp
+Methods (all through the ssgd CLI, CPU backend); each executes the first grasp of its ranking
+that the gripper can open (`first_that_fits`):
+  ssgd        `ssgd detect` (segmentation + SS-GD on every object), highest object first
   ssgd_no_se  the same with the SS-GD net trained without SE blocks (--no-se weights)
   ssgd_rgbd   the same with the SS-GD net trained on RGB-D instead of Mask-D (--rgbd weights)
-  grconvnet   `ssgd grasp` with the official GR-ConvNet checkpoint on the whole image; executes
-              its best peak
+  grconvnet   `ssgd grasp` with the official GR-ConvNet checkpoint on the whole image, its 10
+              best peaks by quality
 
 Reports the grasp success rate SR = SG / (SG + FG) and the percentage of objects cleared, per
 scene and in total, and the mean time per grasp decision (the ssgd run's own inference time, and
@@ -42,7 +43,7 @@ from PIL import Image
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import gen_scenes  # noqa: E402
-from sim_gripper import HZ, Gripper, execute  # noqa: E402
+from sim_gripper import HZ, STROKE, Gripper, execute  # noqa: E402
 
 W, H, F = gen_scenes.W, gen_scenes.H, gen_scenes.F
 CAM_HEIGHT = 0.70
@@ -116,6 +117,13 @@ def in_workspace(b):
     return abs(pos[0]) < 0.3 and abs(pos[1]) < 0.24 and pos[2] > -0.05
 
 
+def first_that_fits(grasps, width_m):
+    """The robot's choice from a ranked list (SS-GD: highest object first; GR-ConvNet: best
+    quality first): the first grasp whose opening the gripper can make (the labels open 1.2 x
+    the object, so up to 1.2 x the stroke), else the first."""
+    return next((g for g in grasps if width_m(g) <= 1.2 * STROKE), grasps[0])
+
+
 def ssgd_pose(args, method, out):
     cmd = [args.ssgd, "detect", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
            "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json"]
@@ -129,13 +137,13 @@ def ssgd_pose(args, method, out):
     r = json.load(open(f"{out}/result.json"))
     if not r["grasps"]:
         return None, r["timings_ms"]["total"], wall
-    g = r["grasps"][0]
+    g = first_that_fits(r["grasps"], lambda g: g["width_open_m"])
     return {"xyz": g["robot_xyz_m"], "yaw": g["robot_yaw_rad"], "w_open": g["width_open_m"], "w_close": g["width_close_m"]}, r["timings_ms"]["total"], wall
 
 
 def grconvnet_pose(args, out, depth):
     cmd = [args.ssgd, "grasp", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
-           "--grasp-weights", args.grconvnet_weights, "--json", f"{out}/result.json"]
+           "--grasp-weights", args.grconvnet_weights, "--max-grasps", "10", "--json", f"{out}/result.json"]
     t = time.time()
     subprocess.run(cmd, check=True, capture_output=True)
     wall = time.time() - t
@@ -143,10 +151,14 @@ def grconvnet_pose(args, out, depth):
     total = sum(r["timings_ms"].values())
     if not r["grasps"]:
         return None, total, wall
-    g = r["grasps"][0]
+    d = np.asarray(Image.open(f"{out}/depth.png"), np.float64) / 1000.0
+
+    def metres(g):
+        z = d[int(g["pixel"]["y"]), int(g["pixel"]["x"])]
+        return g["width_open_px"] * (z if z > 0 else CAM_HEIGHT) / F
+    g = first_that_fits(r["grasps"], metres)
     u, v = g["pixel"]["x"], g["pixel"]["y"]
     # The robot side of the baseline: median depth of the noisy map around the peak.
-    d = np.asarray(Image.open(f"{out}/depth.png"), np.float64) / 1000.0
     win = d[max(0, int(v) - 2):int(v) + 3, max(0, int(u) - 2):int(u) + 3]
     win = win[win > 0]
     z = float(np.median(win)) if win.size else float(depth[int(v), int(u)])
@@ -166,7 +178,7 @@ def run_scene(args, method, kind, idx, n, spread, seed):
     bodies, rng = build_scene(seed, n, spread)
     start = len(bodies)
     grip = Gripper()
-    sg = fg = consecutive = 0
+    sg = fg = consecutive = no_grasp = 0
     times, walls = [], []
     rounds = 0
     while bodies and consecutive < 3 and rounds < 2 * start + 5:
@@ -192,8 +204,10 @@ def run_scene(args, method, kind, idx, n, spread, seed):
         for b in [b for b in bodies if not in_workspace(b)]:
             p.removeBody(b)
             bodies.remove(b)
-        print(f"  {method} {kind} {idx}: round {rounds} {'success' if got is not None else 'failure'} ({len(bodies)} left)", file=sys.stderr, flush=True)
-    return {"scene": f"{kind}_{idx:02d}", "objects": start, "successes": sg, "failures": fg, "cleared": sg,
+        outcome = "success" if got is not None else ("failure: no grasp" if pose is None else "failure: not held")
+        no_grasp += pose is None
+        print(f"  {method} {kind} {idx}: round {rounds} {outcome} ({len(bodies)} left)", file=sys.stderr, flush=True)
+    return {"scene": f"{kind}_{idx:02d}", "objects": start, "successes": sg, "failures": fg, "no_grasp": no_grasp, "cleared": sg,
             "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
 
 
@@ -202,7 +216,8 @@ def summarise(rows):
     fg = sum(r["failures"] for r in rows)
     objs = sum(r["objects"] for r in rows)
     ms = [r["mean_ms"] for r in rows if r["mean_ms"] is not None]
-    return {"sr": sg / max(1, sg + fg), "cleared": sum(r["cleared"] for r in rows) / max(1, objs), "successes": sg, "failures": fg, "objects": objs,
+    return {"sr": sg / max(1, sg + fg), "cleared": sum(r["cleared"] for r in rows) / max(1, objs), "successes": sg, "failures": fg,
+            "no_grasp": sum(r.get("no_grasp", 0) for r in rows), "objects": objs,
             "mean_ms": float(np.mean(ms)) if ms else None}
 
 
