@@ -1,5 +1,7 @@
-//! Kernel benchmarks: matmul and conv2d on the CPU and GPU backends, reported as GFLOP/s
-//! (criterion's element throughput is set to the op's floating-point operation count).
+//! Kernel benchmarks: matmul, conv2d, conv_transpose2d (the grasp decoder's strided col2im
+//! layers and its 9x9 output layer) and the fused window attention on the CPU and GPU backends,
+//! reported as GFLOP/s (criterion's element throughput is set to the op's floating-point
+//! operation count); and the whole SS-GD grasp network end to end.
 //!
 //! Run: `cargo bench --bench kernels` (set `SSGD_BENCH_QUICK=1` for a short run).
 
@@ -7,7 +9,9 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use ssgd::backend::cpu::CpuBackend;
 use ssgd::backend::gpu::GpuBackend;
 use ssgd::backend::Backend;
-use ssgd::ops::{Activation, Conv2d};
+use ssgd::models::{grasp_net, GraspNetwork};
+use ssgd::ops::{Activation, Conv2d, ConvTranspose2d, WindowAttention};
+use ssgd::weights::{self, Weights};
 use ssgd::Tensor;
 use std::time::Duration;
 
@@ -44,14 +48,61 @@ fn bench_backend<B: Backend>(c: &mut Criterion, b: &B, label: &str) {
         });
     }
     g.finish();
+    let mut g = c.benchmark_group(format!("conv_transpose2d/{label}"));
+    // (cin, cout, input size, kernel, stride, padding): decoder.2 and decoder.3 at C = 16.
+    for (cin, cout, hw, k, s, pad) in [(32usize, 16usize, 112usize, 4usize, 2usize, 1usize), (16, 16, 224, 9, 1, 4)] {
+        let x = b.upload(&input(&[1, cin, hw, hw])).unwrap();
+        let w = b.upload(&input(&[cin, cout, k, k])).unwrap();
+        let p = ConvTranspose2d::new(s, pad, 0);
+        g.throughput(Throughput::Elements((2 * cin * cout * hw * hw * k * k) as u64));
+        g.bench_with_input(BenchmarkId::from_parameter(format!("{cin}x{hw}x{hw}->{cout}_k{k}_s{s}")), &k, |bench, _| {
+            bench.iter(|| {
+                let z = b.conv_transpose2d(&x, &w, None, &p).unwrap();
+                b.download(&[&z]).unwrap()
+            })
+        });
+    }
+    g.finish();
+    let mut g = c.benchmark_group(format!("window_attention/{label}"));
+    // Swin-T stage 1 at 224: 56 x 56 tokens, C = 96, 3 heads, window 7, shifted.
+    let (hw, ch, heads) = (56usize, 96usize, 3usize);
+    let qkv = b.upload(&input(&[1, hw, hw, 3 * ch])).unwrap();
+    let bias = b.upload(&input(&[3 * ch])).unwrap();
+    let rel = b.upload(&input(&[heads, 49, 49])).unwrap();
+    let p = WindowAttention { heads, window: (7, 7), shift: (3, 3) };
+    g.throughput(Throughput::Elements((2 * 2 * (hw / 7) * (hw / 7) * 49 * 49 * ch) as u64));
+    g.bench_function("56x56_c96_h3_shifted", |bench| {
+        bench.iter(|| {
+            let z = b.window_attention(&qkv, &bias, &rel, &p).unwrap();
+            b.download(&[&z]).unwrap()
+        })
+    });
+    g.finish();
+}
+
+/// The SS-GD grasp network (C = 16, the shipped size, seeded random weights) on one 224 crop.
+fn end_to_end<B: Backend>(c: &mut Criterion, b: &B, label: &str) {
+    let w = Weights::from_bytes(weights::to_bytes(&grasp_net::random_weights(16, 5, 0), None).unwrap(), "seeded random SS-GD").unwrap();
+    let net = GraspNetwork::load(b, &w, None).unwrap();
+    let x = input(&[1, 4, 224, 224]);
+    let mut g = c.benchmark_group(format!("grasp_net/{label}"));
+    g.bench_function("c16_224", |bench| {
+        bench.iter(|| {
+            let maps = net.forward(b, &b.upload(&x).unwrap()).unwrap();
+            b.download(&maps.as_array()).unwrap()
+        })
+    });
+    g.finish();
 }
 
 fn kernels(c: &mut Criterion) {
     bench_backend(c, &CpuBackend, "cpu");
+    end_to_end(c, &CpuBackend, "cpu");
     match GpuBackend::new() {
         Ok(g) => {
             println!("GPU adapter: {}", g.name());
             bench_backend(c, &g, "gpu");
+            end_to_end(c, &g, "gpu");
         }
         Err(e) => println!("SKIPPED GPU benches: {e}"),
     }
