@@ -19,8 +19,9 @@ that the gripper can open (`first_that_fits`):
   grconvnet   `ssgd grasp` with the official GR-ConvNet checkpoint on the whole image, its 10
               best peaks by quality
 
-Reports the grasp success rate SR = SG / (SG + FG) and the percentage of objects cleared, per
-scene and in total, and the mean time per grasp decision (the ssgd run's own inference time, and
+Reports the grasp success rate SR = SG / (SG + FG) over executed grasps (rounds where the method
+proposed no grasp are counted apart, `no_grasp`, and as failures in `sr_all_rounds`; they count
+towards the 3 consecutive failures) and the percentage of objects cleared, per scene and in total, and the mean time per grasp decision (the ssgd run's own inference time, and
 the wall time of the call). Seeded: the same seed gives the same scenes for every method.
 
 Usage: .venv/bin/python tools/clutter_bench.py --methods ssgd grconvnet [--light 10] [--heavy 5]
@@ -214,10 +215,13 @@ def run_scene(args, method, kind, idx, n, spread, seed):
 def summarise(rows):
     sg = sum(r["successes"] for r in rows)
     fg = sum(r["failures"] for r in rows)
+    none = sum(r.get("no_grasp", 0) for r in rows)
     objs = sum(r["objects"] for r in rows)
     ms = [r["mean_ms"] for r in rows if r["mean_ms"] is not None]
-    return {"sr": sg / max(1, sg + fg), "cleared": sum(r["cleared"] for r in rows) / max(1, objs), "successes": sg, "failures": fg,
-            "no_grasp": sum(r.get("no_grasp", 0) for r in rows), "objects": objs,
+    # SR over executed grasps; rounds where the method proposed nothing are not grasps (they
+    # still count towards the 3 consecutive failures that end a scene).
+    return {"sr": sg / max(1, sg + fg - none), "sr_all_rounds": sg / max(1, sg + fg), "cleared": sum(r["cleared"] for r in rows) / max(1, objs),
+            "successes": sg, "failures": fg, "no_grasp": none, "objects": objs,
             "mean_ms": float(np.mean(ms)) if ms else None}
 
 
@@ -248,12 +252,13 @@ def main():
         results[method] = {k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}
         os.makedirs(args.out, exist_ok=True)
         json.dump(results, open(os.path.join(args.out, "results.json"), "w"), indent=1)
-    print(f"\n{'method':<12}{'light SR':>10}{'heavy SR':>10}{'light clr':>11}{'heavy clr':>11}{'ms/decision':>13}")
+    print(f"\n{'method':<12}{'light SR':>10}{'heavy SR':>10}{'light clr':>11}{'heavy clr':>11}{'no grasp':>10}{'ms/decision':>13}")
     for m, r in results.items():
         l, h = r["light"]["total"], r["heavy"]["total"]
         ms = [x for x in (l["mean_ms"], h["mean_ms"]) if x is not None]
-        fmt = lambda v: f"{100 * v:.1f} %"
-        print(f"{m:<12}{fmt(l['sr']):>10}{fmt(h['sr']):>10}{fmt(l['cleared']):>11}{fmt(h['cleared']):>11}{(np.mean(ms) if ms else float('nan')):>13.0f}")
+        fmt = lambda v: f"{100 * v:.1f} %"  # noqa: E731
+        print(f"{m:<12}{fmt(l['sr']):>10}{fmt(h['sr']):>10}{fmt(l['cleared']):>11}{fmt(h['cleared']):>11}"
+              f"{l['no_grasp'] + h['no_grasp']:>10}{(np.mean(ms) if ms else float('nan')):>13.0f}")
     print(f"results: {os.path.join(args.out, 'results.json')}")
 
 
