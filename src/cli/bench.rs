@@ -76,7 +76,7 @@ pub struct BenchArgs {
     /// Depth (16-bit PNG in mm, float TIFF or .npy in m) for `--stage all`.
     #[arg(long, default_value = "examples/scene_pile/depth.png")]
     pub depth: PathBuf,
-    /// CPU threads (for the CPU backend's GEMM and loops); default: all cores.
+    /// CPU threads of the CPU backend (rayon's pool; also `RAYON_NUM_THREADS`); default: all cores.
     #[arg(long)]
     pub threads: Option<usize>,
     /// Write the JSON result here instead of stdout.
@@ -309,8 +309,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         if n == 0 {
             return Err(Error::Input("--threads must be at least 1".into()));
         }
-        // Both thread pools read their size once, on first use: set them before any work.
-        std::env::set_var("MATMUL_NUM_THREADS", n.to_string());
+        // The CPU backend's one thread pool (its SGEMM calls are single-threaded).
         rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| Error::Input(format!("--threads {n}: {e}")))?;
     }
     let any = AnyBackend::select(a.backend)?;

@@ -1,17 +1,62 @@
-//! CPU convolutions on SGEMM (`matrixmultiply`, multithreaded): pointwise convolutions multiply
-//! the input planes directly, other convolutions unroll the input in blocks of output rows
-//! (im2col, one contiguous or strided copy per kernel tap and row), stride-1 transposed
-//! convolutions run as the equivalent convolution with the flipped kernel, and strided transposed
-//! convolutions multiply first and scatter-add the products into the output (col2im), so that
-//! no multiply-by-inserted-zero is done. Bias, residual and activation are one epilogue pass.
+//! CPU convolutions on SGEMM (`matrixmultiply`'s single-threaded kernels; all parallelism is
+//! rayon's, one pool): pointwise convolutions multiply the input planes directly (column blocks
+//! in parallel), other convolutions unroll the input in blocks of output rows (im2col, one
+//! contiguous or strided copy per kernel tap and row; each block unrolled and multiplied by one
+//! thread, in its cache), stride-1 transposed convolutions run as the equivalent convolution with
+//! the flipped kernel, and strided transposed convolutions multiply first and scatter-add the
+//! products into the output (col2im), so that no multiply-by-inserted-zero is done. Bias,
+//! residual and activation are one epilogue pass.
 
 use super::activate;
 use crate::ops::{Activation, Conv2d, ConvTranspose2d};
 use crate::Tensor;
 use rayon::prelude::*;
 
-/// Floats of unrolled input per im2col block (4 MiB: a core's L2 on common server CPUs).
-const BLOCK_FLOATS: usize = 1 << 20;
+/// Floats of unrolled input per im2col block (1 MiB: well inside one core's L2).
+const BLOCK_FLOATS: usize = 1 << 18;
+
+/// Columns per task of a parallel GEMM split by columns.
+const MIN_COLUMNS: usize = 256;
+
+/// An output pointer shared by tasks that write disjoint blocks of it.
+#[derive(Clone, Copy)]
+pub struct SharedOut(*mut f32);
+
+// SAFETY: every task writes a block no other task touches (see the call sites).
+unsafe impl Send for SharedOut {}
+unsafe impl Sync for SharedOut {}
+
+impl SharedOut {
+    /// Wraps `out`.
+    pub fn new(out: &mut [f32]) -> Self {
+        SharedOut(out.as_mut_ptr())
+    }
+
+    /// The pointer `offset` floats in.
+    ///
+    /// # Safety
+    /// `offset` must be inside the wrapped slice.
+    pub unsafe fn at(self, offset: usize) -> *mut f32 {
+        self.0.add(offset)
+    }
+}
+
+/// `C[m x n] = A · B` split into column blocks over rayon's threads (A row-major `m x k`, B
+/// row-major `k x n` with row stride `ldb`, C row-major with row stride `ldc`).
+///
+/// # Safety
+/// As [`gemm`], for the whole `m x n` product.
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn gemm_by_columns(m: usize, k: usize, n: usize, a: *const f32, b: *const f32, ldb: usize, c: *mut f32, ldc: usize) {
+    let tasks = rayon::current_num_threads().min(n / MIN_COLUMNS).max(1);
+    let step = n.div_ceil(tasks);
+    let (a, b, out) = (a as usize, b as usize, SharedOut(c));
+    (0..n.div_ceil(step.max(1))).into_par_iter().for_each(|t| {
+        let j0 = t * step;
+        // SAFETY: task t reads columns j0.. of B and writes the disjoint columns j0.. of C.
+        unsafe { gemm(m, k, step.min(n - j0), a as *const f32, k as isize, 1, (b as *const f32).add(j0), ldb as isize, 1, out.at(j0), ldc) };
+    });
+}
 
 /// `C[m x n] = A · B` (row-major C with row stride `ldc`) with A and B given by pointer and
 /// (row, column) strides.
@@ -69,7 +114,7 @@ impl Plane<'_> {
     fn im2col(&self, r0: usize, rows: usize, cols: &mut [f32]) {
         let width = rows * self.ow;
         let (kh, kw) = self.k;
-        cols.par_chunks_mut(width).enumerate().for_each(|(kk, dst)| {
+        cols.chunks_mut(width).enumerate().for_each(|(kk, dst)| {
             let (ci, ky, kx) = (kk / (kh * kw), (kk / kw) % kh, kk % kw);
             let plane = &self.x[ci * self.ih * self.iw..][..self.ih * self.iw];
             let off = (kx * self.dilation.1) as isize - self.padding.1;
@@ -95,29 +140,29 @@ impl Plane<'_> {
         });
     }
 
-    /// `out[cout_g, oh * ow] = wm[cout_g, K] · im2col(x)`, in blocks of output rows.
-    fn convolve(&self, cin_g: usize, wm: &[f32], cout_g: usize, out: &mut [f32], cols: &mut Vec<f32>) {
+    /// `out[cout_g, oh * ow] = wm[cout_g, K] · im2col(x)`, blocks of output rows in parallel.
+    fn convolve(&self, cin_g: usize, wm: &[f32], cout_g: usize, out: &mut [f32]) {
         let (kh, kw) = self.k;
         let kdim = cin_g * kh * kw;
         let npix = self.oh * self.ow;
         let pointwise = kh == 1 && kw == 1 && self.stride == (1, 1) && self.padding == (0, 0);
         if pointwise {
             // SAFETY: wm is cout_g x cin_g, x is cin_g x npix, out is cout_g x npix.
-            unsafe { gemm(cout_g, kdim, npix, wm.as_ptr(), kdim as isize, 1, self.x.as_ptr(), npix as isize, 1, out.as_mut_ptr(), npix) };
+            unsafe { gemm_by_columns(cout_g, kdim, npix, wm.as_ptr(), self.x.as_ptr(), npix, out.as_mut_ptr(), npix) };
             return;
         }
-        let rows = (BLOCK_FLOATS / (kdim * self.ow).max(1)).clamp(1, self.oh.max(1));
-        cols.resize(kdim * rows * self.ow, 0.0);
-        for r0 in (0..self.oh).step_by(rows) {
-            let n = rows.min(self.oh - r0);
-            let width = n * self.ow;
-            self.im2col(r0, n, &mut cols[..kdim * width]);
-            // SAFETY: wm is cout_g x kdim, cols holds kdim x width, the output block is cout_g x
-            // width inside the planes (row stride npix) starting at column r0 * ow.
-            unsafe {
-                gemm(cout_g, kdim, width, wm.as_ptr(), kdim as isize, 1, cols.as_ptr(), width as isize, 1, out[r0 * self.ow..].as_mut_ptr(), npix);
-            }
-        }
+        // Blocks that fit a core's cache, and at least one per thread where the image allows.
+        let rows = (BLOCK_FLOATS / (kdim * self.ow).max(1)).clamp(1, self.oh.div_ceil(rayon::current_num_threads()).max(1));
+        let dst = SharedOut::new(out);
+        (0..self.oh.div_ceil(rows)).into_par_iter().for_each_init(Vec::new, |cols: &mut Vec<f32>, blk| {
+            let r0 = blk * rows;
+            let width = rows.min(self.oh - r0) * self.ow;
+            cols.resize(kdim * width, 0.0);
+            self.im2col(r0, width / self.ow, cols);
+            // SAFETY: wm is cout_g x kdim, cols holds kdim x width, and this task alone writes
+            // the output block cout_g x width (row stride npix) at column r0 * ow.
+            unsafe { gemm(cout_g, kdim, width, wm.as_ptr(), kdim as isize, 1, cols.as_ptr(), width as isize, 1, dst.at(r0 * self.ow), npix) };
+        });
     }
 }
 
@@ -136,12 +181,11 @@ fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize)
     let (cin_g, cout_g) = (cin / groups, cout / groups);
     let kdim = cin_g * k.0 * k.1;
     let mut out = vec![0.0f32; n * cout * oh * ow];
-    let mut cols = Vec::new();
     for b in 0..n {
         for grp in 0..groups {
             let plane = Plane { x: &x.data()[(b * cin + grp * cin_g) * ih * iw..][..cin_g * ih * iw], ih, iw, oh, ow, k, stride, padding, dilation };
             let dst = &mut out[(b * cout + grp * cout_g) * oh * ow..][..cout_g * oh * ow];
-            plane.convolve(cin_g, &wm[grp * cout_g * kdim..][..cout_g * kdim], cout_g, dst, &mut cols);
+            plane.convolve(cin_g, &wm[grp * cout_g * kdim..][..cout_g * kdim], cout_g, dst);
         }
     }
     finish(&mut out);
@@ -195,12 +239,20 @@ fn col2im(x: &Tensor, w: &Tensor, p: &ConvTranspose2d, out_shape: [usize; 4], fi
             for r0 in (0..ih).step_by(rows) {
                 let nr = rows.min(ih - r0);
                 let width = nr * iw;
-                // SAFETY: wg is [cin_g, cout_g * khw], read as its transpose (cout_g * khw) x cin_g
-                // with strides (1, cout_g * khw); the x block is cin_g x width with row stride
-                // ipix from column r0 * iw; cols is (cout_g * khw) x width.
-                unsafe {
-                    gemm(cout_g * khw, cin_g, width, wg.as_ptr(), 1, (cout_g * khw) as isize, xin[r0 * iw..].as_ptr(), ipix as isize, 1, cols.as_mut_ptr(), width);
-                }
+                // Column blocks of the product in parallel.
+                let tasks = rayon::current_num_threads().min(width / MIN_COLUMNS).max(1);
+                let step = width.div_ceil(tasks);
+                let (wp, xp, dst) = (wg.as_ptr() as usize, xin[r0 * iw..].as_ptr() as usize, SharedOut::new(&mut cols));
+                (0..width.div_ceil(step)).into_par_iter().for_each(|t| {
+                    let j0 = t * step;
+                    // SAFETY: wg is [cin_g, cout_g * khw], read as its transpose (cout_g * khw) x
+                    // cin_g with strides (1, cout_g * khw); the x block is cin_g x width with row
+                    // stride ipix from column r0 * iw; this task alone writes columns j0.. of
+                    // cols, (cout_g * khw) x width.
+                    unsafe {
+                        gemm(cout_g * khw, cin_g, step.min(width - j0), wp as *const f32, 1, (cout_g * khw) as isize, (xp as *const f32).add(j0), ipix as isize, 1, dst.at(j0), width);
+                    }
+                });
                 let cols = &cols[..cout_g * khw * width];
                 planes.par_chunks_mut(opix).enumerate().for_each(|(co, plane)| {
                     for ky in 0..kh {

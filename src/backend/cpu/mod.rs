@@ -159,10 +159,18 @@ impl Backend for CpuBackend {
             let cm = &mut out[p * m * n..][..m * n];
             // b is [k, n] (row stride n) or, transposed, [n, k] read as k x n with strides (1, k).
             let (rsb, csb) = if transpose_b { (1, k as isize) } else { (n as isize, 1) };
-            // SAFETY: am is m x k, bm holds k x n under (rsb, csb), cm is m x n; all in bounds.
-            unsafe {
-                matrixmultiply::sgemm(m, k, n, 1.0, am.as_ptr(), k as isize, 1, bm.as_ptr(), rsb, csb, 0.0, cm.as_mut_ptr(), n as isize, 1);
-            }
+            // Row blocks of the product in parallel (at least 64 rows each).
+            use rayon::prelude::*;
+            let rows = m.div_ceil(rayon::current_num_threads().min(m / 64).max(1));
+            let (ap, bp, out) = (am.as_ptr() as usize, bm.as_ptr() as usize, conv::SharedOut::new(cm));
+            (0..m.div_ceil(rows.max(1))).into_par_iter().for_each(|t| {
+                let i0 = t * rows;
+                // SAFETY: am is m x k, bm holds k x n under (rsb, csb), cm is m x n; this task
+                // alone writes rows i0.. of cm.
+                unsafe {
+                    matrixmultiply::sgemm(rows.min(m - i0), k, n, 1.0, (ap as *const f32).add(i0 * k), k as isize, 1, bp as *const f32, rsb, csb, 0.0, out.at(i0 * n), n as isize, 1);
+                }
+            });
             if bias.is_some() || act != Activation::None {
                 use rayon::prelude::*;
                 let rows = (16_384 / n.max(1)).max(1);
