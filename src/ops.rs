@@ -261,7 +261,8 @@ pub fn max_pool2d_shape(x: &[usize], p: &MaxPool2d) -> Result<[usize; 4]> {
 /// The operands of a batched matmul `a @ b` (+ bias over the last axis).
 ///
 /// `a` is `[..., M, K]`; `b` is `[..., K, N]`, or `[..., N, K]` when `transpose_b` (a linear
-/// layer's weight). Leading (batch) dimensions broadcast as in `torch.matmul`; `b` may be 2-D.
+/// layer's weight). Leading (batch) dimensions broadcast as in `torch.matmul`; a 2-D `b` makes
+/// the whole batch one product of `batch * M` rows.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MatmulShape {
     /// Output shape `[..., M, N]`.
@@ -309,9 +310,14 @@ pub fn matmul_shape(a: &[usize], b: &[usize], transpose_b: bool, bias: Option<&[
     let ab = &a[..a.len() - 2];
     let bb = &b[..b.len() - 2];
     let batch_shape = broadcast_shapes(OP, ab, bb)?;
-    let batch = batch_shape.iter().product();
+    let batch: usize = batch_shape.iter().product();
     let mut out = batch_shape.clone();
     out.extend([m, n]);
+    if b.len() == 2 {
+        // One weight for every batch (a linear layer): the contiguous batch of `a` is one tall
+        // matrix, so the product is one GEMM of batch * m rows instead of many short ones.
+        return Ok(MatmulShape { out, m: batch * m, k, n, batch: 1, a_strides: Vec::new(), b_strides: Vec::new(), batch_shape: Vec::new() });
+    }
     Ok(MatmulShape {
         out,
         m,

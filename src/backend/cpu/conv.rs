@@ -7,7 +7,7 @@
 //! products into the output (col2im), so that no multiply-by-inserted-zero is done. Bias,
 //! residual and activation are one epilogue pass.
 
-use super::activate;
+use super::activate_in_place;
 use crate::ops::{Activation, Conv2d, ConvTranspose2d};
 use crate::Tensor;
 use rayon::prelude::*;
@@ -77,13 +77,11 @@ fn epilogue(out: &mut [f32], npix: usize, cout: usize, bias: Option<&Tensor>, re
     out.par_chunks_mut(npix.max(1)).enumerate().for_each(|(plane, vals)| {
         let bv = bias.map_or(0.0, |t| t.data()[plane % cout]);
         match residual {
-            Some(r) => {
-                for (v, r) in vals.iter_mut().zip(&r.data()[plane * npix..(plane + 1) * npix]) {
-                    *v = activate(*v + bv + r, act);
-                }
-            }
-            None => vals.iter_mut().for_each(|v| *v = activate(*v + bv, act)),
+            Some(r) => vals.iter_mut().zip(&r.data()[plane * npix..(plane + 1) * npix]).for_each(|(v, r)| *v += bv + r),
+            None if bv != 0.0 => vals.iter_mut().for_each(|v| *v += bv),
+            None => {}
         }
+        activate_in_place(vals, act);
     });
 }
 

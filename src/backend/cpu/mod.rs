@@ -57,14 +57,13 @@ pub fn gelu(x: f32) -> f32 {
     0.5 * x * if x >= 0.0 { 2.0 - c } else { c }
 }
 
-/// Applies an activation to one value.
-#[inline(always)]
-pub fn activate(x: f32, act: Activation) -> f32 {
+/// Applies an activation to every value, one loop per activation so that each vectorises.
+pub fn activate_in_place(v: &mut [f32], act: Activation) {
     match act {
-        Activation::None => x,
-        Activation::Relu => x.max(0.0),
-        Activation::Gelu => gelu(x),
-        Activation::Sigmoid => 1.0 / (1.0 + exp_f32(-x)),
+        Activation::None => {}
+        Activation::Relu => v.iter_mut().for_each(|x| *x = x.max(0.0)),
+        Activation::Gelu => v.iter_mut().for_each(|x| *x = gelu(*x)),
+        Activation::Sigmoid => v.iter_mut().for_each(|x| *x = 1.0 / (1.0 + exp_f32(-*x))),
     }
 }
 
@@ -96,12 +95,6 @@ fn strided_copy(src: &[f32], src_offset: usize, src_strides: &[usize], dst: &mut
             }
         }
     }
-}
-
-/// Applies `f` to every element in parallel chunks.
-fn map_parallel(data: &mut [f32], f: impl Fn(f32) -> f32 + Sync) {
-    use rayon::prelude::*;
-    data.par_chunks_mut(16_384).for_each(|c| c.iter_mut().for_each(|v| *v = f(*v)));
 }
 
 impl Backend for CpuBackend {
@@ -172,15 +165,14 @@ impl Backend for CpuBackend {
                 }
             });
             if bias.is_some() || act != Activation::None {
-                use rayon::prelude::*;
                 let rows = (16_384 / n.max(1)).max(1);
                 cm.par_chunks_mut(rows * n.max(1)).for_each(|block| {
-                    for crow in block.chunks_mut(n.max(1)) {
-                        match bias {
-                            Some(b) => crow.iter_mut().zip(b.data()).for_each(|(c, b)| *c = activate(*c + b, act)),
-                            None => crow.iter_mut().for_each(|c| *c = activate(*c, act)),
+                    if let Some(b) = bias {
+                        for crow in block.chunks_mut(n.max(1)) {
+                            crow.iter_mut().zip(b.data()).for_each(|(c, b)| *c += b);
                         }
                     }
+                    activate_in_place(block, act);
                 });
             }
         }
@@ -219,7 +211,8 @@ impl Backend for CpuBackend {
 
     fn activation(&self, x: &Tensor, act: Activation) -> Result<Tensor> {
         let mut out = x.data().to_vec();
-        map_parallel(&mut out, |v| activate(v, act));
+        use rayon::prelude::*;
+        out.par_chunks_mut(16_384).for_each(|c| activate_in_place(c, act));
         Tensor::new(x.shape(), out)
     }
 
