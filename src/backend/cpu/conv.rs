@@ -228,19 +228,20 @@ fn col2im(x: &Tensor, w: &Tensor, p: &ConvTranspose2d, out_shape: [usize; 4], fi
     let mut out = vec![0.0f32; n * cout * opix];
     // Input rows per block, so that the products stay near BLOCK_FLOATS.
     let rows = (BLOCK_FLOATS / (cout_g * khw * iw).max(1)).clamp(1, ih.max(1));
-    let mut cols = vec![0.0f32; cout_g * khw * rows * iw];
-    for b in 0..n {
+    // Images in parallel (each with its own products buffer), and within each image column
+    // blocks of the product and output channels of the scatter.
+    out.par_chunks_mut((cout * opix).max(1)).enumerate().for_each_init(|| vec![0.0f32; cout_g * khw * rows * iw], |cols, (b, image)| {
         for grp in 0..p.groups {
             let xin = &x.data()[(b * cin + grp * cin_g) * ipix..][..cin_g * ipix];
             let wg = &w.data()[grp * cin_g * cout_g * khw..][..cin_g * cout_g * khw];
-            let planes = &mut out[(b * cout + grp * cout_g) * opix..][..cout_g * opix];
+            let planes = &mut image[grp * cout_g * opix..][..cout_g * opix];
             for r0 in (0..ih).step_by(rows) {
                 let nr = rows.min(ih - r0);
                 let width = nr * iw;
                 // Column blocks of the product in parallel.
                 let tasks = rayon::current_num_threads().min(width / MIN_COLUMNS).max(1);
                 let step = width.div_ceil(tasks);
-                let (wp, xp, dst) = (wg.as_ptr() as usize, xin[r0 * iw..].as_ptr() as usize, SharedOut::new(&mut cols));
+                let (wp, xp, dst) = (wg.as_ptr() as usize, xin[r0 * iw..].as_ptr() as usize, SharedOut::new(cols));
                 (0..width.div_ceil(step)).into_par_iter().for_each(|t| {
                     let j0 = t * step;
                     // SAFETY: wg is [cin_g, cout_g * khw], read as its transpose (cout_g * khw) x
@@ -274,7 +275,7 @@ fn col2im(x: &Tensor, w: &Tensor, p: &ConvTranspose2d, out_shape: [usize; 4], fi
                 });
             }
         }
-    }
+    });
     finish(&mut out);
     Tensor::new(&out_shape, out).expect("output sized from its shape")
 }

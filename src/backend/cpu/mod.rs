@@ -8,6 +8,7 @@ use crate::tensor::{contiguous_strides, Tensor};
 
 mod attention;
 mod conv;
+mod roi_align;
 
 /// The pure-Rust reference backend. Tensors are host [`Tensor`]s.
 #[derive(Clone, Copy, Debug, Default)]
@@ -337,26 +338,7 @@ impl Backend for CpuBackend {
     }
 
     fn roi_align(&self, x: &Tensor, rois: &Tensor, p: &RoiAlign) -> Result<Tensor> {
-        let out_shape = ops::roi_align_shape(x.shape(), rois.shape(), p)?;
-        let [_, c, oh, ow] = out_shape;
-        let (b, h, w) = (x.shape()[0], x.shape()[2], x.shape()[3]);
-        let mut out = vec![0.0f32; out_shape.iter().product()];
-        for (k, roi) in rois.data().chunks(5).enumerate() {
-            let bi = roi[0] as usize;
-            if roi[0] < 0.0 || bi >= b {
-                return Err(crate::Error::shape("roi_align", format!("roi {k} names image {} of a batch of {b}", roi[0])));
-            }
-            let plane = |ch: usize| &x.data()[(bi * c + ch) * h * w..][..h * w];
-            for ch in 0..c {
-                let f = plane(ch);
-                for py in 0..oh {
-                    for px in 0..ow {
-                        out[((k * c + ch) * oh + py) * ow + px] = roi_align_bin(f, h, w, roi, p, py, px);
-                    }
-                }
-            }
-        }
-        Tensor::new(&out_shape, out)
+        roi_align::roi_align(x, rois, p)
     }
 
     fn mask_d(&self, frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &Tensor, p: &MaskD) -> Result<Tensor> {
@@ -386,59 +368,6 @@ impl Backend for CpuBackend {
         strided_copy(x.data(), offset, &src_strides, &mut out, 0, &contiguous_strides(&out_shape), &out_shape);
         Tensor::new(&out_shape, out)
     }
-}
-
-/// torchvision's `bilinear_interpolate` of roi_align: 0 outside [-1, size], clamped inside.
-fn roi_bilinear(f: &[f32], h: usize, w: usize, mut y: f32, mut x: f32) -> f32 {
-    if y < -1.0 || y > h as f32 || x < -1.0 || x > w as f32 {
-        return 0.0;
-    }
-    y = y.max(0.0);
-    x = x.max(0.0);
-    let (mut y0, mut x0) = (y as usize, x as usize);
-    let (y1, x1);
-    if y0 >= h - 1 {
-        y0 = h - 1;
-        y1 = h - 1;
-        y = y0 as f32;
-    } else {
-        y1 = y0 + 1;
-    }
-    if x0 >= w - 1 {
-        x0 = w - 1;
-        x1 = w - 1;
-        x = x0 as f32;
-    } else {
-        x1 = x0 + 1;
-    }
-    let (ly, lx) = (y - y0 as f32, x - x0 as f32);
-    let (hy, hx) = (1.0 - ly, 1.0 - lx);
-    hy * hx * f[y0 * w + x0] + hy * lx * f[y0 * w + x1] + ly * hx * f[y1 * w + x0] + ly * lx * f[y1 * w + x1]
-}
-
-/// One output bin of torchvision's `roi_align` forward.
-fn roi_align_bin(f: &[f32], h: usize, w: usize, roi: &[f32], p: &RoiAlign, py: usize, px: usize) -> f32 {
-    let offset = if p.aligned { 0.5 } else { 0.0 };
-    let (x1, y1) = (roi[1] * p.spatial_scale - offset, roi[2] * p.spatial_scale - offset);
-    let (x2, y2) = (roi[3] * p.spatial_scale - offset, roi[4] * p.spatial_scale - offset);
-    let (mut rw, mut rh) = (x2 - x1, y2 - y1);
-    if !p.aligned {
-        rw = rw.max(1.0);
-        rh = rh.max(1.0);
-    }
-    let (bh, bw) = (rh / p.output.0 as f32, rw / p.output.1 as f32);
-    let gh = if p.sampling_ratio > 0 { p.sampling_ratio } else { (rh / p.output.0 as f32).ceil() as usize };
-    let gw = if p.sampling_ratio > 0 { p.sampling_ratio } else { (rw / p.output.1 as f32).ceil() as usize };
-    let count = (gh * gw).max(1) as f32;
-    let mut sum = 0.0f32;
-    for iy in 0..gh {
-        let y = y1 + py as f32 * bh + (iy as f32 + 0.5) * bh / gh as f32;
-        for ix in 0..gw {
-            let x = x1 + px as f32 * bw + (ix as f32 + 0.5) * bw / gw as f32;
-            sum += roi_bilinear(f, h, w, y, x);
-        }
-    }
-    sum / count
 }
 
 /// PyTorch's bilinear source taps for output index `o` (align_corners=False):
