@@ -10,7 +10,7 @@ struct Params {
     w: u32,
     m: u32,
     s: u32,
-    layout: u32,
+    input_layout: u32,
     thresh: f32,
     _pad0: u32,
 }
@@ -138,13 +138,13 @@ fn normalize(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     let g = out[base + ss] / 255.0 - cm;
     let bl = out[base + 2u * ss] / 255.0 - cm;
     let d = clamp(out[base + 3u * ss] - dm, -1.0, 1.0);
-    if (p.layout == 1u) {
+    if (p.input_layout == 1u) {
         let mk = out[base + 4u * ss];
         out[base] = r * mk;
         out[base + ss] = g * mk;
         out[base + 2u * ss] = bl * mk;
         out[base + 3u * ss] = d;
-    } else if (p.layout == 2u) {
+    } else if (p.input_layout == 2u) {
         out[base] = r;
         out[base + ss] = g;
         out[base + 2u * ss] = bl;

@@ -518,7 +518,7 @@ impl Backend for GpuBackend {
         let (k, h, w, m) = ops::mask_d_shape(&frame.shape, &masks.shape, &boxes.shape, &crops.shape)?;
         let out = self.alloc(&[k, 5, p.size, p.size])?;
         let stats = self.alloc(&[k, 2])?;
-        let prm = MaskDParams { k: k as u32, h: h as u32, w: w as u32, m: m as u32, s: p.size as u32, layout: p.layout.code(), thresh: p.mask_thresh, _pad0: 0 };
+        let prm = MaskDParams { k: k as u32, h: h as u32, w: w as u32, m: m as u32, s: p.size as u32, input_layout: p.layout.code(), thresh: p.mask_thresh, _pad0: 0 };
         let bytes = bytemuck::bytes_of(&prm);
         let pixels = k * p.size * p.size;
         self.run(

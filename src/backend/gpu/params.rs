@@ -217,7 +217,7 @@ pub struct MaskDParams {
     pub w: u32,
     pub m: u32,
     pub s: u32,
-    pub layout: u32,
+    pub input_layout: u32,
     pub thresh: f32,
     pub _pad0: u32,
 }
