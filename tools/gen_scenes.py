@@ -34,7 +34,7 @@ import pybullet_data
 from PIL import Image
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from grasp_targets import grasp_rectangle  # noqa: E402
+from grasp_targets import grasp_rectangle, rect_corners  # noqa: E402
 from sim_gripper import Gripper, execute  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -188,15 +188,6 @@ def world_grasp(view, depth, mask, cx, cy, ang, wo):
     return {"xyz": list(c), "yaw": float(np.arctan2(tip[1], tip[0])), "w_open": w_open, "w_close": 0.4 * w_open}
 
 
-def corners(cx, cy, ang, wo, jaw):
-    """GR-ConvNet's Grasp.as_gr corners as (x, y)."""
-    xo, yo = np.cos(ang), np.sin(ang)
-    y1, x1 = cy + wo / 2 * yo, cx - wo / 2 * xo
-    y2, x2 = cy - wo / 2 * yo, cx + wo / 2 * xo
-    return [(x1 - jaw / 2 * yo, y1 - jaw / 2 * xo), (x2 - jaw / 2 * yo, y2 - jaw / 2 * xo),
-            (x2 + jaw / 2 * yo, y2 + jaw / 2 * xo), (x1 + jaw / 2 * yo, y1 + jaw / 2 * xo)]
-
-
 def check_grasp(grip, state, pose, body, bodies):
     """Executes a label with the simulated gripper, then restores the scene to `state`."""
     got = execute(grip, bodies, pose)
@@ -270,7 +261,7 @@ def scene(idx, args, rng, coco):
             ok = check_grasp(grip, state, world_grasp(view, depth, m, cx, cy, ang, wo), body, bodies)
             label["sim_success"] = ok
         grasps.append(label)
-        (cpos if ok else cneg).extend(f"{x:.2f} {y:.2f}" for x, y in corners(cx, cy, ang, wo, jaw))
+        (cpos if ok else cneg).extend(f"{x:.2f} {y:.2f}" for x, y in rect_corners(cx, cy, ang, wo, jaw))
         coco["annotations"].append({"id": len(coco["annotations"]) + 1, "image_id": idx, "category_id": 1, "bbox": bbox,
                                     "area": int(m.sum()), "iscrowd": 0, "segmentation": rle(m)})
     coco["images"].append({"id": idx, "file_name": f"{name}/rgb.png", "width": W, "height": H})

@@ -48,3 +48,12 @@ def grasp_rectangle(mask):
     theta = (np.arctan2(-minor[1], minor[0]) + np.pi / 2) % np.pi - np.pi / 2
     open_px = extent(mask, c, minor) * 1.2 + 4.0
     return float(c[0]), float(c[1]), float(theta), float(open_px), float(open_px / 2)
+
+
+def rect_corners(cx, cy, ang, length, width):
+    """The rectangle's four corners (x, y), as GR-ConvNet's Grasp.as_gr."""
+    xo, yo = np.cos(ang), np.sin(ang)
+    y1, x1 = cy + length / 2 * yo, cx - length / 2 * xo
+    y2, x2 = cy - length / 2 * yo, cx + length / 2 * xo
+    return np.array([[x1 - width / 2 * yo, y1 - width / 2 * xo], [x2 - width / 2 * yo, y2 - width / 2 * xo],
+                     [x2 + width / 2 * yo, y2 + width / 2 * xo], [x1 + width / 2 * yo, y1 + width / 2 * xo]])

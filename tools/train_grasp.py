@@ -22,7 +22,7 @@ from safetensors.torch import save_file
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from grasp_models import SSGDGraspNet, mask_d_input, state_dict_for_export  # noqa: E402
-from grasp_targets import grasp_maps, grasp_rectangle  # noqa: E402
+from grasp_targets import grasp_maps, grasp_rectangle, rect_corners  # noqa: E402
 
 S = 224
 
@@ -56,14 +56,6 @@ def crops_of(d, rgbd=False):
 
 def scenes(root):
     return sorted(os.path.join(root, d) for d in os.listdir(root) if d.startswith("scene_"))
-
-
-def rect_corners(cx, cy, ang, length, width):
-    xo, yo = np.cos(ang), np.sin(ang)
-    y1, x1 = cy + length / 2 * yo, cx - length / 2 * xo
-    y2, x2 = cy - length / 2 * yo, cx + length / 2 * xo
-    return np.array([[x1 - width / 2 * yo, y1 - width / 2 * xo], [x2 - width / 2 * yo, y2 - width / 2 * xo],
-                     [x2 + width / 2 * yo, y2 + width / 2 * xo], [x1 + width / 2 * yo, y1 + width / 2 * xo]])
 
 
 def rect_iou(a, b, size=S):

@@ -36,18 +36,11 @@ impl ImageGrasp {
         ImageGrasp { x: col, y: row, angle, width_open, width_close: lambda * width_open, jaw: width_open / 2.0, quality }
     }
 
-    /// The grasp rectangle's four corners as (x, y), exactly as GR-ConvNet's `Grasp.as_gr`.
+    /// The grasp rectangle's four corners as (x, y), exactly as GR-ConvNet's `Grasp.as_gr`
+    /// (computed in f64, as there).
     pub fn rectangle(&self) -> [[f32; 2]; 4] {
-        let (xo, yo) = (self.angle.cos(), self.angle.sin());
-        let (l, w) = (self.width_open / 2.0, self.jaw / 2.0);
-        let (y1, x1) = (self.y + l * yo, self.x - l * xo);
-        let (y2, x2) = (self.y - l * yo, self.x + l * xo);
-        [
-            [x1 - w * yo, y1 - w * xo],
-            [x2 - w * yo, y2 - w * xo],
-            [x2 + w * yo, y2 + w * xo],
-            [x1 + w * yo, y1 + w * xo],
-        ]
+        let p = crate::metrics::GraspPolygon::from_f64(self.x as f64, self.y as f64, self.angle as f64, self.width_open as f64, self.jaw as f64);
+        p.points.map(|c| [c[0] as f32, c[1] as f32])
     }
 
     /// The closing-width segment across the rectangle's centre, as two (x, y) points.
