@@ -198,3 +198,20 @@ fn oversized_image_is_an_error_on_the_gpu() {
     assert!(!err.contains("panicked"));
     assert!(!out.exists());
 }
+
+#[test]
+fn auto_backend_takes_a_hardware_gpu_or_the_cpu_with_a_notice() {
+    let out = tmp().join("auto.json");
+    let o = ssgd(&args(&["--json", out.to_str().unwrap()]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let software_only = ssgd::backend::gpu::GpuBackend::new().map_or(true, |g| g.context().info.device_type == wgpu::DeviceType::Cpu);
+    println!("auto chose {} ({}); stderr: {}", v["backend"], v["adapter"], err.trim());
+    if software_only {
+        assert_eq!(v["backend"], "cpu", "no hardware GPU: auto must run on the CPU");
+        assert!(err.contains("notice:"), "the fallback must say so: {err}");
+    } else {
+        assert_eq!(v["backend"], "gpu", "a hardware GPU is there: auto must use it");
+    }
+}

@@ -47,7 +47,8 @@ pub enum Command {
 /// Where to run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum BackendChoice {
-    /// A GPU adapter when there is one, else the CPU (with a notice).
+    /// A hardware GPU adapter when there is one, else the CPU (with a notice): a software
+    /// adapter such as lavapipe is slower than the CPU backend, so it runs only with `gpu`.
     Auto,
     /// A GPU adapter; an error when there is none.
     Gpu,
@@ -72,6 +73,10 @@ impl AnyBackend {
                 .map(|g| AnyBackend::Gpu(Box::new(g)))
                 .map_err(|e| Error::Gpu(format!("--backend gpu, but {e}"))),
             BackendChoice::Auto => match GpuBackend::new() {
+                Ok(g) if g.context().info.device_type == wgpu::DeviceType::Cpu => {
+                    eprintln!("notice: the only GPU adapter is a software one ({}); running on the faster CPU backend (--backend gpu to use it)", g.context().info.name);
+                    Ok(AnyBackend::Cpu(CpuBackend))
+                }
                 Ok(g) => Ok(AnyBackend::Gpu(Box::new(g))),
                 Err(e) => {
                     eprintln!("notice: no usable GPU ({e}); running on the CPU backend");
