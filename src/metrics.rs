@@ -17,6 +17,13 @@ pub struct Rect {
     pub width: f32,
 }
 
+impl From<&crate::grasp::ImageGrasp> for Rect {
+    /// The rectangle of an image grasp (opening width as length, jaw size as width).
+    fn from(g: &crate::grasp::ImageGrasp) -> Self {
+        Rect { x: g.x, y: g.y, angle: g.angle, length: g.width_open, width: g.jaw }
+    }
+}
+
 /// A grasp rectangle as its four corners (x = column, y = row), in f64 like GR-ConvNet's
 /// `GraspRectangle` (whose points are (row, col)); the first edge runs along the opening.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -125,8 +125,7 @@ fn eval_grasp_on<B: Backend>(b: &B, a: &GraspEvalArgs, w: &Weights) -> Result<se
             let t = &truth[g.object];
             let f = |k: &str| t[k].as_f64().unwrap_or(0.0) as f32;
             let gt = Rect { x: f("x"), y: f("y"), angle: f("angle_rad"), length: f("width_open_px"), width: f("jaw_px") };
-            let pred = Rect { x: g.grasp.x, y: g.grasp.y, angle: g.grasp.angle, length: g.grasp.width_open, width: g.grasp.jaw };
-            correct += grasp_correct(&pred, &[GraspPolygon::from(&gt)]) as usize;
+            correct += grasp_correct(&Rect::from(&g.grasp), &[GraspPolygon::from(&gt)]) as usize;
         }
         total += masks.len();
         progress("eval grasp", i + 1, list.len());
@@ -201,7 +200,7 @@ fn eval_rect_dataset_on<B: Backend>(b: &B, a: &GraspEvalArgs, w: &Weights) -> Re
     for (i, s) in list.iter().enumerate() {
         let (frame, truth) = rect_sample(a.dataset, s, stage.crop_size)?;
         let run = stage.whole_image(b, &frame, 1)?;
-        let best = run.grasps.first().map(|g| Rect { x: g.grasp.x, y: g.grasp.y, angle: g.grasp.angle, length: g.grasp.width_open, width: g.grasp.jaw });
+        let best = run.grasps.first().map(|g| Rect::from(&g.grasp));
         let ok = !truth.is_empty() && best.is_some_and(|p| grasp_correct(&p, &truth));
         with_truth += !truth.is_empty() as usize;
         correct += ok as usize;

@@ -41,20 +41,20 @@ impl SharedOut {
     }
 }
 
-/// `C[m x n] = A · B` split into column blocks over rayon's threads (A row-major `m x k`, B
-/// row-major `k x n` with row stride `ldb`, C row-major with row stride `ldc`).
+/// `C[m x n] = A · B` split into column blocks over rayon's threads (A `m x k` under strides
+/// `(rsa, csa)`, B row-major `k x n` with row stride `ldb`, C row-major with row stride `ldc`).
 ///
 /// # Safety
 /// As [`gemm`], for the whole `m x n` product.
 #[allow(clippy::too_many_arguments)]
-pub unsafe fn gemm_by_columns(m: usize, k: usize, n: usize, a: *const f32, b: *const f32, ldb: usize, c: *mut f32, ldc: usize) {
+unsafe fn gemm_by_columns(m: usize, k: usize, n: usize, a: *const f32, rsa: isize, csa: isize, b: *const f32, ldb: usize, c: *mut f32, ldc: usize) {
     let tasks = rayon::current_num_threads().min(n / MIN_COLUMNS).max(1);
     let step = n.div_ceil(tasks);
     let (a, b, out) = (a as usize, b as usize, SharedOut(c));
     (0..n.div_ceil(step.max(1))).into_par_iter().for_each(|t| {
         let j0 = t * step;
         // SAFETY: task t reads columns j0.. of B and writes the disjoint columns j0.. of C.
-        unsafe { gemm(m, k, step.min(n - j0), a as *const f32, k as isize, 1, (b as *const f32).add(j0), ldb as isize, 1, out.at(j0), ldc) };
+        unsafe { gemm(m, k, step.min(n - j0), a as *const f32, rsa, csa, (b as *const f32).add(j0), ldb as isize, 1, out.at(j0), ldc) };
     });
 }
 
@@ -146,7 +146,7 @@ impl Plane<'_> {
         let pointwise = kh == 1 && kw == 1 && self.stride == (1, 1) && self.padding == (0, 0);
         if pointwise {
             // SAFETY: wm is cout_g x cin_g, x is cin_g x npix, out is cout_g x npix.
-            unsafe { gemm_by_columns(cout_g, kdim, npix, wm.as_ptr(), self.x.as_ptr(), npix, out.as_mut_ptr(), npix) };
+            unsafe { gemm_by_columns(cout_g, kdim, npix, wm.as_ptr(), kdim as isize, 1, self.x.as_ptr(), npix, out.as_mut_ptr(), npix) };
             return;
         }
         // Blocks that fit a core's cache, and at least one per thread where the image allows.
@@ -238,20 +238,12 @@ fn col2im(x: &Tensor, w: &Tensor, p: &ConvTranspose2d, out_shape: [usize; 4], fi
             for r0 in (0..ih).step_by(rows) {
                 let nr = rows.min(ih - r0);
                 let width = nr * iw;
-                // Column blocks of the product in parallel.
-                let tasks = rayon::current_num_threads().min(width / MIN_COLUMNS).max(1);
-                let step = width.div_ceil(tasks);
-                let (wp, xp, dst) = (wg.as_ptr() as usize, xin[r0 * iw..].as_ptr() as usize, SharedOut::new(cols));
-                (0..width.div_ceil(step)).into_par_iter().for_each(|t| {
-                    let j0 = t * step;
-                    // SAFETY: wg is [cin_g, cout_g * khw], read as its transpose (cout_g * khw) x
-                    // cin_g with strides (1, cout_g * khw); the x block is cin_g x width with row
-                    // stride ipix from column r0 * iw; this task alone writes columns j0.. of
-                    // cols, (cout_g * khw) x width.
-                    unsafe {
-                        gemm(cout_g * khw, cin_g, step.min(width - j0), wp as *const f32, 1, (cout_g * khw) as isize, (xp as *const f32).add(j0), ipix as isize, 1, dst.at(j0), width);
-                    }
-                });
+                // SAFETY: wg is [cin_g, cout_g * khw], read as its transpose (cout_g * khw) x cin_g
+                // with strides (1, cout_g * khw); the x block is cin_g x width with row stride
+                // ipix from column r0 * iw; cols holds (cout_g * khw) x width.
+                unsafe {
+                    gemm_by_columns(cout_g * khw, cin_g, width, wg.as_ptr(), 1, (cout_g * khw) as isize, xin[r0 * iw..].as_ptr(), ipix, cols.as_mut_ptr(), width);
+                }
                 let cols = &cols[..cout_g * khw * width];
                 planes.par_chunks_mut(opix).enumerate().for_each(|(co, plane)| {
                     for ky in 0..kh {

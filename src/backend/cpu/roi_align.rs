@@ -14,29 +14,24 @@ struct Tap {
     w: [f32; 4],
 }
 
+/// One axis of torchvision's `bilinear_interpolate`: the two indices and the coordinate, clamped
+/// at 0 and snapped to the last index beyond it.
+fn axis(v: f32, n: usize) -> (usize, usize, f32) {
+    let v = v.max(0.0);
+    let i0 = v as usize;
+    if i0 >= n - 1 {
+        (n - 1, n - 1, (n - 1) as f32)
+    } else {
+        (i0, i0 + 1, v)
+    }
+}
+
 /// torchvision's `bilinear_interpolate` taps at (y, x): none outside [-1, size], clamped inside.
-fn tap(h: usize, w: usize, mut y: f32, mut x: f32) -> Option<Tap> {
+fn tap(h: usize, w: usize, y: f32, x: f32) -> Option<Tap> {
     if y < -1.0 || y > h as f32 || x < -1.0 || x > w as f32 {
         return None;
     }
-    y = y.max(0.0);
-    x = x.max(0.0);
-    let (mut y0, mut x0) = (y as usize, x as usize);
-    let (y1, x1);
-    if y0 >= h - 1 {
-        y0 = h - 1;
-        y1 = h - 1;
-        y = y0 as f32;
-    } else {
-        y1 = y0 + 1;
-    }
-    if x0 >= w - 1 {
-        x0 = w - 1;
-        x1 = w - 1;
-        x = x0 as f32;
-    } else {
-        x1 = x0 + 1;
-    }
+    let ((y0, y1, y), (x0, x1, x)) = (axis(y, h), axis(x, w));
     let (ly, lx) = (y - y0 as f32, x - x0 as f32);
     let (hy, hx) = (1.0 - ly, 1.0 - lx);
     Some(Tap { idx: [y0 * w + x0, y0 * w + x1, y1 * w + x0, y1 * w + x1], w: [hy * hx, hy * lx, ly * hx, ly * lx] })
