@@ -92,24 +92,8 @@ def build_scene(seed, n, spread):
     p.setTimeStep(1.0 / HZ)
     plane = gen_scenes.table(rng, "test")
     p.changeDynamics(plane, -1, lateralFriction=0.8)
-    ycb = gen_scenes.ycb_models("test")
-    bodies = []
-    for _ in range(n):
-        pos = [rng.uniform(-spread, spread), rng.uniform(-spread * 0.8, spread * 0.8), rng.uniform(0.05, 0.3)]
-        orn = p.getQuaternionFromEuler(list(rng.uniform(0, 2 * np.pi, 3)))
-        r = rng.random()
-        if r < 0.3 and ycb:
-            b = gen_scenes.load_ycb(ycb[rng.integers(0, len(ycb))], pos, orn, rng)
-        elif r < 0.7:
-            b = gen_scenes.load_random_urdf("test", pos, orn, rng)
-        else:
-            b = gen_scenes.load_primitive(pos, orn, rng)
-        p.changeDynamics(b, -1, lateralFriction=1.0, rollingFriction=0.001, spinningFriction=0.001)
-        bodies.append(b)
-        for _ in range(40):
-            p.stepSimulation()
-    for _ in range(300):
-        p.stepSimulation()
+    bodies = gen_scenes.drop_pile(rng, "test", n, (spread, spread * 0.8), top=0.3, ycb_prob=0.3, steps_each=40, steps_after=300,
+                                  prepare=lambda b: p.changeDynamics(b, -1, lateralFriction=1.0, rollingFriction=0.001, spinningFriction=0.001))
     return [b for b in bodies if in_workspace(b)], rng
 
 

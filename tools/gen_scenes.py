@@ -168,6 +168,32 @@ def realsense_noise(depth, rng):
     return d
 
 
+def drop_pile(rng, split, n, spread, top=0.35, ycb_prob=0.35, steps_each=60, steps_after=240, prepare=None):
+    """Drops `n` objects one by one from up to `top` m over a `spread` (x, y half-extents) area:
+    YCB models with probability `ycb_prob`, random_urdfs up to 0.7, primitives otherwise (models
+    of `split`); `prepare(body)` runs on each before it falls. Returns the bodies."""
+    ycb = ycb_models(split)
+    bodies = []
+    for _ in range(n):
+        pos = [rng.uniform(-spread[0], spread[0]), rng.uniform(-spread[1], spread[1]), rng.uniform(0.05, top)]
+        orn = p.getQuaternionFromEuler(list(rng.uniform(0, 2 * np.pi, 3)))
+        r = rng.random()
+        if r < ycb_prob and ycb:
+            body = load_ycb(ycb[rng.integers(0, len(ycb))], pos, orn, rng)
+        elif r < 0.7:
+            body = load_random_urdf(split, pos, orn, rng)
+        else:
+            body = load_primitive(pos, orn, rng)
+        if prepare:
+            prepare(body)
+        bodies.append(body)
+        for _ in range(steps_each):
+            p.stepSimulation()
+    for _ in range(steps_after):
+        p.stepSimulation()
+    return bodies
+
+
 def deproject(view, u, v, z):
     """World point of pixel (u, v) at optical depth z for pybullet view matrix `view`."""
     cam = np.array([(u - (W - 1) / 2) * z / F, -(v - (H - 1) / 2) * z / F, -z, 1.0])
@@ -218,22 +244,7 @@ def scene(idx, args, rng, coco):
         half = tray(rng)
         spread = (half - 0.03, half - 0.03)
     n = int(rng.integers(args.min_objects, args.max_objects + 1))
-    ycb = ycb_models(args.split)
-    bodies = []
-    for _ in range(n):
-        pos = [rng.uniform(-spread[0], spread[0]), rng.uniform(-spread[1], spread[1]), rng.uniform(0.05, 0.35)]
-        orn = p.getQuaternionFromEuler(list(rng.uniform(0, 2 * np.pi, 3)))
-        r = rng.random()
-        if r < 0.35 and ycb:
-            bodies.append(load_ycb(ycb[rng.integers(0, len(ycb))], pos, orn, rng))
-        elif r < 0.7:
-            bodies.append(load_random_urdf(args.split, pos, orn, rng))
-        else:
-            bodies.append(load_primitive(pos, orn, rng))
-        for _ in range(60):
-            p.stepSimulation()
-    for _ in range(240):
-        p.stepSimulation()
+    bodies = drop_pile(rng, args.split, n, spread)
     rgb, depth, seg, view = render(rng)
     depth_noisy = realsense_noise(depth, rng)
     name = f"scene_{idx:05d}"
