@@ -86,6 +86,11 @@ impl Weights {
         self.metadata.metadata().as_ref().and_then(|m: &HashMap<String, String>| m.get(key)).map(String::as_str)
     }
 
+    /// The training configuration in the `ssgd.config` metadata (JSON), if any and readable.
+    pub fn config(&self) -> Option<serde_json::Value> {
+        self.meta("ssgd.config").and_then(|c| serde_json::from_str(c).ok())
+    }
+
     /// Tensor `name` as f32 (f16 and bf16 widened).
     pub fn get(&self, name: &str) -> Result<Tensor> {
         let info = self

@@ -47,7 +47,7 @@ impl SegOptions {
     /// The model configuration these options describe, sizes defaulting to those the weights
     /// were trained at (`ssgd.config` metadata).
     pub fn config(&self, weights: &Weights) -> Result<SegConfig> {
-        let trained: Option<serde_json::Value> = weights.meta("ssgd.config").and_then(|c| serde_json::from_str(c).ok());
+        let trained = weights.config();
         let from_meta = |k: &str| trained.as_ref().and_then(|c| c[k].as_u64()).map(|v| v as usize);
         let min_size = self.min_size.or_else(|| from_meta("min_size")).unwrap_or(800);
         let max_size = self.max_size.or_else(|| from_meta("max_size")).unwrap_or(1333);

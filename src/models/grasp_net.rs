@@ -107,8 +107,7 @@ impl<B: Backend> SsgdGraspNet<B> {
         let hb: Vec<f32> = [q.1.data(), a.1.data(), wd.1.data()].concat();
         let heads = Conv::from_tensors(b, &Tensor::new(&[4, c, 1, 1], hw)?, Some(&Tensor::new(&[4], hb)?), Conv2d::new(1, 0))?;
         // The RGB-D ablation's weights say so in their training config.
-        let config: Option<serde_json::Value> = w.meta("ssgd.config").and_then(|s| serde_json::from_str(s).ok());
-        let rgbd_input = config.as_ref().and_then(|c| c["input"].as_str()) == Some("rgbd");
+        let rgbd_input = w.config().is_some_and(|c| c["input"].as_str() == Some("rgbd"));
         Ok(SsgdGraspNet { encoder, blocks, decoder, heads, channels: c, rgbd_input })
     }
 
