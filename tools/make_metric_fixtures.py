@@ -124,6 +124,23 @@ def cornell_center_crop(grs, width, height, output_size=224):
 # ---- end of GR-ConvNet's logic ----
 
 
+def write_sample(d, prefix, size, colours, depths, box, names, lines):
+    """One sample: an RGB PNG and a float depth TIFF of `size` (w, h) with a box (rows, cols)
+    in the foreground colour and depth, and its rectangle file; returns the rectangle file."""
+    os.makedirs(d, exist_ok=True)
+    (w, h), (r0, r1, c0, c1) = size, box
+    rgb = np.full((h, w, 3), colours[0], np.uint8)
+    rgb[r0:r1, c0:c1] = colours[1]
+    Image.fromarray(rgb).save(os.path.join(d, prefix + names[0]))
+    depth = np.full((h, w), depths[0], np.float32)
+    depth[r0:r1, c0:c1] = depths[1]
+    Image.fromarray(depth, mode="F").save(os.path.join(d, prefix + names[1]))
+    path = os.path.join(d, prefix + names[2])
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return path
+
+
 def f32(v):
     return float(np.float32(v))
 
@@ -170,38 +187,22 @@ def main():
         json.dump(cases, f)
 
     # Cornell layout: 256 x 240 (Cornell frames are 640 x 480; the reader takes any size).
-    cdir = os.path.join(args.out, "cornell", "01")
-    os.makedirs(cdir, exist_ok=True)
     w, h = 256, 240
-    rgb = np.full((h, w, 3), 200, np.uint8)
-    rgb[100:160, 90:190] = (180, 40, 40)
-    Image.fromarray(rgb).save(os.path.join(cdir, "pcd0100r.png"))
-    depth = np.full((h, w), 0.70, np.float32)
-    depth[100:160, 90:190] = 0.65
-    Image.fromarray(depth, mode="F").save(os.path.join(cdir, "pcd0100d.tiff"))
     lines = ["120.5 101.5", "170.3 99.7", "171.0 121.4", "121.2 122.9",  # a rectangle (ties to even)
              "140 95", "NaN 96", "141 160", "139 158",                    # NaN: skipped
              "100 110", "180 111", "181.49 130.51", "99.5 129.5",
              "10 10", "20 20"]                                              # truncated: skipped
-    with open(os.path.join(cdir, "pcd0100cpos.txt"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    cgrs = load_from_cornell_file(os.path.join(cdir, "pcd0100cpos.txt"))
+    cpath = write_sample(os.path.join(args.out, "cornell", "01"), "pcd0100", (w, h), (200, (180, 40, 40)), (0.70, 0.65),
+                         (100, 160, 90, 190), ("r.png", "d.tiff", "cpos.txt"), lines)
+    cgrs = load_from_cornell_file(cpath)
     crop = cornell_center_crop(cgrs, w, h)
 
-    jdir = os.path.join(args.out, "jacquard")
-    os.makedirs(jdir, exist_ok=True)
     jw = 256
-    jrgb = np.full((jw, jw, 3), 90, np.uint8)
-    jrgb[80:180, 100:150] = (30, 160, 60)
-    Image.fromarray(jrgb).save(os.path.join(jdir, "0_test_RGB.png"))
-    jdepth = np.full((jw, jw), 1.5, np.float32)
-    jdepth[80:180, 100:150] = 1.42
-    Image.fromarray(jdepth, mode="F").save(os.path.join(jdir, "0_test_perfect_depth.tiff"))
     jlines = ["125.0;130.0;0.0;60.0;20.0", "124.5;128.25;45.5;55.0;18.0", "126;131;-80;40;15"]
-    with open(os.path.join(jdir, "0_test_grasps.txt"), "w") as f:
-        f.write("\n".join(jlines) + "\n")
-    jgrs = load_from_jacquard_file(os.path.join(jdir, "0_test_grasps.txt"), scale=224 / 1024.0)
-    jgrs_224 = load_from_jacquard_file(os.path.join(jdir, "0_test_grasps.txt"), scale=224 / jw)
+    jpath = write_sample(os.path.join(args.out, "jacquard"), "0_test", (jw, jw), (90, (30, 160, 60)), (1.5, 1.42),
+                         (80, 180, 100, 150), ("_RGB.png", "_perfect_depth.tiff", "_grasps.txt"), jlines)
+    jgrs = load_from_jacquard_file(jpath, scale=224 / 1024.0)
+    jgrs_224 = load_from_jacquard_file(jpath, scale=224 / jw)
     with open(os.path.join(args.out, "readers.json"), "w") as f:
         json.dump({"cornell": [xy(g) for g in cgrs], "cornell_crop": list(crop), "cornell_size": [w, h],
                    "jacquard_scale_224_1024": [xy(g) for g in jgrs], "jacquard_scale_224_256": [xy(g) for g in jgrs_224],
