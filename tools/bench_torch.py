@@ -58,7 +58,10 @@ def swin_model(args):
     return body.eval()
 
 
-def segment_model(args, score_thresh=0.05):
+def segment_model(args):
+    """The segmentation model the weights' `ssgd.config` describes; its score threshold is
+    torchvision's evaluation one (0.05, as `ssgd bench --stage segment`) except for `all`,
+    which uses the declared one (as `ssgd detect`)."""
     from seg_reference import build, export as export_seg
     from safetensors import safe_open
     torch.manual_seed(0)
@@ -66,8 +69,8 @@ def segment_model(args, score_thresh=0.05):
     if args.seg_weights:
         with safe_open(args.seg_weights, "pt") as f:
             cfg = json.loads((f.metadata() or {}).get("ssgd.config", json.dumps(cfg)))
-        score_thresh = cfg.pop("score_thresh", score_thresh) if args.stage == "all" else 0.05
-        cfg.pop("score_thresh", None)
+    declared = cfg.pop("score_thresh", 0.05)
+    score_thresh = declared if args.stage == "all" else 0.05
     model = build(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}, box_score_thresh=score_thresh)
     if args.seg_weights:
         model.load_state_dict(load_file(args.seg_weights), strict=False)
