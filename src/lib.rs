@@ -12,6 +12,7 @@ pub mod detection;
 pub mod error;
 pub mod frame;
 pub mod grasp;
+pub mod host_memory;
 pub mod image_io;
 pub mod io;
 pub mod metrics;

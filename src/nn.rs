@@ -158,12 +158,12 @@ impl<B: Backend> Linear<B> {
         }
         let bias_name = format!("{prefix}.bias");
         let bias = if w.contains(&bias_name) { Some(b.upload(&w.get_shaped(&bias_name, &[weight.shape()[0]])?)?) } else { None };
-        Ok(Linear { weight: b.upload(&weight)?, bias, act })
+        Ok(Linear { weight: b.upload_linear_weight(&weight)?, bias, act })
     }
 
     /// A linear layer from host tensors.
     pub fn from_tensors(b: &B, weight: &Tensor, bias: Option<&Tensor>, act: Activation) -> Result<Self> {
-        Ok(Linear { weight: b.upload(weight)?, bias: bias.map(|t| b.upload(t)).transpose()?, act })
+        Ok(Linear { weight: b.upload_linear_weight(weight)?, bias: bias.map(|t| b.upload(t)).transpose()?, act })
     }
 
     /// `act(x @ weightᵀ + bias)` over the last axis.

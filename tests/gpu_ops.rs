@@ -113,8 +113,8 @@ fn matmul_matches_cpu() {
     }
     let x = random(&[5, 3, 40], 230);
     let w = random(&[24, 40], 231);
-    let expect = cpu.linear(&x, &w, None, Activation::None).unwrap();
-    let got = down(&g, &g.linear(&up(&g, &x), &up(&g, &w), None, Activation::None).unwrap());
+    let expect = cpu.linear(&x, &cpu.upload_linear_weight(&w).unwrap(), None, Activation::None).unwrap();
+    let got = down(&g, &g.linear(&up(&g, &x), &g.upload_linear_weight(&w).unwrap(), None, Activation::None).unwrap());
     table.record("linear", assert_close("linear", &got, &expect, TOL));
     table.print("GPU vs CPU");
 }

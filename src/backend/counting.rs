@@ -68,6 +68,16 @@ impl<B: Backend> Backend for FlopCounter<B> {
         self.count(2 * s.batch * s.m * s.k * s.n);
         self.inner.matmul(a, b, bias, transpose_b, act)
     }
+    fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor> {
+        self.inner.upload_linear_weight(w)
+    }
+    fn linear(&self, x: &Self::Tensor, weight: &Self::Tensor, bias: Option<&Self::Tensor>, act: Activation) -> Result<Self::Tensor> {
+        // Whatever the backend's weight layout, it holds in * out values, and x's last axis is in.
+        let y = self.inner.linear(x, weight, bias, act)?;
+        let rows: usize = self.inner.shape(x).iter().rev().skip(1).product();
+        self.count(2 * rows * self.inner.shape(weight).iter().product::<usize>());
+        Ok(y)
+    }
     fn layer_norm(&self, x: &Self::Tensor, gamma: &Self::Tensor, beta: &Self::Tensor, eps: f32) -> Result<Self::Tensor> {
         self.inner.layer_norm(x, gamma, beta, eps)
     }

@@ -47,7 +47,14 @@ pub trait Backend {
     /// and a fused activation; batch dimensions broadcast as in `torch.matmul`.
     fn matmul(&self, a: &Self::Tensor, b: &Self::Tensor, bias: Option<&Self::Tensor>, transpose_b: bool, act: Activation) -> Result<Self::Tensor>;
 
-    /// `nn.Linear`: `x @ weightᵀ + bias` over the last axis of `x`.
+    /// A linear layer's `[out, in]` weight in the layout this backend's [`Backend::linear`] takes
+    /// (by default as it is).
+    fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor> {
+        self.upload(w)
+    }
+
+    /// `nn.Linear`: `x @ weightᵀ + bias` over the last axis of `x`, `weight` from
+    /// [`Backend::upload_linear_weight`].
     fn linear(&self, x: &Self::Tensor, weight: &Self::Tensor, bias: Option<&Self::Tensor>, act: Activation) -> Result<Self::Tensor> {
         self.matmul(x, weight, bias, true, act)
     }

@@ -1,7 +1,9 @@
-//! CPU shifted-window attention: windows in parallel, per head `q·kᵀ` and `p·v` on SGEMM.
+//! CPU shifted-window attention: windows in parallel, per head `q·kᵀ` and `p·v` on SGEMM
+//! (single-threaded inside a window).
 
 use crate::error::Result;
-use crate::ops::{self, WindowAttention};
+use super::gemm::{gemm, Gemm};
+use crate::ops::{self, Activation, WindowAttention};
 use crate::Tensor;
 use rayon::prelude::*;
 
@@ -51,8 +53,12 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
             let mut s = vec![0.0f32; n * n];
             for h in 0..heads {
                 let (q, k, v) = (&qkv_w[h * n * hd..], &qkv_w[(heads + h) * n * hd..], &qkv_w[(2 * heads + h) * n * hd..]);
-                // SAFETY: q is n x hd, k read transposed (hd x n with strides (1, hd)), s is n x n.
-                unsafe { matrixmultiply::sgemm(n, hd, n, 1.0, q.as_ptr(), hd as isize, 1, k.as_ptr(), 1, hd as isize, 0.0, s.as_mut_ptr(), n as isize, 1) };
+                // q is n x hd, k read transposed (hd x n with strides (1, hd)), s is n x n.
+                let qk = Gemm { m: n, k: hd, n, a: q, lda: hd, b: k, rsb: 1, csb: hd, bias: None, act: Activation::None };
+                if !gemm(&qk, &mut s, n, false) {
+                    // SAFETY: as above.
+                    unsafe { matrixmultiply::sgemm(n, hd, n, 1.0, q.as_ptr(), hd as isize, 1, k.as_ptr(), 1, hd as isize, 0.0, s.as_mut_ptr(), n as isize, 1) };
+                }
                 for (i, row) in s.chunks_mut(n).enumerate() {
                     let bias = &rel_bias.data()[(h * n + i) * n..][..n];
                     for (j, v) in row.iter_mut().enumerate() {
@@ -66,8 +72,12 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
                     });
                     row.iter_mut().for_each(|v| *v /= sum);
                 }
-                // SAFETY: s is n x n, v is n x hd, the output block is n x hd with row stride c.
-                unsafe { matrixmultiply::sgemm(n, n, hd, 1.0, s.as_ptr(), n as isize, 1, v.as_ptr(), hd as isize, 1, 0.0, out[h * hd..].as_mut_ptr(), c as isize, 1) };
+                // s is n x n, v is n x hd, the output block is n x hd with row stride c.
+                let sv = Gemm { m: n, k: n, n: hd, a: &s, lda: n, b: v, rsb: hd, csb: 1, bias: None, act: Activation::None };
+                if !gemm(&sv, &mut out[h * hd..], c, false) {
+                    // SAFETY: as above.
+                    unsafe { matrixmultiply::sgemm(n, n, hd, 1.0, s.as_ptr(), n as isize, 1, v.as_ptr(), hd as isize, 1, 0.0, out[h * hd..].as_mut_ptr(), c as isize, 1) };
+                }
             }
             out
         })

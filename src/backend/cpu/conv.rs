@@ -5,9 +5,11 @@
 //! thread, in its cache), stride-1 transposed convolutions run as the equivalent convolution with
 //! the flipped kernel, and strided transposed convolutions multiply first and scatter-add the
 //! products into the output (col2im), so that no multiply-by-inserted-zero is done. Bias,
-//! residual and activation are one epilogue pass.
+//! residual and activation are one epilogue pass. Where the CPU has AVX-512 or AVX2, ungrouped
+//! convolutions (any stride) and strided transposed convolutions run on the direct kernels of
+//! [`super::direct_conv`] instead, with the epilogue applied in registers.
 
-use super::activate_in_place;
+use super::{activate_in_place, direct_conv};
 use crate::ops::{Activation, Conv2d, ConvTranspose2d};
 use crate::Tensor;
 use rayon::prelude::*;
@@ -30,6 +32,11 @@ impl SharedOut {
     /// Wraps `out`.
     pub fn new(out: &mut [f32]) -> Self {
         SharedOut(out.as_mut_ptr())
+    }
+
+    /// Wraps the allocation at `p` (e.g. a vector's spare capacity).
+    pub fn from_ptr(p: *mut f32) -> Self {
+        SharedOut(p)
     }
 
     /// The pointer `offset` floats in.
@@ -69,20 +76,37 @@ unsafe fn gemm(m: usize, k: usize, n: usize, a: *const f32, rsa: isize, csa: isi
     matrixmultiply::sgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, 0.0, c, ldc as isize, 1);
 }
 
-/// Adds bias and residual and applies the activation in place over `[N, C, H*W]` planes.
-fn epilogue(out: &mut [f32], npix: usize, cout: usize, bias: Option<&Tensor>, residual: Option<&Tensor>, act: Activation) {
-    if bias.is_none() && residual.is_none() && act == Activation::None {
-        return;
+/// Bias, residual and activation applied to a convolution's output.
+#[derive(Clone, Copy)]
+pub struct Epilogue<'a> {
+    /// Per output channel.
+    pub bias: Option<&'a [f32]>,
+    /// Shaped as the output.
+    pub residual: Option<&'a [f32]>,
+    pub act: Activation,
+}
+
+impl Epilogue<'_> {
+    /// Whether it changes nothing.
+    fn is_identity(&self) -> bool {
+        self.bias.is_none() && self.residual.is_none() && self.act == Activation::None
     }
-    out.par_chunks_mut(npix.max(1)).enumerate().for_each(|(plane, vals)| {
-        let bv = bias.map_or(0.0, |t| t.data()[plane % cout]);
-        match residual {
-            Some(r) => vals.iter_mut().zip(&r.data()[plane * npix..(plane + 1) * npix]).for_each(|(v, r)| *v += bv + r),
-            None if bv != 0.0 => vals.iter_mut().for_each(|v| *v += bv),
-            None => {}
+
+    /// Applies it in place over `[N, C, H*W]` planes.
+    fn apply(&self, out: &mut [f32], npix: usize, cout: usize) {
+        if self.is_identity() {
+            return;
         }
-        activate_in_place(vals, act);
-    });
+        out.par_chunks_mut(npix.max(1)).enumerate().for_each(|(plane, vals)| {
+            let bv = self.bias.map_or(0.0, |b| b[plane % cout]);
+            match self.residual {
+                Some(r) => vals.iter_mut().zip(&r[plane * npix..(plane + 1) * npix]).for_each(|(v, r)| *v += bv + r),
+                None if bv != 0.0 => vals.iter_mut().for_each(|v| *v += bv),
+                None => {}
+            }
+            activate_in_place(vals, self.act);
+        });
+    }
 }
 
 /// The output range `[lo, hi)` whose input index `o * s + off` falls inside `[0, n)`.
@@ -168,16 +192,24 @@ impl Plane<'_> {
 pub fn conv2d(x: &Tensor, w: &Tensor, bias: Option<&Tensor>, residual: Option<&Tensor>, p: &Conv2d, out_shape: [usize; 4]) -> Tensor {
     let k = (w.shape()[2], w.shape()[3]);
     let padding = (p.padding.0 as isize, p.padding.1 as isize);
-    convolution(x, w.data(), k, p.stride, padding, p.dilation, p.groups, out_shape, |out| epilogue(out, out_shape[2] * out_shape[3], out_shape[1], bias, residual, p.activation))
+    let epi = Epilogue { bias: bias.map(Tensor::data), residual: residual.map(Tensor::data), act: p.activation };
+    convolution(x, w.data(), k, p.stride, padding, p.dilation, p.groups, out_shape, &epi)
 }
 
-/// The per-(image, group) GEMM convolution driver; `finish` is applied to the whole output.
+/// The convolution driver: the direct kernel where it applies, else per (image, group) GEMMs.
 #[allow(clippy::too_many_arguments)]
-fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize), padding: (isize, isize), dilation: (usize, usize), groups: usize, out_shape: [usize; 4], finish: impl FnOnce(&mut [f32])) -> Tensor {
+fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize), padding: (isize, isize), dilation: (usize, usize), groups: usize, out_shape: [usize; 4], epi: &Epilogue) -> Tensor {
     let [n, cout, oh, ow] = out_shape;
     let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
     let (cin_g, cout_g) = (cin / groups, cout / groups);
     let kdim = cin_g * k.0 * k.1;
+    let pointwise = k == (1, 1) && stride == (1, 1) && padding == (0, 0);
+    if groups == 1 && !pointwise && padding.0 >= 0 && padding.1 >= 0 {
+        let g = direct_conv::Geometry { n, cin, ih, iw, cout, oh, ow, kh: k.0, kw: k.1, stride, padding: (padding.0 as usize, padding.1 as usize), dilation };
+        if let Some(out) = direct_conv::conv(x.data(), wm, &g, epi) {
+            return Tensor::new(&out_shape, out).expect("output sized from its shape");
+        }
+    }
     let mut out = vec![0.0f32; n * cout * oh * ow];
     for b in 0..n {
         for grp in 0..groups {
@@ -186,7 +218,7 @@ fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize)
             plane.convolve(cin_g, &wm[grp * cout_g * kdim..][..cout_g * kdim], cout_g, dst);
         }
     }
-    finish(&mut out);
+    epi.apply(&mut out, oh * ow, cout);
     Tensor::new(&out_shape, out).expect("output sized from its shape")
 }
 
@@ -194,8 +226,7 @@ fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize)
 pub fn conv_transpose2d(x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvTranspose2d, out_shape: [usize; 4]) -> Tensor {
     let (cin, cout_g, kh, kw) = (w.shape()[0], w.shape()[1], w.shape()[2], w.shape()[3]);
     let cin_g = cin / p.groups;
-    let npix = out_shape[2] * out_shape[3];
-    let finish = |out: &mut [f32]| epilogue(out, npix, out_shape[1], bias, None, p.activation);
+    let epi = Epilogue { bias: bias.map(Tensor::data), residual: None, act: p.activation };
     let full = ((kh - 1) * p.dilation.0, (kw - 1) * p.dilation.1);
     if p.stride == (1, 1) && full.0 >= p.padding.0 && full.1 >= p.padding.1 {
         // out[o] = Σ x[o + p - k d] w[k] = Σ x[o + k' d - (d (K-1) - p)] w[K-1-k']: a
@@ -212,14 +243,21 @@ pub fn conv_transpose2d(x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvT
             }
         }
         let padding = ((full.0 - p.padding.0) as isize, (full.1 - p.padding.1) as isize);
-        return convolution(x, &wm, (kh, kw), (1, 1), padding, p.dilation, p.groups, out_shape, finish);
+        return convolution(x, &wm, (kh, kw), (1, 1), padding, p.dilation, p.groups, out_shape, &epi);
     }
-    col2im(x, w, p, out_shape, finish)
+    if p.groups == 1 && p.dilation == (1, 1) {
+        let [n, cout, oh, ow] = out_shape;
+        let g = direct_conv::Geometry { n, cin, ih: x.shape()[2], iw: x.shape()[3], cout, oh, ow, kh, kw, stride: p.stride, padding: p.padding, dilation: (1, 1) };
+        if let Some(out) = direct_conv::conv_transpose(x.data(), w.data(), &g, &epi) {
+            return Tensor::new(&out_shape, out).expect("output sized from its shape");
+        }
+    }
+    col2im(x, w, p, out_shape, &epi)
 }
 
 /// Strided transposed convolution: per (image, group) `cols[cout_g * kh * kw, ih * iw] = Wᵀ · x`
 /// (the weight read transposed in place), then each column scatter-added at its output tap.
-fn col2im(x: &Tensor, w: &Tensor, p: &ConvTranspose2d, out_shape: [usize; 4], finish: impl FnOnce(&mut [f32])) -> Tensor {
+fn col2im(x: &Tensor, w: &Tensor, p: &ConvTranspose2d, out_shape: [usize; 4], epi: &Epilogue) -> Tensor {
     let [n, cout, oh, ow] = out_shape;
     let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
     let (cout_g, kh, kw) = (w.shape()[1], w.shape()[2], w.shape()[3]);
@@ -268,6 +306,6 @@ fn col2im(x: &Tensor, w: &Tensor, p: &ConvTranspose2d, out_shape: [usize; 4], fi
             }
         }
     });
-    finish(&mut out);
+    epi.apply(&mut out, opix, cout);
     Tensor::new(&out_shape, out).expect("output sized from its shape")
 }

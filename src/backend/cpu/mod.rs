@@ -8,6 +8,9 @@ use crate::tensor::{contiguous_strides, Tensor};
 
 mod attention;
 mod conv;
+mod direct_conv;
+mod gemm;
+mod isa;
 mod roi_align;
 
 /// The pure-Rust reference backend. Tensors are host [`Tensor`]s.
@@ -58,13 +61,56 @@ pub fn gelu(x: f32) -> f32 {
     0.5 * x * if x >= 0.0 { 2.0 - c } else { c }
 }
 
-/// Applies an activation to every value, one loop per activation so that each vectorises.
+/// One value through an activation.
+#[inline(always)]
+pub fn activate(x: f32, act: Activation) -> f32 {
+    match act {
+        Activation::None => x,
+        Activation::Relu => x.max(0.0),
+        Activation::Gelu => gelu(x),
+        Activation::Sigmoid => 1.0 / (1.0 + exp_f32(-x)),
+    }
+}
+
+/// Applies an activation to every value, one loop per activation so that each vectorises (on
+/// the widest vector instruction set the CPU has: exp and erfc are polynomial).
 pub fn activate_in_place(v: &mut [f32], act: Activation) {
+    match isa::best() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the instruction set was detected at run time.
+        Some(isa::Isa::Avx512) => unsafe { activate_avx512(v, act) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Some(isa::Isa::Avx2) => unsafe { activate_avx2(v, act) },
+        _ => activate_each(v, act),
+    }
+}
+
+/// # Safety
+/// The CPU supports AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn activate_avx512(v: &mut [f32], act: Activation) {
+    activate_each(v, act)
+}
+
+/// # Safety
+/// The CPU supports AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn activate_avx2(v: &mut [f32], act: Activation) {
+    activate_each(v, act)
+}
+
+/// [`activate`] over `v`, inlined into its caller (so that it vectorises for the caller's
+/// target features).
+#[inline(always)]
+pub(crate) fn activate_each(v: &mut [f32], act: Activation) {
     match act {
         Activation::None => {}
-        Activation::Relu => v.iter_mut().for_each(|x| *x = x.max(0.0)),
-        Activation::Gelu => v.iter_mut().for_each(|x| *x = gelu(*x)),
-        Activation::Sigmoid => v.iter_mut().for_each(|x| *x = 1.0 / (1.0 + exp_f32(-*x))),
+        Activation::Relu => v.iter_mut().for_each(|x| *x = activate(*x, Activation::Relu)),
+        Activation::Gelu => v.iter_mut().for_each(|x| *x = activate(*x, Activation::Gelu)),
+        Activation::Sigmoid => v.iter_mut().for_each(|x| *x = activate(*x, Activation::Sigmoid)),
     }
 }
 
@@ -153,6 +199,10 @@ impl Backend for CpuBackend {
             let cm = &mut out[p * m * n..][..m * n];
             // b is [k, n] (row stride n) or, transposed, [n, k] read as k x n with strides (1, k).
             let (rsb, csb) = if transpose_b { (1, k as isize) } else { (n as isize, 1) };
+            let g = gemm::Gemm { m, k, n, a: am, lda: k, b: bm, rsb: rsb as usize, csb: csb as usize, bias: bias.map(Tensor::data), act };
+            if gemm::gemm(&g, cm, n, true) {
+                continue;
+            }
             // Row blocks of the product in parallel (at least 64 rows each).
             use rayon::prelude::*;
             let rows = m.div_ceil(rayon::current_num_threads().min(m / 64).max(1));
@@ -178,6 +228,20 @@ impl Backend for CpuBackend {
             }
         }
         Tensor::new(&s.out, out)
+    }
+
+    /// Stored transposed, `[in, out]`, so that [`Backend::linear`]'s GEMM reads it row by row
+    /// in place (no per-call packing of the weight).
+    fn upload_linear_weight(&self, w: &Tensor) -> Result<Tensor> {
+        if w.rank() != 2 {
+            return Err(crate::Error::shape("linear", format!("weight {:?} must be [out, in]", w.shape())));
+        }
+        let (o, i) = (w.shape()[0], w.shape()[1]);
+        Ok(Tensor::from_fn(&[i, o], |idx| w.data()[(idx % o) * i + idx / o]))
+    }
+
+    fn linear(&self, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, act: Activation) -> Result<Tensor> {
+        self.matmul(x, weight, bias, false, act)
     }
 
     fn layer_norm(&self, x: &Tensor, gamma: &Tensor, beta: &Tensor, eps: f32) -> Result<Tensor> {

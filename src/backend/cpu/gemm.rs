@@ -1,0 +1,387 @@
+//! SGEMM for the CPU backend's matmuls on x86-64 with AVX-512 or AVX2 + FMA:
+//! `C = A · B (+ bias per column, activation)`, A with contiguous rows, B under any strides. Where
+//! B's rows are contiguous (linear weights are stored `[in, out]` for this) its full panels are
+//! read in place; other panels are packed per call into panels of `NR` columns (one to three vectors, whichever wastes least) (`[panel][k][NR]`, zero-padded); A is not packed: a
+//! register tile of `MR` rows times `NR` columns broadcasts A's elements straight from its rows
+//! and loads B's panel as vectors, so there is no per-call copy of the large operand (the tokens
+//! of a linear layer) and the per-column bias and activation are applied to the tile before it is
+//! stored. Row blocks are spread over rayon's threads; each panel stays in cache while a task
+//! walks its rows. Each output is one FMA chain over `k` in order.
+
+use super::conv::SharedOut;
+use super::isa::{self, Isa};
+use crate::ops::Activation;
+use rayon::prelude::*;
+
+/// One product: `c[i * ldc + j] = act(Σ_p a[i * lda + p] · b[p * rsb + j * csb] + bias[j])`.
+pub struct Gemm<'a> {
+    pub m: usize,
+    pub k: usize,
+    pub n: usize,
+    pub a: &'a [f32],
+    pub lda: usize,
+    pub b: &'a [f32],
+    pub rsb: usize,
+    pub csb: usize,
+    pub bias: Option<&'a [f32]>,
+    pub act: Activation,
+}
+
+/// `cols` columns of B from `j0`: `k` rows of at least `PV * LANES` readable floats (zero-padded
+/// past `cols` where packed), `stride` floats apart, at address `data` (B itself or the packed
+/// copy; an address so that the list can be shared by the threads).
+struct Panel {
+    data: usize,
+    stride: usize,
+    j0: usize,
+    cols: usize,
+}
+
+/// Rows per register tile and lanes per vector for `isa`.
+fn tile_shape(isa: Isa) -> (usize, usize) {
+    match isa {
+        Isa::Avx512 => (8, 16),
+        Isa::Avx2 => (4, 8),
+    }
+}
+
+/// Column vectors per register tile (1 to 3) for `n` columns: three unless fewer vectors waste
+/// less of the last panel (e.g. 2 for n = 32, 1 for n = 49 on 16 lanes).
+fn panel_vectors(n: usize, lanes: usize) -> usize {
+    (1..=3).rev().min_by_key(|&pv| n.div_ceil(pv * lanes) * pv * lanes - n).unwrap_or(3)
+}
+
+/// Computes `g` into `c` (row stride `ldc`), on rayon's threads when `parallel`. Returns false
+/// (and leaves `c` alone) when no supported instruction set is present.
+pub fn gemm(g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) -> bool {
+    match isa::best() {
+        Some(isa) => {
+            gemm_on(isa, g, c, ldc, parallel);
+            true
+        }
+        None => false,
+    }
+}
+
+/// [`gemm`] on `isa`, which the CPU must support.
+fn gemm_on(isa: Isa, g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
+    assert!(g.m == 0 || (c.len() >= (g.m - 1) * ldc + g.n && g.a.len() >= (g.m - 1) * g.lda + g.k), "gemm operands too small");
+    if g.m == 0 || g.n == 0 {
+        return;
+    }
+    let (mr, lanes) = tile_shape(isa);
+    let pv = panel_vectors(g.n, lanes);
+    let nr = pv * lanes;
+    let panels = g.n.div_ceil(nr);
+    // Full panels of a B with contiguous rows are read in place; others are packed.
+    let in_place = |pi: usize| g.csb == 1 && (pi + 1) * nr <= g.n;
+    let packed_panels = (0..panels).filter(|&pi| !in_place(pi)).count();
+    let mut packed = vec![0.0f32; packed_panels * g.k * nr];
+    let mut spans = Vec::with_capacity(panels);
+    let mut next = 0;
+    for pi in 0..panels {
+        let j0 = pi * nr;
+        let cols = nr.min(g.n - j0);
+        if in_place(pi) {
+            spans.push(Panel { data: g.b[j0..].as_ptr() as usize, stride: g.rsb, j0, cols });
+            continue;
+        }
+        let panel = &mut packed[next * g.k * nr..][..g.k * nr];
+        next += 1;
+        // Read B along its contiguous axis.
+        if g.csb == 1 {
+            for (p, dst) in panel.chunks_mut(nr).enumerate() {
+                dst[..cols].copy_from_slice(&g.b[p * g.rsb + j0..][..cols]);
+            }
+        } else {
+            for jj in 0..cols {
+                let col = j0 + jj;
+                for p in 0..g.k {
+                    panel[p * nr + jj] = g.b[p * g.rsb + col * g.csb];
+                }
+            }
+        }
+        spans.push(Panel { data: panel.as_ptr() as usize, stride: nr, j0, cols });
+    }
+    let out = SharedOut::new(c);
+    let blocks = g.m.div_ceil(mr);
+    let work = |rb: std::ops::Range<usize>, spans: &[Panel]| {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `isa` was detected at run time; every tile reads inside a and its panel (rows
+        // below m, k rows of the panel) and writes its own rows rb and panel columns of c.
+        unsafe {
+            match isa {
+                Isa::Avx512 => x86::rows_avx512(pv, g, spans, rb, out, ldc),
+                Isa::Avx2 => x86::rows_avx2(pv, g, spans, rb, out, ldc),
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (rb, out, ldc, spans, pv);
+    };
+    let tasks = if parallel { rayon::current_num_threads() * 4 } else { 1 };
+    if tasks == 1 {
+        work(0..blocks, &spans);
+    } else if blocks >= tasks {
+        // Row blocks split over the tasks, each walking every panel.
+        let per_task = blocks.div_ceil(tasks);
+        (0..blocks.div_ceil(per_task)).into_par_iter().for_each(|t| work(t * per_task..((t + 1) * per_task).min(blocks), &spans));
+    } else {
+        // Few rows (a linear layer on few tokens): panels split over the tasks, so that each
+        // reads its share of B once.
+        let per_task = spans.len().div_ceil(tasks).max(1);
+        spans.par_chunks(per_task).for_each(|panels| work(0..blocks, panels));
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::{Gemm, Panel, SharedOut};
+    use crate::backend::cpu::activate_each;
+    use crate::ops::Activation;
+    use std::arch::x86_64::*;
+
+    /// The vector operations the tile needs.
+    trait Vector: Copy {
+        const LANES: usize;
+        unsafe fn zero() -> Self;
+        unsafe fn load(p: *const f32) -> Self;
+        unsafe fn splat(p: *const f32) -> Self;
+        /// `self + a * b`.
+        unsafe fn fma(self, a: Self, b: Self) -> Self;
+        unsafe fn add(self, a: Self) -> Self;
+        /// The first `n` lanes from `p`, zeros after.
+        unsafe fn load_first(p: *const f32, n: usize) -> Self;
+        /// Stores the first `n` lanes.
+        unsafe fn store(self, p: *mut f32, n: usize);
+    }
+
+    #[derive(Clone, Copy)]
+    struct Zmm(__m512);
+
+    impl Vector for Zmm {
+        const LANES: usize = 16;
+        #[inline(always)]
+        unsafe fn zero() -> Self {
+            Zmm(_mm512_setzero_ps())
+        }
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> Self {
+            Zmm(_mm512_loadu_ps(p))
+        }
+        #[inline(always)]
+        unsafe fn splat(p: *const f32) -> Self {
+            Zmm(_mm512_set1_ps(*p))
+        }
+        #[inline(always)]
+        unsafe fn fma(self, a: Self, b: Self) -> Self {
+            Zmm(_mm512_fmadd_ps(a.0, b.0, self.0))
+        }
+        #[inline(always)]
+        unsafe fn add(self, a: Self) -> Self {
+            Zmm(_mm512_add_ps(self.0, a.0))
+        }
+        #[inline(always)]
+        unsafe fn load_first(p: *const f32, n: usize) -> Self {
+            Zmm(_mm512_maskz_loadu_ps(((1u32 << n) - 1) as __mmask16, p))
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut f32, n: usize) {
+            if n == 16 {
+                _mm512_storeu_ps(p, self.0)
+            } else {
+                _mm512_mask_storeu_ps(p, ((1u32 << n) - 1) as __mmask16, self.0)
+            }
+        }
+    }
+
+    #[derive(Clone, Copy)]
+    struct Ymm(__m256);
+
+    impl Vector for Ymm {
+        const LANES: usize = 8;
+        #[inline(always)]
+        unsafe fn zero() -> Self {
+            Ymm(_mm256_setzero_ps())
+        }
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> Self {
+            Ymm(_mm256_loadu_ps(p))
+        }
+        #[inline(always)]
+        unsafe fn splat(p: *const f32) -> Self {
+            Ymm(_mm256_broadcast_ss(&*p))
+        }
+        #[inline(always)]
+        unsafe fn fma(self, a: Self, b: Self) -> Self {
+            Ymm(_mm256_fmadd_ps(a.0, b.0, self.0))
+        }
+        #[inline(always)]
+        unsafe fn add(self, a: Self) -> Self {
+            Ymm(_mm256_add_ps(self.0, a.0))
+        }
+        #[inline(always)]
+        unsafe fn load_first(p: *const f32, n: usize) -> Self {
+            if n == 8 {
+                return Self::load(p);
+            }
+            let mut lanes = [0.0f32; 8];
+            std::ptr::copy_nonoverlapping(p, lanes.as_mut_ptr(), n);
+            Self::load(lanes.as_ptr())
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut f32, n: usize) {
+            if n == 8 {
+                _mm256_storeu_ps(p, self.0)
+            } else {
+                let mut lanes = [0.0f32; 8];
+                _mm256_storeu_ps(lanes.as_mut_ptr(), self.0);
+                std::ptr::copy_nonoverlapping(lanes.as_ptr(), p, n);
+            }
+        }
+    }
+
+    /// Row blocks `rb` (of `MR` rows) times every panel, panel-major so that a panel stays in
+    /// cache over the blocks.
+    ///
+    /// # Safety
+    /// The CPU supports `V`'s instructions; `panels` cover `g`'s B in panels of `PV * V::LANES`
+    /// columns; rows `rb` of `out` (row stride `ldc`) are this call's alone.
+    #[inline(always)]
+    unsafe fn rows<V: Vector, const MR: usize, const PV: usize>(g: &Gemm, panels: &[Panel], rb: std::ops::Range<usize>, out: SharedOut, ldc: usize) {
+        for panel in panels {
+            let (j0, cols) = (panel.j0, panel.cols);
+            for blk in rb.clone() {
+                let i0 = blk * MR;
+                let live = MR.min(g.m - i0);
+                let mut arow = [g.a.as_ptr(); MR];
+                for (r, p) in arow.iter_mut().enumerate() {
+                    // Rows past m repeat the last one; their sums are not stored.
+                    *p = g.a.as_ptr().add((i0 + r.min(live - 1)) * g.lda);
+                }
+                let mut acc = [[V::zero(); PV]; MR];
+                let mut bp = panel.data as *const f32;
+                for p in 0..g.k {
+                    let mut bv = [V::zero(); PV];
+                    for j in 0..PV {
+                        bv[j] = V::load(bp.add(j * V::LANES));
+                    }
+                    for r in 0..MR {
+                        let av = V::splat(arow[r].add(p));
+                        for j in 0..PV {
+                            acc[r][j] = acc[r][j].fma(av, bv[j]);
+                        }
+                    }
+                    bp = bp.add(panel.stride);
+                }
+                for (r, acc_row) in acc.iter().enumerate().take(live) {
+                    let dst = out.at((i0 + r) * ldc + j0);
+                    for (j, v) in acc_row.iter().enumerate() {
+                        let c0 = j * V::LANES;
+                        if c0 >= cols {
+                            break;
+                        }
+                        let len = V::LANES.min(cols - c0);
+                        let v = match g.bias {
+                            Some(b) => v.add(V::load_first(b.as_ptr().add(j0 + c0), len)),
+                            None => *v,
+                        };
+                        v.store(dst.add(c0), len);
+                    }
+                    if g.act != Activation::None {
+                        activate_each(std::slice::from_raw_parts_mut(dst, cols), g.act);
+                    }
+                }
+            }
+        }
+    }
+
+    /// [`rows`] with tiles of 8 rows times `pv` (1 to 3) 16-lane vectors (up to 24 accumulators).
+    ///
+    /// # Safety
+    /// As [`rows`], on a CPU with AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn rows_avx512(pv: usize, g: &Gemm, panels: &[Panel], rb: std::ops::Range<usize>, out: SharedOut, ldc: usize) {
+        match pv {
+            1 => rows::<Zmm, 8, 1>(g, panels, rb, out, ldc),
+            2 => rows::<Zmm, 8, 2>(g, panels, rb, out, ldc),
+            _ => rows::<Zmm, 8, 3>(g, panels, rb, out, ldc),
+        }
+    }
+
+    /// [`rows`] with tiles of 4 rows times `pv` (1 to 3) 8-lane vectors (up to 12 accumulators).
+    ///
+    /// # Safety
+    /// As [`rows`], on a CPU with AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn rows_avx2(pv: usize, g: &Gemm, panels: &[Panel], rb: std::ops::Range<usize>, out: SharedOut, ldc: usize) {
+        match pv {
+            1 => rows::<Ymm, 4, 1>(g, panels, rb, out, ldc),
+            2 => rows::<Ymm, 4, 2>(g, panels, rb, out, ldc),
+            _ => rows::<Ymm, 4, 3>(g, panels, rb, out, ldc),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn values(n: usize, seed: u64) -> Vec<f32> {
+        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (0..n)
+            .map(|_| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    /// Every instruction set this CPU has, on shapes off the tile (row and column tails, k = 1,
+    /// one row), B plain and transposed, with and without bias, every activation, serial and
+    /// parallel, against an f64 loop, within the f32 forward error bound of the sum (the
+    /// activations add at most their own rounding: GELU and sigmoid are 1-Lipschitz).
+    #[test]
+    fn gemm_matches_a_plain_loop() {
+        let isas = isa::supported();
+        println!("gemm instruction sets on this CPU: {isas:?}");
+        let mut checked = 0;
+        for (case, &(m, k, n)) in [(1, 1, 1), (7, 3, 5), (9, 17, 49), (33, 96, 100), (64, 300, 48), (3, 5, 130)].iter().enumerate() {
+            let a = values(m * (k + 2), case as u64);
+            let b = values(k * n, 50 + case as u64);
+            let bias = values(n, 90 + case as u64);
+            for transposed in [false, true] {
+                let (rsb, csb) = if transposed { (1, k) } else { (n, 1) };
+                for (act, with_bias) in [(Activation::None, false), (Activation::Relu, true), (Activation::Gelu, true), (Activation::Sigmoid, false)] {
+                    let g = Gemm { m, k, n, a: &a, lda: k + 2, b: &b, rsb, csb, bias: with_bias.then_some(&bias[..]), act };
+                    // The exact sum, and the f32 forward error bound of a k-term FMA chain
+                    // (k u Σ|a b|, u = 2^-24) plus the bias add's rounding.
+                    let (want, bound): (Vec<f64>, Vec<f64>) = (0..m * n)
+                        .map(|idx| {
+                            let (i, j) = (idx / n, idx % n);
+                            let terms = (0..k).map(|p| a[i * (k + 2) + p] as f64 * b[p * rsb + j * csb] as f64);
+                            let s: f64 = terms.clone().sum::<f64>() + if with_bias { bias[j] as f64 } else { 0.0 };
+                            let mag: f64 = terms.map(f64::abs).sum::<f64>() + 1.0;
+                            (crate::backend::cpu::activate(s as f32, act) as f64, (k + 1) as f64 * mag * 2f64.powi(-24) + 1e-7)
+                        })
+                        .unzip();
+                    for &isa in &isas {
+                        for parallel in [false, true] {
+                            let ldc = n + 3;
+                            let mut c = vec![f32::NAN; m * ldc];
+                            gemm_on(isa, &g, &mut c, ldc, parallel);
+                            for i in 0..m {
+                                for j in 0..n {
+                                    let err = (c[i * ldc + j] as f64 - want[i * n + j]).abs();
+                                    assert!(err <= bound[i * n + j], "{m}x{k}x{n} {isa:?} transposed {transposed} {act:?}: ({i}, {j}) off by {err}");
+                                }
+                                assert!(c[i * ldc + n..(i + 1) * ldc].iter().all(|v| v.is_nan()), "{m}x{k}x{n}: wrote past column n");
+                            }
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        println!("{checked} products checked");
+    }
+}
