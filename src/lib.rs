@@ -20,6 +20,7 @@ pub mod models;
 pub mod nn;
 pub mod overlay;
 pub mod pipeline;
+pub mod seeded;
 pub mod ops;
 pub mod tensor;
 pub mod weights;

@@ -176,15 +176,8 @@ impl<B: Backend> SsgdGraspNet<B> {
 /// SE-Bottleneck blocks, under the reference module's keys (for benchmarks without a trained
 /// file; batch norms get non-trivial statistics).
 pub fn random_weights(channels: usize, blocks: usize, seed: u64) -> Vec<(String, Tensor)> {
-    let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-    let mut uniform = move |n: usize, scale: f32| -> Vec<f32> {
-        (0..n)
-            .map(|_| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                ((state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale
-            })
-            .collect()
-    };
+    let mut generator = crate::seeded::Uniform::new(seed);
+    let mut uniform = move |n: usize, scale: f32| -> Vec<f32> { generator.values(n, scale) };
     let mut out: Vec<(String, Tensor)> = Vec::new();
     let mut push = |name: String, shape: &[usize], data: Vec<f32>| out.push((name, Tensor::new(shape, data).expect("sized")));
     let c = channels;

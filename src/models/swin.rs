@@ -248,13 +248,8 @@ impl<B: Backend> SwinBackbone<B> {
 /// benchmarks without a trained file), e.g. `swin_t`: embed 96, depths [2, 2, 6, 2], heads
 /// [3, 6, 12, 24], window 7.
 pub fn random_weights(prefix: &str, embed_dim: usize, depths: &[usize], heads: &[usize], window: usize, seed: u64) -> Vec<(String, Tensor)> {
-    let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-    let mut rnd = move |shape: &[usize], scale: f32| -> Tensor {
-        Tensor::from_fn(shape, |_| {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale
-        })
-    };
+    let mut uniform = crate::seeded::Uniform::new(seed);
+    let mut rnd = move |shape: &[usize], scale: f32| -> Tensor { Tensor::from_fn(shape, |_| uniform.next(scale)) };
     let mut out = Vec::new();
     let f = |s: String| format!("{prefix}features.{s}");
     let ln = |out: &mut Vec<(String, Tensor)>, name: String, d: usize| {

@@ -516,13 +516,7 @@ mod tests {
     use crate::ops::Activation;
 
     fn values(n: usize, seed: u64) -> Vec<f32> {
-        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (0..n)
-            .map(|_| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-            })
-            .collect()
+        crate::seeded::Uniform::new(seed).values(n, 1.0)
     }
 
     /// The convolution (or, `transposed`, the transposed convolution with the same geometry
