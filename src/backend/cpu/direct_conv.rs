@@ -39,15 +39,6 @@ pub struct Geometry {
     pub dilation: (usize, usize),
 }
 
-impl Isa {
-    fn lanes(self) -> usize {
-        match self {
-            Isa::Avx512 => 16,
-            Isa::Avx2 => 8,
-        }
-    }
-}
-
 /// The input copied into zero-padded phase planes: image `b`, channel `ci`, phase `(py, px)`,
 /// element `(r, c)` is padded input `(s_y r + py, s_x c + px)`, i.e. input
 /// `(s_y r + py - lead_y, s_x c + px - lead_x)`.
@@ -144,7 +135,7 @@ pub fn conv(x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Option<Vec<f3
 
 /// [`conv`] on `isa`, which the CPU must support.
 fn conv_on(isa: Isa, x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Vec<f32> {
-    let (lanes, co) = (isa.lanes(), x86_tile_channels(isa));
+    let (lanes, co) = (isa.lanes(), isa.tile_rows());
     let (sy, sx) = g.stride;
     let (dy, dx) = g.dilation;
     // Output (oy, ox) tap (ky, kx) is padded input (sy oy + dy ky, sx ox + dx kx).
@@ -181,7 +172,7 @@ pub fn conv_transpose(x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Opt
 
 /// [`conv_transpose`] on `isa`, which the CPU must support.
 fn conv_transpose_on(isa: Isa, x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Vec<f32> {
-    let (lanes, co) = (isa.lanes(), x86_tile_channels(isa));
+    let (lanes, co) = (isa.lanes(), isa.tile_rows());
     let (sy, sx) = g.stride;
     let (py, px) = g.padding;
     // Output o = s q + φ - p takes kernel taps φ + s m (m < ceil((k - φ) / s)) from input q - m.
@@ -232,14 +223,6 @@ fn conv_transpose_on(isa: Isa, x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogu
     run(isa, &src, &jobs, g, epi)
 }
 
-/// Output channels per register tile for `isa`.
-fn x86_tile_channels(isa: Isa) -> usize {
-    match isa {
-        Isa::Avx512 => 8,
-        Isa::Avx2 => 4,
-    }
-}
-
 /// Pixel vectors per register tile.
 const TILE_VECTORS: usize = 3;
 
@@ -281,8 +264,9 @@ fn run(isa: Isa, src: &Source, jobs: &[Job], g: &Geometry, epi: &Epilogue) -> Ve
 mod x86 {
     use super::{Epilogue, Job, Segment, SharedOut, TILE_VECTORS};
     use crate::backend::cpu::activate;
+    use crate::backend::cpu::isa;
+    use crate::backend::cpu::simd::{Vector, Ymm, Zmm};
     use crate::ops::Activation;
-    use std::arch::x86_64::*;
 
     /// What the tiles of one job read and write.
     pub struct Work<'a> {
@@ -292,127 +276,6 @@ mod x86 {
         pub npix: usize,
         pub epi: &'a Epilogue<'a>,
         pub out: SharedOut,
-    }
-
-    /// The vector operations the tile needs.
-    trait Vector: Copy {
-        const LANES: usize;
-        unsafe fn zero() -> Self;
-        unsafe fn load(p: *const f32) -> Self;
-        unsafe fn splat(p: *const f32) -> Self;
-        /// `self + a * b`.
-        unsafe fn fma(self, a: Self, b: Self) -> Self;
-        unsafe fn add(self, a: Self) -> Self;
-        unsafe fn relu(self) -> Self;
-        /// The first `n` lanes from `p`, zeros after.
-        unsafe fn load_first(p: *const f32, n: usize) -> Self;
-        /// Stores the first `n` lanes contiguously.
-        unsafe fn store(self, p: *mut f32, n: usize);
-        /// Stores the first `n` lanes `step` floats apart (contiguously for step 1).
-        #[inline(always)]
-        unsafe fn store_strided(self, p: *mut f32, n: usize, step: usize) {
-            if step == 1 {
-                return self.store(p, n);
-            }
-            let mut lanes = [0.0f32; 16];
-            self.store(lanes.as_mut_ptr(), Self::LANES);
-            for (i, v) in lanes.iter().take(n).enumerate() {
-                *p.add(i * step) = *v;
-            }
-        }
-    }
-
-    #[derive(Clone, Copy)]
-    struct Zmm(__m512);
-
-    impl Vector for Zmm {
-        const LANES: usize = 16;
-        #[inline(always)]
-        unsafe fn zero() -> Self {
-            Zmm(_mm512_setzero_ps())
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> Self {
-            Zmm(_mm512_loadu_ps(p))
-        }
-        #[inline(always)]
-        unsafe fn splat(p: *const f32) -> Self {
-            Zmm(_mm512_set1_ps(*p))
-        }
-        #[inline(always)]
-        unsafe fn fma(self, a: Self, b: Self) -> Self {
-            Zmm(_mm512_fmadd_ps(a.0, b.0, self.0))
-        }
-        #[inline(always)]
-        unsafe fn add(self, a: Self) -> Self {
-            Zmm(_mm512_add_ps(self.0, a.0))
-        }
-        #[inline(always)]
-        unsafe fn relu(self) -> Self {
-            Zmm(_mm512_max_ps(self.0, _mm512_setzero_ps()))
-        }
-        #[inline(always)]
-        unsafe fn load_first(p: *const f32, n: usize) -> Self {
-            Zmm(_mm512_maskz_loadu_ps(((1u32 << n) - 1) as __mmask16, p))
-        }
-        #[inline(always)]
-        unsafe fn store(self, p: *mut f32, n: usize) {
-            if n == 16 {
-                _mm512_storeu_ps(p, self.0)
-            } else {
-                _mm512_mask_storeu_ps(p, ((1u32 << n) - 1) as __mmask16, self.0)
-            }
-        }
-    }
-
-    #[derive(Clone, Copy)]
-    struct Ymm(__m256);
-
-    impl Vector for Ymm {
-        const LANES: usize = 8;
-        #[inline(always)]
-        unsafe fn zero() -> Self {
-            Ymm(_mm256_setzero_ps())
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> Self {
-            Ymm(_mm256_loadu_ps(p))
-        }
-        #[inline(always)]
-        unsafe fn splat(p: *const f32) -> Self {
-            Ymm(_mm256_broadcast_ss(&*p))
-        }
-        #[inline(always)]
-        unsafe fn fma(self, a: Self, b: Self) -> Self {
-            Ymm(_mm256_fmadd_ps(a.0, b.0, self.0))
-        }
-        #[inline(always)]
-        unsafe fn add(self, a: Self) -> Self {
-            Ymm(_mm256_add_ps(self.0, a.0))
-        }
-        #[inline(always)]
-        unsafe fn relu(self) -> Self {
-            Ymm(_mm256_max_ps(self.0, _mm256_setzero_ps()))
-        }
-        #[inline(always)]
-        unsafe fn load_first(p: *const f32, n: usize) -> Self {
-            if n == 8 {
-                return Self::load(p);
-            }
-            let mut lanes = [0.0f32; 8];
-            std::ptr::copy_nonoverlapping(p, lanes.as_mut_ptr(), n);
-            Self::load(lanes.as_ptr())
-        }
-        #[inline(always)]
-        unsafe fn store(self, p: *mut f32, n: usize) {
-            if n == 8 {
-                _mm256_storeu_ps(p, self.0)
-            } else {
-                let mut lanes = [0.0f32; 8];
-                _mm256_storeu_ps(lanes.as_mut_ptr(), self.0);
-                std::ptr::copy_nonoverlapping(lanes.as_ptr(), p, n);
-            }
-        }
     }
 
     /// One register tile: `CO` output channels from `co0` times the (up to `PV`) segments `segs`,
@@ -497,7 +360,7 @@ mod x86 {
     /// The CPU supports AVX-512F; `segs` are segments of `work`'s job.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn tiles_avx512(work: &Work, segs: &[Segment]) {
-        tiles::<Zmm, 8>(work, segs)
+        tiles::<Zmm, { isa::AVX512_TILE_ROWS }>(work, segs)
     }
 
     /// [`tiles`] on 8-lane vectors, 4 channels per tile (12 accumulators).
@@ -506,7 +369,7 @@ mod x86 {
     /// The CPU supports AVX2 and FMA; `segs` are segments of `work`'s job.
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn tiles_avx2(work: &Work, segs: &[Segment]) {
-        tiles::<Ymm, 4>(work, segs)
+        tiles::<Ymm, { isa::AVX2_TILE_ROWS }>(work, segs)
     }
 }
 

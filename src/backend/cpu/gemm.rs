@@ -37,13 +37,6 @@ struct Panel {
     cols: usize,
 }
 
-/// Rows per register tile and lanes per vector for `isa`.
-fn tile_shape(isa: Isa) -> (usize, usize) {
-    match isa {
-        Isa::Avx512 => (8, 16),
-        Isa::Avx2 => (4, 8),
-    }
-}
 
 /// Column vectors per register tile (1 to 3) for `n` columns: three unless fewer vectors waste
 /// less of the last panel (e.g. 2 for n = 32, 1 for n = 49 on 16 lanes).
@@ -69,7 +62,7 @@ fn gemm_on(isa: Isa, g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
     if g.m == 0 || g.n == 0 {
         return;
     }
-    let (mr, lanes) = tile_shape(isa);
+    let (mr, lanes) = (isa.tile_rows(), isa.lanes());
     let pv = panel_vectors(g.n, lanes);
     let nr = pv * lanes;
     let panels = g.n.div_ceil(nr);
@@ -137,108 +130,9 @@ fn gemm_on(isa: Isa, g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
 mod x86 {
     use super::{Gemm, Panel, SharedOut};
     use crate::backend::cpu::activate_each;
+    use crate::backend::cpu::isa;
+    use crate::backend::cpu::simd::{Vector, Ymm, Zmm};
     use crate::ops::Activation;
-    use std::arch::x86_64::*;
-
-    /// The vector operations the tile needs.
-    trait Vector: Copy {
-        const LANES: usize;
-        unsafe fn zero() -> Self;
-        unsafe fn load(p: *const f32) -> Self;
-        unsafe fn splat(p: *const f32) -> Self;
-        /// `self + a * b`.
-        unsafe fn fma(self, a: Self, b: Self) -> Self;
-        unsafe fn add(self, a: Self) -> Self;
-        /// The first `n` lanes from `p`, zeros after.
-        unsafe fn load_first(p: *const f32, n: usize) -> Self;
-        /// Stores the first `n` lanes.
-        unsafe fn store(self, p: *mut f32, n: usize);
-    }
-
-    #[derive(Clone, Copy)]
-    struct Zmm(__m512);
-
-    impl Vector for Zmm {
-        const LANES: usize = 16;
-        #[inline(always)]
-        unsafe fn zero() -> Self {
-            Zmm(_mm512_setzero_ps())
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> Self {
-            Zmm(_mm512_loadu_ps(p))
-        }
-        #[inline(always)]
-        unsafe fn splat(p: *const f32) -> Self {
-            Zmm(_mm512_set1_ps(*p))
-        }
-        #[inline(always)]
-        unsafe fn fma(self, a: Self, b: Self) -> Self {
-            Zmm(_mm512_fmadd_ps(a.0, b.0, self.0))
-        }
-        #[inline(always)]
-        unsafe fn add(self, a: Self) -> Self {
-            Zmm(_mm512_add_ps(self.0, a.0))
-        }
-        #[inline(always)]
-        unsafe fn load_first(p: *const f32, n: usize) -> Self {
-            Zmm(_mm512_maskz_loadu_ps(((1u32 << n) - 1) as __mmask16, p))
-        }
-        #[inline(always)]
-        unsafe fn store(self, p: *mut f32, n: usize) {
-            if n == 16 {
-                _mm512_storeu_ps(p, self.0)
-            } else {
-                _mm512_mask_storeu_ps(p, ((1u32 << n) - 1) as __mmask16, self.0)
-            }
-        }
-    }
-
-    #[derive(Clone, Copy)]
-    struct Ymm(__m256);
-
-    impl Vector for Ymm {
-        const LANES: usize = 8;
-        #[inline(always)]
-        unsafe fn zero() -> Self {
-            Ymm(_mm256_setzero_ps())
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> Self {
-            Ymm(_mm256_loadu_ps(p))
-        }
-        #[inline(always)]
-        unsafe fn splat(p: *const f32) -> Self {
-            Ymm(_mm256_broadcast_ss(&*p))
-        }
-        #[inline(always)]
-        unsafe fn fma(self, a: Self, b: Self) -> Self {
-            Ymm(_mm256_fmadd_ps(a.0, b.0, self.0))
-        }
-        #[inline(always)]
-        unsafe fn add(self, a: Self) -> Self {
-            Ymm(_mm256_add_ps(self.0, a.0))
-        }
-        #[inline(always)]
-        unsafe fn load_first(p: *const f32, n: usize) -> Self {
-            if n == 8 {
-                return Self::load(p);
-            }
-            let mut lanes = [0.0f32; 8];
-            std::ptr::copy_nonoverlapping(p, lanes.as_mut_ptr(), n);
-            Self::load(lanes.as_ptr())
-        }
-        #[inline(always)]
-        unsafe fn store(self, p: *mut f32, n: usize) {
-            if n == 8 {
-                _mm256_storeu_ps(p, self.0)
-            } else {
-                let mut lanes = [0.0f32; 8];
-                _mm256_storeu_ps(lanes.as_mut_ptr(), self.0);
-                std::ptr::copy_nonoverlapping(lanes.as_ptr(), p, n);
-            }
-        }
-    }
 
     /// Row blocks `rb` (of `MR` rows) times every panel, panel-major so that a panel stays in
     /// cache over the blocks.
@@ -302,9 +196,9 @@ mod x86 {
     #[target_feature(enable = "avx512f")]
     pub unsafe fn rows_avx512(pv: usize, g: &Gemm, panels: &[Panel], rb: std::ops::Range<usize>, out: SharedOut, ldc: usize) {
         match pv {
-            1 => rows::<Zmm, 8, 1>(g, panels, rb, out, ldc),
-            2 => rows::<Zmm, 8, 2>(g, panels, rb, out, ldc),
-            _ => rows::<Zmm, 8, 3>(g, panels, rb, out, ldc),
+            1 => rows::<Zmm, { isa::AVX512_TILE_ROWS }, 1>(g, panels, rb, out, ldc),
+            2 => rows::<Zmm, { isa::AVX512_TILE_ROWS }, 2>(g, panels, rb, out, ldc),
+            _ => rows::<Zmm, { isa::AVX512_TILE_ROWS }, 3>(g, panels, rb, out, ldc),
         }
     }
 
@@ -315,9 +209,9 @@ mod x86 {
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn rows_avx2(pv: usize, g: &Gemm, panels: &[Panel], rb: std::ops::Range<usize>, out: SharedOut, ldc: usize) {
         match pv {
-            1 => rows::<Ymm, 4, 1>(g, panels, rb, out, ldc),
-            2 => rows::<Ymm, 4, 2>(g, panels, rb, out, ldc),
-            _ => rows::<Ymm, 4, 3>(g, panels, rb, out, ldc),
+            1 => rows::<Ymm, { isa::AVX2_TILE_ROWS }, 1>(g, panels, rb, out, ldc),
+            2 => rows::<Ymm, { isa::AVX2_TILE_ROWS }, 2>(g, panels, rb, out, ldc),
+            _ => rows::<Ymm, { isa::AVX2_TILE_ROWS }, 3>(g, panels, rb, out, ldc),
         }
     }
 }

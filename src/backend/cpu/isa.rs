@@ -10,6 +10,30 @@ pub enum Isa {
     Avx2,
 }
 
+/// Rows per AVX-512 register tile: 8 x 3 vectors are 24 of the 32 zmm registers.
+pub const AVX512_TILE_ROWS: usize = 8;
+
+/// Rows per AVX2 register tile: 4 x 3 vectors are 12 of the 16 ymm registers.
+pub const AVX2_TILE_ROWS: usize = 4;
+
+impl Isa {
+    /// f32 lanes per vector.
+    pub fn lanes(self) -> usize {
+        match self {
+            Isa::Avx512 => 16,
+            Isa::Avx2 => 8,
+        }
+    }
+
+    /// Rows (or output channels) per register tile of the kernels.
+    pub fn tile_rows(self) -> usize {
+        match self {
+            Isa::Avx512 => AVX512_TILE_ROWS,
+            Isa::Avx2 => AVX2_TILE_ROWS,
+        }
+    }
+}
+
 /// The best instruction set of this CPU (`None`: not x86-64, or neither AVX-512F nor AVX2 +
 /// FMA; the portable paths run instead). `SSGD_CPU_SIMD=off` in the environment turns the
 /// explicit SIMD paths off (to compare them with the portable ones).

@@ -11,6 +11,8 @@ mod conv;
 mod direct_conv;
 mod gemm;
 mod isa;
+#[cfg(target_arch = "x86_64")]
+mod simd;
 mod roi_align;
 
 /// The pure-Rust reference backend. Tensors are host [`Tensor`]s.
