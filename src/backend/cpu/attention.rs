@@ -54,11 +54,7 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
             for h in 0..heads {
                 let (q, k, v) = (&qkv_w[h * n * hd..], &qkv_w[(heads + h) * n * hd..], &qkv_w[(2 * heads + h) * n * hd..]);
                 // q is n x hd, k read transposed (hd x n with strides (1, hd)), s is n x n.
-                let qk = Gemm { m: n, k: hd, n, a: q, lda: hd, b: k, rsb: 1, csb: hd, bias: None, act: Activation::None };
-                if !gemm(&qk, &mut s, n, false) {
-                    // SAFETY: as above.
-                    unsafe { matrixmultiply::sgemm(n, hd, n, 1.0, q.as_ptr(), hd as isize, 1, k.as_ptr(), 1, hd as isize, 0.0, s.as_mut_ptr(), n as isize, 1) };
-                }
+                gemm(&Gemm { m: n, k: hd, n, a: q, lda: hd, b: k, rsb: 1, csb: hd, bias: None, act: Activation::None }, &mut s, n, false);
                 for (i, row) in s.chunks_mut(n).enumerate() {
                     let bias = &rel_bias.data()[(h * n + i) * n..][..n];
                     for (j, v) in row.iter_mut().enumerate() {
@@ -73,11 +69,7 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
                     row.iter_mut().for_each(|v| *v /= sum);
                 }
                 // s is n x n, v is n x hd, the output block is n x hd with row stride c.
-                let sv = Gemm { m: n, k: n, n: hd, a: &s, lda: n, b: v, rsb: hd, csb: 1, bias: None, act: Activation::None };
-                if !gemm(&sv, &mut out[h * hd..], c, false) {
-                    // SAFETY: as above.
-                    unsafe { matrixmultiply::sgemm(n, n, hd, 1.0, s.as_ptr(), n as isize, 1, v.as_ptr(), hd as isize, 1, 0.0, out[h * hd..].as_mut_ptr(), c as isize, 1) };
-                }
+                gemm(&Gemm { m: n, k: n, n: hd, a: &s, lda: n, b: v, rsb: hd, csb: 1, bias: None, act: Activation::None }, &mut out[h * hd..], c, false);
             }
             out
         })

@@ -1,4 +1,5 @@
-//! SGEMM for the CPU backend's matmuls on x86-64 with AVX-512 or AVX2 + FMA:
+//! SGEMM for the CPU backend's matmuls, register-tiled on x86-64 with AVX-512 or AVX2 + FMA (on
+//! `matrixmultiply` elsewhere):
 //! `C = A · B (+ bias per column, activation)`, A with contiguous rows, B under any strides. Where
 //! B's rows are contiguous (linear weights are stored `[in, out]` for this) its full panels are
 //! read in place; other panels are packed per call into panels of `NR` columns (one to three vectors, whichever wastes least) (`[panel][k][NR]`, zero-padded); A is not packed: a
@@ -8,6 +9,7 @@
 //! stored. Row blocks are spread over rayon's threads; each panel stays in cache while a task
 //! walks its rows. Each output is one FMA chain over `k` in order.
 
+use super::activate_in_place;
 use super::conv::SharedOut;
 use super::isa::{self, Isa};
 use crate::ops::Activation;
@@ -37,22 +39,55 @@ struct Panel {
     cols: usize,
 }
 
-
 /// Column vectors per register tile (1 to 3) for `n` columns: three unless fewer vectors waste
 /// less of the last panel (e.g. 2 for n = 32, 1 for n = 49 on 16 lanes).
 fn panel_vectors(n: usize, lanes: usize) -> usize {
     (1..=3).rev().min_by_key(|&pv| n.div_ceil(pv * lanes) * pv * lanes - n).unwrap_or(3)
 }
 
-/// Computes `g` into `c` (row stride `ldc`), on rayon's threads when `parallel`. Returns false
-/// (and leaves `c` alone) when no supported instruction set is present.
-pub fn gemm(g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) -> bool {
+/// Computes `g` into `c` (row stride `ldc`), on rayon's threads when `parallel`: on the
+/// register-tiled kernels where the CPU has AVX-512 or AVX2, else on `matrixmultiply`.
+pub fn gemm(g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
     match isa::best() {
-        Some(isa) => {
-            gemm_on(isa, g, c, ldc, parallel);
-            true
+        Some(isa) => gemm_on(isa, g, c, ldc, parallel),
+        None => portable(g, c, ldc, parallel),
+    }
+}
+
+/// [`gemm`] on `matrixmultiply`'s SGEMM (row blocks of at least 64 rows in parallel), then the
+/// bias and activation row by row.
+fn portable(g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
+    assert!(g.m == 0 || (c.len() >= (g.m - 1) * ldc + g.n && g.a.len() >= (g.m - 1) * g.lda + g.k), "gemm operands too small");
+    if g.m == 0 || g.n == 0 {
+        return;
+    }
+    let tasks = if parallel { rayon::current_num_threads().min(g.m / 64).max(1) } else { 1 };
+    let rows = g.m.div_ceil(tasks);
+    let out = SharedOut::new(c);
+    let work = |t: usize| {
+        let (i0, mr) = (t * rows, rows.min(g.m - t * rows));
+        // SAFETY: a holds rows i0..i0 + mr of k floats, b holds k x n under (rsb, csb), and this
+        // task alone writes rows i0..i0 + mr of c (n floats each, ldc apart; checked above).
+        unsafe {
+            matrixmultiply::sgemm(mr, g.k, g.n, 1.0, g.a.as_ptr().add(i0 * g.lda), g.lda as isize, 1, g.b.as_ptr(), g.rsb as isize, g.csb as isize, 0.0, out.at(i0 * ldc), ldc as isize, 1);
         }
-        None => false,
+        if g.bias.is_none() && g.act == Activation::None {
+            return;
+        }
+        for i in i0..i0 + mr {
+            // SAFETY: as above.
+            let row = unsafe { std::slice::from_raw_parts_mut(out.at(i * ldc), g.n) };
+            if let Some(b) = g.bias {
+                row.iter_mut().zip(b).for_each(|(c, b)| *c += b);
+            }
+            activate_in_place(row, g.act);
+        }
+    };
+    let blocks = g.m.div_ceil(rows);
+    if blocks == 1 {
+        work(0);
+    } else {
+        (0..blocks).into_par_iter().for_each(work);
     }
 }
 
@@ -224,14 +259,14 @@ mod tests {
         crate::seeded::Uniform::new(seed).values(n, 1.0)
     }
 
-    /// Every instruction set this CPU has, on shapes off the tile (row and column tails, k = 1,
+    /// Every instruction set this CPU has and the portable path, on shapes off the tile (row and column tails, k = 1,
     /// one row), B plain and transposed, with and without bias, every activation, serial and
     /// parallel, against an f64 loop, within the f32 forward error bound of the sum (the
     /// activations add at most their own rounding: GELU and sigmoid are 1-Lipschitz).
     #[test]
     fn gemm_matches_a_plain_loop() {
         let isas = isa::supported();
-        println!("gemm instruction sets on this CPU: {isas:?}");
+        println!("gemm instruction sets on this CPU: {isas:?} (and the portable path)");
         let mut checked = 0;
         for (case, &(m, k, n)) in [(1, 1, 1), (7, 3, 5), (9, 17, 49), (33, 96, 100), (64, 300, 48), (3, 5, 130)].iter().enumerate() {
             let a = values(m * (k + 2), case as u64);
@@ -252,11 +287,14 @@ mod tests {
                             (crate::backend::cpu::activate(s as f32, act) as f64, (k + 1) as f64 * mag * 2f64.powi(-24) + 1e-7)
                         })
                         .unzip();
-                    for &isa in &isas {
+                    for isa in isas.iter().map(Some).chain([None]) {
                         for parallel in [false, true] {
                             let ldc = n + 3;
                             let mut c = vec![f32::NAN; m * ldc];
-                            gemm_on(isa, &g, &mut c, ldc, parallel);
+                            match isa {
+                                Some(&isa) => gemm_on(isa, &g, &mut c, ldc, parallel),
+                                None => portable(&g, &mut c, ldc, parallel),
+                            }
                             for i in 0..m {
                                 for j in 0..n {
                                     let err = (c[i * ldc + j] as f64 - want[i * n + j]).abs();

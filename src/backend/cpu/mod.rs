@@ -200,34 +200,9 @@ impl Backend for CpuBackend {
             let bm = &b.data()[ib * k * n..][..k * n];
             let cm = &mut out[p * m * n..][..m * n];
             // b is [k, n] (row stride n) or, transposed, [n, k] read as k x n with strides (1, k).
-            let (rsb, csb) = if transpose_b { (1, k as isize) } else { (n as isize, 1) };
-            let g = gemm::Gemm { m, k, n, a: am, lda: k, b: bm, rsb: rsb as usize, csb: csb as usize, bias: bias.map(Tensor::data), act };
-            if gemm::gemm(&g, cm, n, true) {
-                continue;
-            }
-            // Row blocks of the product in parallel (at least 64 rows each).
-            use rayon::prelude::*;
-            let rows = m.div_ceil(rayon::current_num_threads().min(m / 64).max(1));
-            let (ap, bp, out) = (am.as_ptr() as usize, bm.as_ptr() as usize, conv::SharedOut::new(cm));
-            (0..m.div_ceil(rows.max(1))).into_par_iter().for_each(|t| {
-                let i0 = t * rows;
-                // SAFETY: am is m x k, bm holds k x n under (rsb, csb), cm is m x n; this task
-                // alone writes rows i0.. of cm.
-                unsafe {
-                    matrixmultiply::sgemm(rows.min(m - i0), k, n, 1.0, (ap as *const f32).add(i0 * k), k as isize, 1, bp as *const f32, rsb, csb, 0.0, out.at(i0 * n), n as isize, 1);
-                }
-            });
-            if bias.is_some() || act != Activation::None {
-                let rows = (16_384 / n.max(1)).max(1);
-                cm.par_chunks_mut(rows * n.max(1)).for_each(|block| {
-                    if let Some(b) = bias {
-                        for crow in block.chunks_mut(n.max(1)) {
-                            crow.iter_mut().zip(b.data()).for_each(|(c, b)| *c += b);
-                        }
-                    }
-                    activate_in_place(block, act);
-                });
-            }
+            let (rsb, csb) = if transpose_b { (1, k) } else { (n, 1) };
+            let g = gemm::Gemm { m, k, n, a: am, lda: k, b: bm, rsb, csb, bias: bias.map(Tensor::data), act };
+            gemm::gemm(&g, cm, n, true);
         }
         Tensor::new(&s.out, out)
     }
