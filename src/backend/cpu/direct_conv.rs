@@ -65,18 +65,22 @@ impl Source {
             for py in 0..sy {
                 for px in 0..sx {
                     let dst = &mut dst[(py * sx + px) * plane..][..plane];
-                    // Plane column c holds input column sx c + px - lead_x: columns c0.. are inside.
+                    // Plane column c holds input column sx c + px - lead_x: columns c0.. (input
+                    // ix0..) are inside, `count` of them.
                     let c0 = lead.1.saturating_sub(px).div_ceil(sx);
+                    let ix0 = sx * c0 + px - lead.1;
+                    if c0 >= row || ix0 >= g.iw {
+                        continue;
+                    }
+                    let count = (row - c0).min((g.iw - ix0).div_ceil(sx));
                     for r in 0..rows {
                         let Some(iy) = (sy * r + py).checked_sub(lead.0).filter(|&iy| iy < g.ih) else { continue };
-                        let src = &src[iy * g.iw..][..g.iw];
-                        let d = &mut dst[r * row..][..row];
-                        for (c, v) in d.iter_mut().enumerate().skip(c0) {
-                            let ix = sx * c + px - lead.1;
-                            if ix >= g.iw {
-                                break;
-                            }
-                            *v = src[ix];
+                        let src = &src[iy * g.iw + ix0..(iy + 1) * g.iw];
+                        let d = &mut dst[r * row + c0..][..count];
+                        if sx == 1 {
+                            d.copy_from_slice(&src[..count]);
+                        } else {
+                            d.iter_mut().zip(src.iter().step_by(sx)).for_each(|(d, s)| *d = *s);
                         }
                     }
                 }
