@@ -48,6 +48,24 @@ def load_scene(d):
     return rgb, t
 
 
+def flipped(img, t, rng):
+    """Random horizontal and vertical flips (the camera looks down on the table, so both are
+    plausible views); boxes and masks follow the image."""
+    h, w = img.shape[1:]
+    t = dict(t)
+    if rng.random() < 0.5:
+        img, t["masks"] = img.flip(2), t["masks"].flip(2)
+        b = t["boxes"].clone()
+        b[:, 0], b[:, 2] = w - t["boxes"][:, 2], w - t["boxes"][:, 0]
+        t["boxes"] = b
+    if rng.random() < 0.5:
+        img, t["masks"] = img.flip(1), t["masks"].flip(1)
+        b = t["boxes"].clone()
+        b[:, 1], b[:, 3] = h - t["boxes"][:, 3], h - t["boxes"][:, 1]
+        t["boxes"] = b
+    return img, t
+
+
 def scenes(root):
     return sorted(os.path.join(root, d) for d in os.listdir(root) if d.startswith("scene_"))
 
@@ -106,17 +124,21 @@ def main():
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (the paper's 1e-3; lower it for a final fine-tuning run)")
+    ap.add_argument("--flip", action="store_true", help="random horizontal / vertical flips of the training scenes")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     cfg = CONFIGS[args.config]
     model = build(**cfg).to(args.device)
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     step, rng = 0, np.random.default_rng(args.seed)
     if args.resume and os.path.exists(args.resume):
         ck = torch.load(args.resume, map_location=args.device)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
+        for group in opt.param_groups:
+            group["lr"] = args.lr
         step = ck["step"]
         print(f"resumed at step {step}")
     train = scenes(args.train)
@@ -125,6 +147,8 @@ def main():
     while time.time() - t0 < args.minutes * 60:
         batch = [load_scene(train[i]) for i in rng.integers(0, len(train), args.batch)]
         batch = [(img, t) for img, t in batch if len(t["boxes"])]
+        if args.flip:
+            batch = [flipped(img, t, rng) for img, t in batch]
         if not batch:
             continue
         losses = model([b[0].to(args.device) for b in batch], [{k: v.to(args.device) for k, v in b[1].items()} for b in batch])
@@ -142,7 +166,8 @@ def main():
     metrics = evaluate(model, args.test, args.device)
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
     meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()}),
-            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": "Adam lr 1e-3", "train": args.train,
+            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip,
+                                         "resumed_from": args.resume, "train": args.train,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     model.cpu()
     save_file(export(model), args.out, metadata=meta)

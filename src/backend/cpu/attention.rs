@@ -2,7 +2,7 @@
 //! (single-threaded inside a window).
 
 use crate::error::Result;
-use super::gemm::{gemm, Gemm};
+use super::gemm::{gemm, Gemm, Rhs};
 use crate::ops::{self, Activation, WindowAttention};
 use crate::Tensor;
 use rayon::prelude::*;
@@ -17,6 +17,8 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
     let hd = c / heads;
     let (wh, ww) = p.window;
     let n = wh * ww;
+    // Window tokens rounded up to whole vectors of every instruction set (the columns of q kᵀ).
+    let np = n.next_multiple_of(16);
     let scale = (hd as f32).powf(-0.5);
     let (nwy, nwx) = (g.pad_h / wh, g.pad_w / ww);
     // Frame position of window token t of window (wy, wx) (None for padding) and its position
@@ -31,31 +33,34 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
         .map(|wi| {
             let (b, wy, wx) = (wi / (nwy * nwx), (wi / nwx) % nwy, wi % nwx);
             let tokens: Vec<_> = (0..n).map(|t| token(wy, wx, t)).collect();
-            // q, k, v as [3][heads][n][hd].
-            let mut qkv_w = vec![0.0f32; 3 * c * n];
+            // Per head: q (scaled) and v as [n][hd], k transposed as [hd][np] (zero past n), so
+            // that both products read B's rows in place in whole panels.
+            let mut q = vec![0.0f32; heads * n * hd];
+            let mut kt = vec![0.0f32; heads * hd * np];
+            let mut v = vec![0.0f32; heads * n * hd];
             for (t, (pos, _, _)) in tokens.iter().enumerate() {
                 let src = match pos {
                     Some((y, x)) => &qkv.data()[((b * g.h + y) * g.w + x) * 3 * c..][..3 * c],
                     None => qkv_bias.data(),
                 };
-                for part in 0..3 {
-                    for h in 0..heads {
-                        let dst = &mut qkv_w[((part * heads + h) * n + t) * hd..][..hd];
-                        dst.copy_from_slice(&src[part * c + h * hd..][..hd]);
-                        if part == 0 {
-                            dst.iter_mut().for_each(|v| *v *= scale);
-                        }
+                for h in 0..heads {
+                    let part = |i: usize| &src[i * c + h * hd..][..hd];
+                    q[(h * n + t) * hd..][..hd].iter_mut().zip(part(0)).for_each(|(d, s)| *d = s * scale);
+                    for (d, &s) in part(1).iter().enumerate() {
+                        kt[(h * hd + d) * np + t] = s;
                     }
+                    v[(h * n + t) * hd..][..hd].copy_from_slice(part(2));
                 }
             }
             let region: Vec<usize> = tokens.iter().map(|&(_, ys, xs)| if g.masked() { g.region(p.window, ys, xs) } else { 0 }).collect();
             let mut out = vec![0.0f32; n * c];
-            let mut s = vec![0.0f32; n * n];
+            let mut s = vec![0.0f32; n * np];
             for h in 0..heads {
-                let (q, k, v) = (&qkv_w[h * n * hd..], &qkv_w[(heads + h) * n * hd..], &qkv_w[(2 * heads + h) * n * hd..]);
-                // q is n x hd, k read transposed (hd x n with strides (1, hd)), s is n x n.
-                gemm(&Gemm { m: n, k: hd, n, a: q, lda: hd, b: k, rsb: 1, csb: hd, bias: None, act: Activation::None }, &mut s, n, false);
-                for (i, row) in s.chunks_mut(n).enumerate() {
+                // s = q kᵀ: n x np (the columns past n are not used).
+                let kb = Rhs::Strided { b: &kt[h * hd * np..][..hd * np], rs: np, cs: 1 };
+                gemm(&Gemm { m: n, k: hd, n: np, a: &q[h * n * hd..], lda: hd, b: kb, bias: None, act: Activation::None }, &mut s, np, false);
+                for (i, row) in s.chunks_mut(np).enumerate() {
+                    let row = &mut row[..n];
                     let bias = &rel_bias.data()[(h * n + i) * n..][..n];
                     for (j, v) in row.iter_mut().enumerate() {
                         *v += bias[j] + if region[i] != region[j] { -100.0 } else { 0.0 };
@@ -68,8 +73,9 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
                     });
                     row.iter_mut().for_each(|v| *v /= sum);
                 }
-                // s is n x n, v is n x hd, the output block is n x hd with row stride c.
-                gemm(&Gemm { m: n, k: n, n: hd, a: &s, lda: n, b: v, rsb: hd, csb: 1, bias: None, act: Activation::None }, &mut out[h * hd..], c, false);
+                // s (n x n, row stride np) times v (n x hd), into the output block (row stride c).
+                let vb = Rhs::Strided { b: &v[h * n * hd..][..n * hd], rs: hd, cs: 1 };
+                gemm(&Gemm { m: n, k: n, n: hd, a: &s, lda: np, b: vb, bias: None, act: Activation::None }, &mut out[h * hd..], c, false);
             }
             out
         })

@@ -270,7 +270,6 @@ mod x86 {
     use crate::backend::cpu::activate;
     use crate::backend::cpu::isa;
     use crate::backend::cpu::simd::{Vector, Ymm, Zmm};
-    use crate::ops::Activation;
 
     /// What the tiles of one job read and write.
     pub struct Work<'a> {
@@ -283,8 +282,8 @@ mod x86 {
     }
 
     /// One register tile: `CO` output channels from `co0` times the (up to `PV`) segments `segs`,
-    /// with the epilogue applied before the store (in registers where the pixels are contiguous
-    /// and the activation is none or ReLU).
+    /// with the epilogue applied before the store (in registers where the pixels are contiguous,
+    /// else value by value on the strided outputs of a transposed phase).
     ///
     /// # Safety
     /// `x` is the source (every tap of every segment in bounds), `w` the block's `taps * CO`
@@ -321,17 +320,14 @@ mod x86 {
                 let at = s.output + co * work.npix;
                 let p = work.out.at(at);
                 let mut v = acc[c][j];
-                if s.step == 1 && matches!(epi.act, Activation::None | Activation::Relu) {
+                if s.step == 1 {
                     if epi.bias.is_some() {
                         v = v.add(V::splat(&bias));
                     }
                     if let Some(r) = epi.residual {
                         v = v.add(V::load_first(r.as_ptr().add(at), s.len));
                     }
-                    if epi.act == Activation::Relu {
-                        v = v.relu();
-                    }
-                    v.store(p, s.len);
+                    v.activate(epi.act).store(p, s.len);
                     continue;
                 }
                 v.store_strided(p, s.len, s.step);

@@ -74,9 +74,12 @@ pub fn activate(x: f32, act: Activation) -> f32 {
     }
 }
 
-/// Applies an activation to every value, one loop per activation so that each vectorises (on
-/// the widest vector instruction set the CPU has: exp and erfc are polynomial).
+/// Applies an activation to every value: in vectors of the widest instruction set the CPU has
+/// (the same bits as [`activate`]), else value by value.
 pub fn activate_in_place(v: &mut [f32], act: Activation) {
+    if act == Activation::None {
+        return;
+    }
     match isa::best() {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the instruction set was detected at run time.
@@ -84,7 +87,7 @@ pub fn activate_in_place(v: &mut [f32], act: Activation) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         Some(isa::Isa::Avx2) => unsafe { activate_avx2(v, act) },
-        _ => activate_each(v, act),
+        _ => v.iter_mut().for_each(|x| *x = activate(*x, act)),
     }
 }
 
@@ -93,7 +96,7 @@ pub fn activate_in_place(v: &mut [f32], act: Activation) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn activate_avx512(v: &mut [f32], act: Activation) {
-    activate_each(v, act)
+    activate_vectors::<simd::Zmm>(v, act)
 }
 
 /// # Safety
@@ -101,18 +104,23 @@ unsafe fn activate_avx512(v: &mut [f32], act: Activation) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn activate_avx2(v: &mut [f32], act: Activation) {
-    activate_each(v, act)
+    activate_vectors::<simd::Ymm>(v, act)
 }
 
-/// [`activate`] over `v`, inlined into its caller (so that it vectorises for the caller's
-/// target features).
+/// [`simd::Vector::activate`] over `v`, a vector at a time (a masked one for the tail).
+///
+/// # Safety
+/// The CPU supports `V`'s instructions.
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub(crate) fn activate_each(v: &mut [f32], act: Activation) {
-    match act {
-        Activation::None => {}
-        Activation::Relu => v.iter_mut().for_each(|x| *x = activate(*x, Activation::Relu)),
-        Activation::Gelu => v.iter_mut().for_each(|x| *x = activate(*x, Activation::Gelu)),
-        Activation::Sigmoid => v.iter_mut().for_each(|x| *x = activate(*x, Activation::Sigmoid)),
+unsafe fn activate_vectors<V: simd::Vector>(v: &mut [f32], act: Activation) {
+    let mut chunks = v.chunks_exact_mut(V::LANES);
+    for c in &mut chunks {
+        V::load(c.as_ptr()).activate(act).store(c.as_mut_ptr(), V::LANES);
+    }
+    let rest = chunks.into_remainder();
+    if !rest.is_empty() {
+        V::load_first(rest.as_ptr(), rest.len()).activate(act).store(rest.as_mut_ptr(), rest.len());
     }
 }
 
@@ -200,25 +208,33 @@ impl Backend for CpuBackend {
             let bm = &b.data()[ib * k * n..][..k * n];
             let cm = &mut out[p * m * n..][..m * n];
             // b is [k, n] (row stride n) or, transposed, [n, k] read as k x n with strides (1, k).
-            let (rsb, csb) = if transpose_b { (1, k) } else { (n, 1) };
-            let g = gemm::Gemm { m, k, n, a: am, lda: k, b: bm, rsb, csb, bias: bias.map(Tensor::data), act };
+            let (rs, cs) = if transpose_b { (1, k) } else { (n, 1) };
+            let g = gemm::Gemm { m, k, n, a: am, lda: k, b: gemm::Rhs::Strided { b: bm, rs, cs }, bias: bias.map(Tensor::data), act };
             gemm::gemm(&g, cm, n, true);
         }
         Tensor::new(&s.out, out)
     }
 
-    /// Stored transposed, `[in, out]`, so that [`Backend::linear`]'s GEMM reads it row by row
-    /// in place (no per-call packing of the weight).
+    /// Packed once for the GEMM ([`gemm::pack_rhs`]: `weightᵀ`, `[in, out]`, panel after panel of
+    /// output columns), so that [`Backend::linear`] streams it in order and never repacks it.
+    /// The tensor keeps the logical shape `[in, out]`; only [`Backend::linear`] reads its data.
     fn upload_linear_weight(&self, w: &Tensor) -> Result<Tensor> {
         if w.rank() != 2 {
             return Err(crate::Error::shape("linear", format!("weight {:?} must be [out, in]", w.shape())));
         }
         let (o, i) = (w.shape()[0], w.shape()[1]);
-        Ok(Tensor::from_fn(&[i, o], |idx| w.data()[(idx % o) * i + idx / o]))
+        Tensor::new(&[i, o], gemm::pack_rhs(w.data(), 1, i, i, o))
     }
 
     fn linear(&self, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, act: Activation) -> Result<Tensor> {
-        self.matmul(x, weight, bias, false, act)
+        if weight.rank() != 2 {
+            return Err(crate::Error::shape("linear", format!("weight {:?} must be [in, out]", weight.shape())));
+        }
+        let s = ops::matmul_shape(x.shape(), weight.shape(), false, bias.map(|t| t.shape()))?;
+        let mut out = vec![0.0f32; s.m * s.n];
+        let g = gemm::Gemm { m: s.m, k: s.k, n: s.n, a: x.data(), lda: s.k, b: gemm::Rhs::Panels(weight.data()), bias: bias.map(Tensor::data), act };
+        gemm::gemm(&g, &mut out, s.n, true);
+        Tensor::new(&s.out, out)
     }
 
     fn layer_norm(&self, x: &Tensor, gamma: &Tensor, beta: &Tensor, eps: f32) -> Result<Tensor> {
@@ -418,4 +434,37 @@ pub fn bilinear_taps(o: usize, scale: f32, input: usize) -> (usize, usize, f32) 
     let i0 = (src as usize).min(input - 1);
     let i1 = if i0 < input - 1 { i0 + 1 } else { i0 };
     (i0, i1, src - i0 as f32)
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+
+    /// The vector activations give the scalar formulas' bits on every instruction set this CPU
+    /// has, over [-120, 120] (both clamps of exp, erfc's cut-off at z = 9, signed zeros) and on a
+    /// length that leaves a masked tail.
+    #[test]
+    fn vector_activations_match_the_scalar_formulas() {
+        let mut xs: Vec<f32> = (0..24_001).map(|i| (i as f32 - 12_000.0) * 0.01).collect();
+        xs.extend([0.0, -0.0, 9.0 * std::f32::consts::SQRT_2, -9.0 * std::f32::consts::SQRT_2, 87.0, -87.0, 88.7, 1e-30, -1e-30, 7.0]);
+        let isas = isa::supported();
+        println!("vector activations checked on {isas:?}");
+        assert!(xs.len() % 16 != 0, "the sweep must end in a partial vector");
+        for act in [Activation::Relu, Activation::Gelu, Activation::Sigmoid] {
+            let want: Vec<u32> = xs.iter().map(|&x| activate(x, act).to_bits()).collect();
+            for &isa in &isas {
+                let mut got = xs.clone();
+                // SAFETY: `isa` is one this CPU supports.
+                unsafe {
+                    match isa {
+                        isa::Isa::Avx512 => activate_avx512(&mut got, act),
+                        isa::Isa::Avx2 => activate_avx2(&mut got, act),
+                    }
+                }
+                for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(g.to_bits(), *w, "{act:?} on {isa:?} at x = {}: {g} instead of {}", xs[i], f32::from_bits(*w));
+                }
+            }
+        }
+    }
 }
