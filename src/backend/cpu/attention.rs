@@ -1,8 +1,9 @@
-//! CPU shifted-window attention: windows in parallel, per head `q·kᵀ` and `p·v` on SGEMM
-//! (single-threaded inside a window).
+//! CPU shifted-window attention: (window, head) pairs in parallel, each `q·kᵀ` and `p·v` on
+//! SGEMM (single-threaded inside a pair).
 
 use crate::error::Result;
 use super::gemm::{gemm, Gemm, Rhs};
+use super::isa;
 use crate::ops::{self, Activation, WindowAttention};
 use crate::Tensor;
 use rayon::prelude::*;
@@ -28,66 +29,122 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
         let (y, x) = ((ys + g.shift.0) % g.pad_h, (xs + g.shift.1) % g.pad_w);
         ((y < g.h && x < g.w).then_some((y, x)), ys, xs)
     };
-    let windows: Vec<Vec<f32>> = (0..g.batch * nwy * nwx)
+    // One task per (image, window, head): a single window (stage 4 of a 224 input) still
+    // spreads over the threads.
+    let blocks: Vec<Vec<f32>> = (0..g.batch * nwy * nwx * heads)
         .into_par_iter()
-        .map(|wi| {
+        .map(|task| {
+            let (wi, h) = (task / heads, task % heads);
             let (b, wy, wx) = (wi / (nwy * nwx), (wi / nwx) % nwy, wi % nwx);
-            let tokens: Vec<_> = (0..n).map(|t| token(wy, wx, t)).collect();
-            // Per head: q (scaled) and v as [n][hd], k transposed as [hd][np] (zero past n), so
-            // that both products read B's rows in place in whole panels.
-            let mut q = vec![0.0f32; heads * n * hd];
-            let mut kt = vec![0.0f32; heads * hd * np];
-            let mut v = vec![0.0f32; heads * n * hd];
-            for (t, (pos, _, _)) in tokens.iter().enumerate() {
+            // q (scaled) and v as [n][hd], k transposed as [hd][np] (zero past n), so that both
+            // products read B's rows in place in whole panels.
+            let mut q = vec![0.0f32; n * hd];
+            let mut kt = vec![0.0f32; hd * np];
+            let mut v = vec![0.0f32; n * hd];
+            let mut region = vec![0u32; n];
+            for t in 0..n {
+                let (pos, ys, xs) = token(wy, wx, t);
                 let src = match pos {
                     Some((y, x)) => &qkv.data()[((b * g.h + y) * g.w + x) * 3 * c..][..3 * c],
                     None => qkv_bias.data(),
                 };
-                for h in 0..heads {
-                    let part = |i: usize| &src[i * c + h * hd..][..hd];
-                    q[(h * n + t) * hd..][..hd].iter_mut().zip(part(0)).for_each(|(d, s)| *d = s * scale);
-                    for (d, &s) in part(1).iter().enumerate() {
-                        kt[(h * hd + d) * np + t] = s;
-                    }
-                    v[(h * n + t) * hd..][..hd].copy_from_slice(part(2));
+                let part = |i: usize| &src[i * c + h * hd..][..hd];
+                q[t * hd..][..hd].iter_mut().zip(part(0)).for_each(|(d, s)| *d = s * scale);
+                for (d, &s) in part(1).iter().enumerate() {
+                    kt[d * np + t] = s;
+                }
+                v[t * hd..][..hd].copy_from_slice(part(2));
+                if g.masked() {
+                    region[t] = g.region(p.window, ys, xs) as u32;
                 }
             }
-            let region: Vec<usize> = tokens.iter().map(|&(_, ys, xs)| if g.masked() { g.region(p.window, ys, xs) } else { 0 }).collect();
-            let mut out = vec![0.0f32; n * c];
+            // s = q kᵀ: n x np (the columns past n are not used), then s (n x n, row stride np)
+            // times v into the head's output block (n x hd).
             let mut s = vec![0.0f32; n * np];
-            for h in 0..heads {
-                // s = q kᵀ: n x np (the columns past n are not used).
-                let kb = Rhs::Strided { b: &kt[h * hd * np..][..hd * np], rs: np, cs: 1 };
-                gemm(&Gemm { m: n, k: hd, n: np, a: &q[h * n * hd..], lda: hd, b: kb, bias: None, act: Activation::None }, &mut s, np, false);
-                for (i, row) in s.chunks_mut(np).enumerate() {
-                    let row = &mut row[..n];
-                    let bias = &rel_bias.data()[(h * n + i) * n..][..n];
-                    for (j, v) in row.iter_mut().enumerate() {
-                        *v += bias[j] + if region[i] != region[j] { -100.0 } else { 0.0 };
-                    }
-                    let m = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
-                    let mut sum = 0.0f32;
-                    row.iter_mut().for_each(|v| {
-                        *v = super::exp_f32(*v - m);
-                        sum += *v;
-                    });
-                    row.iter_mut().for_each(|v| *v /= sum);
-                }
-                // s (n x n, row stride np) times v (n x hd), into the output block (row stride c).
-                let vb = Rhs::Strided { b: &v[h * n * hd..][..n * hd], rs: hd, cs: 1 };
-                gemm(&Gemm { m: n, k: n, n: hd, a: &s, lda: np, b: vb, bias: None, act: Activation::None }, &mut out[h * hd..], c, false);
-            }
+            gemm(&Gemm { m: n, k: hd, n: np, a: &q, lda: hd, b: Rhs::Strided { b: &kt, rs: np, cs: 1 }, bias: None, act: Activation::None }, &mut s, np, false);
+            softmax_rows(&mut s, np, n, &rel_bias.data()[h * n * n..][..n * n], &region);
+            let mut out = vec![0.0f32; n * hd];
+            gemm(&Gemm { m: n, k: n, n: hd, a: &s, lda: np, b: Rhs::Strided { b: &v, rs: hd, cs: 1 }, bias: None, act: Activation::None }, &mut out, hd, false);
             out
         })
         .collect();
     let mut out = vec![0.0f32; g.batch * g.h * g.w * c];
-    for (wi, win) in windows.iter().enumerate() {
+    for (task, block) in blocks.iter().enumerate() {
+        let (wi, h) = (task / heads, task % heads);
         let (b, wy, wx) = (wi / (nwy * nwx), (wi / nwx) % nwy, wi % nwx);
         for t in 0..n {
             if let (Some((y, x)), _, _) = token(wy, wx, t) {
-                out[((b * g.h + y) * g.w + x) * c..][..c].copy_from_slice(&win[t * c..][..c]);
+                out[((b * g.h + y) * g.w + x) * c + h * hd..][..hd].copy_from_slice(&block[t * hd..][..hd]);
             }
         }
     }
     Tensor::new(&[g.batch, g.h, g.w, c], out)
+}
+
+/// Each row `i` of the `n x n` scores `s` (row stride `np`): adds the relative position bias and
+/// the shift mask (-100 between tokens of different regions), then the max-subtracted softmax
+/// (weights below e^-80 of the largest flushed to 0);
+/// compiled for the widest instruction set the CPU has, so that its loops vectorise.
+fn softmax_rows(s: &mut [f32], np: usize, n: usize, bias: &[f32], region: &[u32]) {
+    match isa::best() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the instruction set was detected at run time.
+        Some(isa::Isa::Avx512) => unsafe { softmax_avx512(s, np, n, bias, region) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Some(isa::Isa::Avx2) => unsafe { softmax_avx2(s, np, n, bias, region) },
+        _ => softmax_each(s, np, n, bias, region),
+    }
+}
+
+/// # Safety
+/// The CPU supports AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn softmax_avx512(s: &mut [f32], np: usize, n: usize, bias: &[f32], region: &[u32]) {
+    softmax_each(s, np, n, bias, region)
+}
+
+/// # Safety
+/// The CPU supports AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn softmax_avx2(s: &mut [f32], np: usize, n: usize, bias: &[f32], region: &[u32]) {
+    softmax_each(s, np, n, bias, region)
+}
+
+/// [`softmax_rows`], inlined into its caller: every step a separate loop that vectorises, the
+/// max and the sum as sixteen interleaved partial reductions.
+#[inline(always)]
+fn softmax_each(s: &mut [f32], np: usize, n: usize, bias: &[f32], region: &[u32]) {
+    /// `op` folded over `row` as 16 interleaved partial results from `init`, then combined.
+    #[inline(always)]
+    fn reduce(row: &[f32], init: f32, op: impl Fn(f32, f32) -> f32) -> f32 {
+        let mut acc = [init; 16];
+        let mut chunks = row.chunks_exact(16);
+        for ch in &mut chunks {
+            for (a, &v) in acc.iter_mut().zip(ch) {
+                *a = op(*a, v);
+            }
+        }
+        let tail = chunks.remainder().iter().fold(init, |a, &v| op(a, v));
+        acc.iter().fold(tail, |a, &v| op(a, v))
+    }
+    for (i, row) in s.chunks_mut(np).enumerate() {
+        let row = &mut row[..n];
+        let ri = region[i];
+        for ((v, &b), &rj) in row.iter_mut().zip(&bias[i * n..][..n]).zip(region) {
+            *v += b + if ri != rj { -100.0 } else { 0.0 };
+        }
+        let m = reduce(row, f32::NEG_INFINITY, f32::max);
+        // Weights below e^-80 of the largest (masked tokens: e^-100) become 0: they change no
+        // output by more than 2e-35 of it, and the probabilities would otherwise fall below f32's
+        // normal range, whose subnormal arithmetic is several times slower on x86.
+        row.iter_mut().for_each(|v| {
+            let d = *v - m;
+            *v = if d < -80.0 { 0.0 } else { super::exp_f32(d) };
+        });
+        let inv = 1.0 / reduce(row, 0.0, |a, v| a + v);
+        row.iter_mut().for_each(|v| *v *= inv);
+    }
 }

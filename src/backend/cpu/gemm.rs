@@ -104,14 +104,34 @@ fn copy_panel(dst: &mut [f32], nr: usize, src: &[f32], rs: usize, cs: usize, k: 
 /// register-tiled kernels where the CPU has AVX-512 or AVX2, else on `matrixmultiply`.
 pub fn gemm(g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
     match isa::best() {
-        Some(isa) => gemm_on(isa, g, c, ldc, parallel),
+        Some(isa) => gemm_on(isa, g, SharedOut::new(c), c.len(), ldc, parallel),
         None => portable(g, c, ldc, parallel),
     }
 }
 
-/// Checks that `c` and `a` hold the product's rows.
-fn check(g: &Gemm, c: &[f32], ldc: usize) {
-    assert!(g.m == 0 || (c.len() >= (g.m - 1) * ldc + g.n && g.a.len() >= (g.m - 1) * g.lda + g.k), "gemm operands too small");
+/// [`gemm`] into a new `m x n` matrix (on the register-tiled kernels, written once: never
+/// zero-filled first).
+pub fn gemm_new(g: &Gemm, parallel: bool) -> Vec<f32> {
+    let len = g.m * g.n;
+    match isa::best() {
+        Some(isa) => {
+            let mut c = Vec::with_capacity(len);
+            gemm_on(isa, g, SharedOut::from_ptr(c.as_mut_ptr()), len, g.n, parallel);
+            // SAFETY: the tiles of every row block and panel store all n columns of every row.
+            unsafe { c.set_len(len) };
+            c
+        }
+        None => {
+            let mut c = vec![0.0; len];
+            portable(g, &mut c, g.n, parallel);
+            c
+        }
+    }
+}
+
+/// Checks that `c` (of `c_len` floats) and `a` hold the product's rows.
+fn check(g: &Gemm, c_len: usize, ldc: usize) {
+    assert!(g.m == 0 || (c_len >= (g.m - 1) * ldc + g.n && g.a.len() >= (g.m - 1) * g.lda + g.k), "gemm operands too small");
     if let Rhs::Panels(b) = g.b {
         assert!(b.len() >= g.k * g.n, "packed gemm operand too small");
     }
@@ -120,7 +140,7 @@ fn check(g: &Gemm, c: &[f32], ldc: usize) {
 /// [`gemm`] on `matrixmultiply`'s SGEMM (row blocks of at least 64 rows in parallel), then the
 /// bias and activation row by row.
 fn portable(g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
-    check(g, c, ldc);
+    check(g, c.len(), ldc);
     if g.m == 0 || g.n == 0 {
         return;
     }
@@ -159,9 +179,10 @@ fn portable(g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
     }
 }
 
-/// [`gemm`] on `isa`, which the CPU must support (and a packed B was packed for).
-fn gemm_on(isa: Isa, g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
-    check(g, c, ldc);
+/// [`gemm`] on `isa`, which the CPU must support (and a packed B was packed for), into `out`
+/// (`c_len` floats).
+fn gemm_on(isa: Isa, g: &Gemm, out: SharedOut, c_len: usize, ldc: usize, parallel: bool) {
+    check(g, c_len, ldc);
     if g.m == 0 || g.n == 0 {
         return;
     }
@@ -194,7 +215,6 @@ fn gemm_on(isa: Isa, g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
         copy_panel(panel, nr, src, rs, cs, g.k, cols);
         spans.push(Panel { data: panel.as_ptr() as usize, stride: nr, j0, cols });
     }
-    let out = SharedOut::new(c);
     let blocks = g.m.div_ceil(mr);
     let work = |rb: std::ops::Range<usize>, spans: &[Panel]| {
         #[cfg(target_arch = "x86_64")]
@@ -376,7 +396,7 @@ mod tests {
                             let ldc = n + 3;
                             let mut c = vec![f32::NAN; (m + 1) * ldc];
                             match isa {
-                                Some(isa) => gemm_on(isa, &g, &mut c, ldc, parallel),
+                                Some(isa) => gemm_on(isa, &g, SharedOut::new(&mut c), c.len(), ldc, parallel),
                                 None => portable(&g, &mut c, ldc, parallel),
                             }
                             for i in 0..m {

@@ -124,6 +124,62 @@ unsafe fn activate_vectors<V: simd::Vector>(v: &mut [f32], act: Activation) {
     }
 }
 
+/// Layer norm of each `c`-float row of `rows` in place: mean and variance in f64 (eight running
+/// partial sums, so that the sums vectorise), `(x - mean) / sqrt(var + eps) * gamma + beta`;
+/// compiled for the widest instruction set the CPU has.
+fn layer_norm_rows(rows: &mut [f32], c: usize, gamma: &[f32], beta: &[f32], eps: f32) {
+    match isa::best() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the instruction set was detected at run time.
+        Some(isa::Isa::Avx512) => unsafe { layer_norm_avx512(rows, c, gamma, beta, eps) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Some(isa::Isa::Avx2) => unsafe { layer_norm_avx2(rows, c, gamma, beta, eps) },
+        _ => layer_norm_each(rows, c, gamma, beta, eps),
+    }
+}
+
+/// # Safety
+/// The CPU supports AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn layer_norm_avx512(rows: &mut [f32], c: usize, gamma: &[f32], beta: &[f32], eps: f32) {
+    layer_norm_each(rows, c, gamma, beta, eps)
+}
+
+/// # Safety
+/// The CPU supports AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn layer_norm_avx2(rows: &mut [f32], c: usize, gamma: &[f32], beta: &[f32], eps: f32) {
+    layer_norm_each(rows, c, gamma, beta, eps)
+}
+
+/// [`layer_norm_rows`], inlined into its caller.
+#[inline(always)]
+fn layer_norm_each(rows: &mut [f32], c: usize, gamma: &[f32], beta: &[f32], eps: f32) {
+    /// `Σ f(v)` over `row` in f64, as eight interleaved partial sums.
+    #[inline(always)]
+    fn sum(row: &[f32], f: impl Fn(f64) -> f64) -> f64 {
+        let mut acc = [0.0f64; 8];
+        let mut chunks = row.chunks_exact(8);
+        for ch in &mut chunks {
+            for (a, &v) in acc.iter_mut().zip(ch) {
+                *a += f(v as f64);
+            }
+        }
+        acc.iter().sum::<f64>() + chunks.remainder().iter().map(|&v| f(v as f64)).sum::<f64>()
+    }
+    for row in rows.chunks_mut(c) {
+        let mean = sum(row, |v| v) / c as f64;
+        let var = sum(row, |v| (v - mean) * (v - mean)) / c as f64;
+        let inv = 1.0 / (var + eps as f64).sqrt();
+        for ((v, &g), &b) in row.iter_mut().zip(gamma).zip(beta) {
+            *v = ((*v as f64 - mean) * inv) as f32 * g + b;
+        }
+    }
+}
+
 /// Copies the elements of a `shape`-shaped strided view of `src` into a strided view of `dst`,
 /// one innermost row at a time (a slice copy where both rows are contiguous).
 fn strided_copy(src: &[f32], src_offset: usize, src_strides: &[usize], dst: &mut [f32], dst_offset: usize, dst_strides: &[usize], shape: &[usize]) {
@@ -231,24 +287,17 @@ impl Backend for CpuBackend {
             return Err(crate::Error::shape("linear", format!("weight {:?} must be [in, out]", weight.shape())));
         }
         let s = ops::matmul_shape(x.shape(), weight.shape(), false, bias.map(|t| t.shape()))?;
-        let mut out = vec![0.0f32; s.m * s.n];
         let g = gemm::Gemm { m: s.m, k: s.k, n: s.n, a: x.data(), lda: s.k, b: gemm::Rhs::Panels(weight.data()), bias: bias.map(Tensor::data), act };
-        gemm::gemm(&g, &mut out, s.n, true);
-        Tensor::new(&s.out, out)
+        Tensor::new(&s.out, gemm::gemm_new(&g, true))
     }
 
     fn layer_norm(&self, x: &Tensor, gamma: &Tensor, beta: &Tensor, eps: f32) -> Result<Tensor> {
         let c = ops::layer_norm_check(x.shape(), gamma.shape(), beta.shape())?;
         let mut out = x.data().to_vec();
         use rayon::prelude::*;
-        out.par_chunks_mut(c.max(1)).for_each(|row| {
-            let mean = row.iter().map(|&v| v as f64).sum::<f64>() / c as f64;
-            let var = row.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / c as f64;
-            let inv = 1.0 / (var + eps as f64).sqrt();
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = ((*v as f64 - mean) * inv) as f32 * gamma.data()[j] + beta.data()[j];
-            }
-        });
+        let c = c.max(1);
+        let rows_per_task = (out.len() / c).div_ceil(rayon::current_num_threads() * 4).max(1);
+        out.par_chunks_mut(c * rows_per_task).for_each(|rows| layer_norm_rows(rows, c, gamma.data(), beta.data(), eps));
         Tensor::new(x.shape(), out)
     }
 
