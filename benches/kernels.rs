@@ -1,5 +1,6 @@
-//! Kernel benchmarks: matmul, conv2d, conv_transpose2d (the grasp decoder's strided col2im
-//! layers and its 9x9 output layer) and the fused window attention on the CPU and GPU backends,
+//! Kernel benchmarks: matmul, Swin's linear layers (packed weights, GELU epilogue), conv2d,
+//! conv_transpose2d (the grasp decoder's strided layers and its 9x9 output layer) and the fused
+//! window attention (Swin stages 1 and 3) on the CPU and GPU backends,
 //! reported as GFLOP/s (criterion's element throughput is set to the op's floating-point
 //! operation count); and the whole SS-GD grasp network end to end.
 //!
@@ -28,6 +29,21 @@ fn bench_backend<B: Backend>(c: &mut Criterion, b: &B, label: &str) {
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |bench, _| {
             bench.iter(|| {
                 let z = b.matmul(&x, &y, None, false, Activation::None).unwrap();
+                b.download(&[&z]).unwrap()
+            })
+        });
+    }
+    g.finish();
+    let mut g = c.benchmark_group(format!("linear/{label}"));
+    // Swin-T's MLP at 224 x 224: fc1 of stages 1 and 3, fc2 of stage 4 (tokens x in -> out).
+    for (m, k, n) in [(3136usize, 96usize, 384usize), (196, 384, 1536), (49, 3072, 768)] {
+        let x = b.upload(&input(&[m, k])).unwrap();
+        let w = b.upload_linear_weight(&input(&[n, k])).unwrap();
+        let bias = b.upload(&input(&[n])).unwrap();
+        g.throughput(Throughput::Elements((2 * m * k * n) as u64));
+        g.bench_with_input(BenchmarkId::from_parameter(format!("{m}x{k}->{n}_gelu")), &n, |bench, _| {
+            bench.iter(|| {
+                let z = b.linear(&x, &w, Some(&bias), Activation::Gelu).unwrap();
                 b.download(&[&z]).unwrap()
             })
         });
@@ -64,19 +80,21 @@ fn bench_backend<B: Backend>(c: &mut Criterion, b: &B, label: &str) {
     }
     g.finish();
     let mut g = c.benchmark_group(format!("window_attention/{label}"));
-    // Swin-T stage 1 at 224: 56 x 56 tokens, C = 96, 3 heads, window 7, shifted.
-    let (hw, ch, heads) = (56usize, 96usize, 3usize);
-    let qkv = b.upload(&input(&[1, hw, hw, 3 * ch])).unwrap();
-    let bias = b.upload(&input(&[3 * ch])).unwrap();
-    let rel = b.upload(&input(&[heads, 49, 49])).unwrap();
-    let p = WindowAttention { heads, window: (7, 7), shift: (3, 3) };
-    g.throughput(Throughput::Elements((2 * 2 * (hw / 7) * (hw / 7) * 49 * 49 * ch) as u64));
-    g.bench_function("56x56_c96_h3_shifted", |bench| {
-        bench.iter(|| {
-            let z = b.window_attention(&qkv, &bias, &rel, &p).unwrap();
-            b.download(&[&z]).unwrap()
-        })
-    });
+    // Swin-T stages 1 and 3 at 224: 56 x 56 tokens, C = 96, 3 heads and 14 x 14, C = 384, 12
+    // heads; window 7, shifted (the masked windows).
+    for (hw, ch, heads) in [(56usize, 96usize, 3usize), (14, 384, 12)] {
+        let qkv = b.upload(&input(&[1, hw, hw, 3 * ch])).unwrap();
+        let bias = b.upload(&input(&[3 * ch])).unwrap();
+        let rel = b.upload(&input(&[heads, 49, 49])).unwrap();
+        let p = WindowAttention { heads, window: (7, 7), shift: (3, 3) };
+        g.throughput(Throughput::Elements((2 * 2 * (hw / 7) * (hw / 7) * 49 * 49 * ch) as u64));
+        g.bench_function(format!("{hw}x{hw}_c{ch}_h{heads}_shifted"), |bench| {
+            bench.iter(|| {
+                let z = b.window_attention(&qkv, &bias, &rel, &p).unwrap();
+                b.download(&[&z]).unwrap()
+            })
+        });
+    }
     g.finish();
 }
 
