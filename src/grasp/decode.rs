@@ -64,24 +64,35 @@ fn gaussian_kernel(sigma: f64) -> Vec<f64> {
 }
 
 /// One correlate1d pass along rows (`axis0`) or columns, mode 'nearest', accumulated in f64 and
-/// stored as f32 (scipy's behaviour for float32 arrays).
+/// stored as f32 (scipy's behaviour for float32 arrays). Each output sums its taps in kernel
+/// order; the sums run a whole row of outputs at a time (the edge clamp per source row, or on a
+/// row padded with its edge values), so that they vectorise.
 fn pass(src: &[f32], h: usize, w: usize, k: &[f64], axis0: bool) -> Vec<f32> {
     let r = (k.len() / 2) as isize;
-    let mut out = vec![0.0f32; h * w];
+    let mut out = Vec::with_capacity(h * w);
+    let mut acc = vec![0.0f64; w];
+    let mut padded = vec![0.0f64; w + 2 * r as usize];
     for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0f64;
-            for (j, kv) in k.iter().enumerate() {
-                let o = j as isize - r;
-                let v = if axis0 {
-                    src[(y as isize + o).clamp(0, h as isize - 1) as usize * w + x]
-                } else {
-                    src[y * w + (x as isize + o).clamp(0, w as isize - 1) as usize]
-                };
-                acc += kv * v as f64;
+        acc.iter_mut().for_each(|a| *a = 0.0);
+        if axis0 {
+            for (j, &kv) in k.iter().enumerate() {
+                let sy = (y as isize + j as isize - r).clamp(0, h as isize - 1) as usize;
+                for (a, &v) in acc.iter_mut().zip(&src[sy * w..(sy + 1) * w]) {
+                    *a += kv * v as f64;
+                }
             }
-            out[y * w + x] = acc as f32;
+        } else {
+            let row = &src[y * w..(y + 1) * w];
+            for (i, p) in padded.iter_mut().enumerate() {
+                *p = row[(i as isize - r).clamp(0, w as isize - 1) as usize] as f64;
+            }
+            for (j, &kv) in k.iter().enumerate() {
+                for (a, &v) in acc.iter_mut().zip(&padded[j..j + w]) {
+                    *a += kv * v;
+                }
+            }
         }
+        out.extend(acc.iter().map(|&a| a as f32));
     }
     out
 }
