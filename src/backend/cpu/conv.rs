@@ -6,8 +6,9 @@
 //! the flipped kernel, and strided transposed convolutions multiply first and scatter-add the
 //! products into the output (col2im), so that no multiply-by-inserted-zero is done. Bias,
 //! residual and activation are one epilogue pass. Where the CPU has AVX-512 or AVX2, ungrouped
-//! convolutions (any stride) and strided transposed convolutions run on the direct kernels of
-//! [`super::direct_conv`] instead, with the epilogue applied in registers.
+//! convolutions (any kernel, pointwise included, and any stride) and strided transposed
+//! convolutions run on the direct kernels of [`super::direct_conv`] instead, with the epilogue
+//! applied in registers.
 
 use super::{activate_in_place, direct_conv};
 use crate::ops::{Activation, Conv2d, ConvTranspose2d};
@@ -203,8 +204,7 @@ fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize)
     let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
     let (cin_g, cout_g) = (cin / groups, cout / groups);
     let kdim = cin_g * k.0 * k.1;
-    let pointwise = k == (1, 1) && stride == (1, 1) && padding == (0, 0);
-    if groups == 1 && !pointwise && padding.0 >= 0 && padding.1 >= 0 {
+    if groups == 1 && padding.0 >= 0 && padding.1 >= 0 {
         let g = direct_conv::Geometry { n, cin, ih, iw, cout, oh, ow, kh: k.0, kw: k.1, stride, padding: (padding.0 as usize, padding.1 as usize), dilation };
         if let Some(out) = direct_conv::conv(x.data(), wm, &g, epi) {
             return Tensor::new(&out_shape, out).expect("output sized from its shape");

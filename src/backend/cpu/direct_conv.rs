@@ -437,7 +437,7 @@ mod tests {
     }
 
     /// Every instruction set this CPU has, on convolutions and transposed convolutions of odd
-    /// sizes (partial vectors, channel counts off the tile, padding wider than the kernel,
+    /// sizes (partial vectors, channel counts off the tile, padding wider than the kernel, 1 x 1,
     /// strides and dilations per axis, kernels smaller than the stride) and every epilogue, against
     /// an f64 loop. Tolerance 2e-5 absolute on outputs of order 1 (sums of at most 200 f32
     /// products in one FMA chain).
@@ -451,6 +451,7 @@ mod tests {
             geometry(1, 2, (15, 19), 5, (3, 3), (2, 3), (0, 1), (2, 1), false),
             geometry(1, 3, (6, 5), 8, (2, 2), (1, 1), (3, 3), (1, 1), false),
             geometry(3, 5, (9, 1), 17, (3, 1), (1, 1), (1, 0), (1, 1), false),
+            geometry(2, 12, (7, 21), 10, (1, 1), (1, 1), (0, 0), (1, 1), false),
         ];
         let transposed = [
             geometry(2, 6, (7, 9), 5, (4, 4), (2, 2), (1, 1), (1, 1), true),
