@@ -7,7 +7,10 @@ positive when its mask has IoU >= 0.5 with a not yet matched ground-truth mask, 
 score): training scenes, or a validation set generated from the test split with another seed
 (held-out objects, not the test scenes), so that the test set stays unseen.
 
-Usage: .venv/bin/python tools/set_score_thresh.py --weights weights/ssgd_seg.safetensors --scenes data/train [--count 40]
+With `--f1-tolerance T` it takes the highest threshold whose F1 is within T of the best instead
+(more precision for a negligible loss of F1).
+
+Usage: .venv/bin/python tools/set_score_thresh.py --weights weights/ssgd_seg.safetensors --scenes data/train [--count 40] [--f1-tolerance 0.005]
 """
 import argparse
 import json
@@ -30,6 +33,8 @@ def main():
     ap.add_argument("--scenes", required=True)
     ap.add_argument("--count", type=int, default=40)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--f1-tolerance", type=float, default=0.0,
+                    help="take the highest threshold whose F1 is within this of the best (precision first: a spurious grasp costs a robot more than a missed object)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     with safe_open(args.weights, "pt") as f:
@@ -59,14 +64,17 @@ def main():
                 records.append((s, hit))
             print(f"\rscene {i + 1}/{len(dirs)}", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
-    best = (0.0, 0.05)
+    scores = []
     for t in np.arange(0.05, 0.96, 0.05):
         tp = sum(1 for s, h in records if s >= t and h)
         fp = sum(1 for s, h in records if s >= t and not h)
         f1 = 2 * tp / max(2 * tp + fp + (truth_total - tp), 1)
         print(f"threshold {t:.2f}: precision {tp / max(tp + fp, 1):.3f} recall {tp / max(truth_total, 1):.3f} F1 {f1:.3f}")
-        if f1 > best[0] + 1e-9:
-            best = (f1, round(float(t), 2))
+        scores.append((f1, round(float(t), 2)))
+    top = max(f1 for f1, _ in scores)
+    # The highest threshold whose F1 is within the tolerance of the best (the F1 optimum itself
+    # with the default 0).
+    best = max(((f1, t) for f1, t in scores if f1 >= top - args.f1_tolerance - 1e-9), key=lambda ft: ft[1])
     cfg["score_thresh"] = best[1]
     meta["ssgd.config"] = json.dumps(cfg)
     save_file(tensors, args.weights, metadata=meta)
