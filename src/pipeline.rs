@@ -245,18 +245,30 @@ impl<B: Backend> Detector<B> {
         let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
         let plane = |t: &Tensor, i: usize| Map { h: s, w: s, data: t.data()[i * s * s..(i + 1) * s * s].to_vec() };
         let thresh = self.opts.seg.mask_thresh;
+        // Each object's maps decoded in parallel (duplicates and empty crops skipped), then the
+        // grasps in object order.
+        use rayon::prelude::*;
+        let (duplicate_iou, params, lambda) = (self.opts.duplicate_iou, &self.opts.decode, self.opts.lambda);
+        let image_grasps: Vec<Option<ImageGrasp>> = (0..objects.len())
+            .into_par_iter()
+            .map(|i| {
+                let (d, crop) = (&objects[i], &crops[i]);
+                let duplicate = objects[..i].iter().any(|o| mask_iou(&o.mask_prob, &d.mask_prob, thresh) > duplicate_iou);
+                let cm: Vec<bool> = host[4].data()[i * s * s..(i + 1) * s * s].iter().map(|&v| v > 0.5).collect();
+                if duplicate || !cm.iter().any(|&v| v) {
+                    return None;
+                }
+                let dec = decode(&plane(&host[0], i), &plane(&host[1], i), &plane(&host[2], i), &plane(&host[3], i), params);
+                let (r, c) = best_in_mask(&dec.q, &cm)?;
+                let (x, y) = crop.to_frame(c as f32, r as f32);
+                Some(ImageGrasp::new(y, x, dec.angle.at(r, c), dec.width.at(r, c) * crop.scale, dec.q.at(r, c), lambda))
+            })
+            .collect();
         let mut grasps = Vec::new();
-        for (i, (d, crop)) in objects.iter().zip(&crops).enumerate() {
-            let duplicate = objects[..i].iter().any(|o| mask_iou(&o.mask_prob, &d.mask_prob, thresh) > self.opts.duplicate_iou);
-            let cm: Vec<bool> = host[4].data()[i * s * s..(i + 1) * s * s].iter().map(|&v| v > 0.5).collect();
-            if duplicate || !cm.iter().any(|&v| v) {
-                continue;
+        for (i, g) in image_grasps.into_iter().enumerate() {
+            if let Some(g) = g {
+                grasps.push(self.robot_grasp(i, &objects[i], g, &intr, &frame.depth, &depth, w, h));
             }
-            let dec = decode(&plane(&host[0], i), &plane(&host[1], i), &plane(&host[2], i), &plane(&host[3], i), &self.opts.decode);
-            let Some((r, c)) = best_in_mask(&dec.q, &cm) else { continue };
-            let (x, y) = crop.to_frame(c as f32, r as f32);
-            let g = ImageGrasp::new(y, x, dec.angle.at(r, c), dec.width.at(r, c) * crop.scale, dec.q.at(r, c), self.opts.lambda);
-            grasps.push(self.robot_grasp(i, d, g, &intr, &frame.depth, &depth, w, h));
         }
         grasps.sort_by(|a, b| b.robot_xyz_m[2].total_cmp(&a.robot_xyz_m[2]));
         timings.push(("decode_and_transform".to_string(), ms(t)));

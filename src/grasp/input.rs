@@ -139,16 +139,22 @@ pub fn mask_d_reference(frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &
     let n = h * w;
     let rgb: Vec<f32> = (0..n * 3).map(|i| frame.data()[(i % 3) * n + i / 3]).collect();
     let depth = &frame.data()[3 * n..4 * n];
-    let mut out = Vec::with_capacity(k * 5 * s * s);
-    for o in 0..k {
-        let b = &boxes.data()[o * 4..o * 4 + 4];
-        let pasted = crate::detection::PastedMask::new(&masks.data()[o * m * m..(o + 1) * m * m], m, &[b[0], b[1], b[2], b[3]], h, w);
-        let c = &crops.data()[o * 3..o * 3 + 3];
-        let crop = Crop { x0: c[0], y0: c[1], scale: c[2], size: s };
-        let (crgb, cd, cm) = sample_crop(&rgb, depth, w, h, &crop, |x, y| pasted.at(x, y) > p.mask_thresh);
-        let input = network_input(p.layout, &crgb, &cd, &cm, s, s);
-        out.extend_from_slice(input.data());
-        out.extend(cm.iter().map(|&v| v as u8 as f32));
-    }
+    // Objects in parallel.
+    use rayon::prelude::*;
+    let per_object: Vec<Vec<f32>> = (0..k)
+        .into_par_iter()
+        .map(|o| {
+            let b = &boxes.data()[o * 4..o * 4 + 4];
+            let pasted = crate::detection::PastedMask::new(&masks.data()[o * m * m..(o + 1) * m * m], m, &[b[0], b[1], b[2], b[3]], h, w);
+            let c = &crops.data()[o * 3..o * 3 + 3];
+            let crop = Crop { x0: c[0], y0: c[1], scale: c[2], size: s };
+            let (crgb, cd, cm) = sample_crop(&rgb, depth, w, h, &crop, |x, y| pasted.at(x, y) > p.mask_thresh);
+            let input = network_input(p.layout, &crgb, &cd, &cm, s, s);
+            let mut one = input.data().to_vec();
+            one.extend(cm.iter().map(|&v| v as u8 as f32));
+            one
+        })
+        .collect();
+    let out = per_object.concat();
     Tensor::new(&[k, 5, s, s], out)
 }

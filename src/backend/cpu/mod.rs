@@ -336,16 +336,38 @@ impl Backend for CpuBackend {
             return Tensor::new(&out, data);
         }
         let (sa, sb) = (ops::broadcast_strides(a.shape(), &out), ops::broadcast_strides(b.shape(), &out));
-        Ok(Tensor::from_fn(&out, |i| {
-            let (mut rem, mut ia, mut ib) = (i, 0, 0);
-            for d in (0..out.len()).rev() {
-                let c = rem % out[d];
-                rem /= out[d];
-                ia += c * sa[d];
-                ib += c * sb[d];
+        let Some((&last, outer)) = out.split_last() else {
+            return Tensor::new(&out, vec![apply(a.data()[0], b.data()[0])]);
+        };
+        let total: usize = out.iter().product();
+        if total == 0 {
+            return Tensor::new(&out, Vec::new());
+        }
+        // Row by row of the last axis (each operand's row contiguous or one broadcast value),
+        // rows in parallel.
+        let (la, lb) = (sa[outer.len()], sb[outer.len()]);
+        let rows_per_task = (16_384 / last).max(1);
+        use rayon::prelude::*;
+        let mut data = vec![0.0f32; total];
+        data.par_chunks_mut(last * rows_per_task).enumerate().for_each(|(t, chunk)| {
+            for (r, row) in chunk.chunks_mut(last).enumerate() {
+                let (mut rem, mut ia, mut ib) = (t * rows_per_task + r, 0, 0);
+                for d in (0..outer.len()).rev() {
+                    let c = rem % outer[d];
+                    rem /= outer[d];
+                    ia += c * sa[d];
+                    ib += c * sb[d];
+                }
+                let (ad, bd) = (a.data(), b.data());
+                match (la, lb) {
+                    (0, 0) => row.fill(apply(ad[ia], bd[ib])),
+                    (0, _) => row.iter_mut().zip(&bd[ib..ib + last]).for_each(|(o, &y)| *o = apply(ad[ia], y)),
+                    (_, 0) => row.iter_mut().zip(&ad[ia..ia + last]).for_each(|(o, &x)| *o = apply(x, bd[ib])),
+                    _ => row.iter_mut().zip(ad[ia..ia + last].iter().zip(&bd[ib..ib + last])).for_each(|(o, (&x, &y))| *o = apply(x, y)),
+                }
             }
-            apply(a.data()[ia], b.data()[ib])
-        }))
+        });
+        Tensor::new(&out, data)
     }
 
     fn global_avg_pool(&self, x: &Tensor) -> Result<Tensor> {
@@ -385,23 +407,34 @@ impl Backend for CpuBackend {
         let (ih, iw) = (x.shape()[2], x.shape()[3]);
         let (oh, ow) = size;
         let (sy, sx) = (ih as f32 / oh as f32, iw as f32 / ow as f32);
-        Ok(Tensor::from_fn(&out_shape, |i| {
-            let (ox, oy, plane) = (i % ow, (i / ow) % oh, i / (oh * ow));
+        let total: usize = out_shape.iter().product();
+        if total == 0 {
+            return Tensor::new(&out_shape, Vec::new());
+        }
+        // Output rows in parallel; each column's taps computed once.
+        let nearest = |o: usize, s: f32, n: usize| ((o as f32 * s).floor() as usize).min(n - 1);
+        let x_near: Vec<usize> = (0..ow).map(|ox| nearest(ox, sx, iw)).collect();
+        let x_taps: Vec<(usize, usize, f32)> = (0..ow).map(|ox| bilinear_taps(ox, sx, iw)).collect();
+        use rayon::prelude::*;
+        let mut data = vec![0.0f32; total];
+        data.par_chunks_mut(ow).enumerate().for_each(|(r, row)| {
+            let (oy, plane) = (r % oh, r / oh);
             let src = &x.data()[plane * ih * iw..][..ih * iw];
             match mode {
                 ResizeMode::Nearest => {
-                    let iy = ((oy as f32 * sy).floor() as usize).min(ih - 1);
-                    let ix = ((ox as f32 * sx).floor() as usize).min(iw - 1);
-                    src[iy * iw + ix]
+                    let line = &src[nearest(oy, sy, ih) * iw..][..iw];
+                    row.iter_mut().zip(&x_near).for_each(|(o, &ix)| *o = line[ix]);
                 }
                 ResizeMode::Bilinear => {
                     let (y0, y1, ly) = bilinear_taps(oy, sy, ih);
-                    let (x0, x1, lx) = bilinear_taps(ox, sx, iw);
-                    (1.0 - ly) * ((1.0 - lx) * src[y0 * iw + x0] + lx * src[y0 * iw + x1])
-                        + ly * ((1.0 - lx) * src[y1 * iw + x0] + lx * src[y1 * iw + x1])
+                    for (o, &(x0, x1, lx)) in row.iter_mut().zip(&x_taps) {
+                        *o = (1.0 - ly) * ((1.0 - lx) * src[y0 * iw + x0] + lx * src[y0 * iw + x1])
+                            + ly * ((1.0 - lx) * src[y1 * iw + x0] + lx * src[y1 * iw + x1]);
+                    }
                 }
             }
-        }))
+        });
+        Tensor::new(&out_shape, data)
     }
 
     fn concat(&self, xs: &[&Tensor], dim: usize) -> Result<Tensor> {
