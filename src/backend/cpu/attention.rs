@@ -2,6 +2,7 @@
 //! SGEMM (single-threaded inside a pair).
 
 use crate::error::Result;
+use super::conv::SharedOut;
 use super::gemm::{gemm, Gemm, Rhs};
 use super::isa;
 use crate::ops::{self, Activation, WindowAttention};
@@ -68,16 +69,23 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
             out
         })
         .collect();
-    let mut out = vec![0.0f32; g.batch * g.h * g.w * c];
-    for (task, block) in blocks.iter().enumerate() {
+    // Written back in parallel: the windows tile the shifted frame, so each (image, position,
+    // head) slot of the output is written by exactly one task, and every slot is written.
+    let len = g.batch * g.h * g.w * c;
+    let mut out: Vec<f32> = Vec::with_capacity(len);
+    let dst = SharedOut::from_ptr(out.as_mut_ptr());
+    blocks.par_iter().enumerate().for_each(|(task, block)| {
         let (wi, h) = (task / heads, task % heads);
         let (b, wy, wx) = (wi / (nwy * nwx), (wi / nwx) % nwy, wi % nwx);
         for t in 0..n {
             if let (Some((y, x)), _, _) = token(wy, wx, t) {
-                out[((b * g.h + y) * g.w + x) * c + h * hd..][..hd].copy_from_slice(&block[t * hd..][..hd]);
+                // SAFETY: the slot lies inside the allocation and no other task writes it.
+                unsafe { std::ptr::copy_nonoverlapping(block[t * hd..].as_ptr(), dst.at(((b * g.h + y) * g.w + x) * c + h * hd), hd) };
             }
         }
-    }
+    });
+    // SAFETY: every slot was written (see above).
+    unsafe { out.set_len(len) };
     Tensor::new(&[g.batch, g.h, g.w, c], out)
 }
 

@@ -124,6 +124,25 @@ unsafe fn activate_vectors<V: simd::Vector>(v: &mut [f32], act: Activation) {
     }
 }
 
+/// A copy of `src` made in parallel chunks of `chunk` floats, each chunk then transformed in
+/// place by `f(chunk index, chunk)` on the task that copied it (no serial copy first).
+fn copied_in_parallel(src: &[f32], chunk: usize, f: impl Fn(usize, &mut [f32]) + Sync) -> Vec<f32> {
+    use rayon::prelude::*;
+    let chunk = chunk.max(1);
+    let mut out: Vec<f32> = Vec::with_capacity(src.len());
+    out.spare_capacity_mut()[..src.len()].par_chunks_mut(chunk).zip(src.par_chunks(chunk)).enumerate().for_each(|(i, (dst, s))| {
+        for (d, &v) in dst.iter_mut().zip(s) {
+            d.write(v);
+        }
+        // SAFETY: every element of `dst` was written just above.
+        let dst = unsafe { &mut *(dst as *mut [std::mem::MaybeUninit<f32>] as *mut [f32]) };
+        f(i, dst);
+    });
+    // SAFETY: the chunks cover all `src.len()` elements, each written above.
+    unsafe { out.set_len(src.len()) };
+    out
+}
+
 /// Layer norm of each `c`-float row of `rows` in place: mean and variance in f64 (eight running
 /// partial sums, so that the sums vectorise), `(x - mean) / sqrt(var + eps) * gamma + beta`;
 /// compiled for the widest instruction set the CPU has.
@@ -292,12 +311,10 @@ impl Backend for CpuBackend {
     }
 
     fn layer_norm(&self, x: &Tensor, gamma: &Tensor, beta: &Tensor, eps: f32) -> Result<Tensor> {
-        let c = ops::layer_norm_check(x.shape(), gamma.shape(), beta.shape())?;
-        let mut out = x.data().to_vec();
-        use rayon::prelude::*;
-        let c = c.max(1);
-        let rows_per_task = (out.len() / c).div_ceil(rayon::current_num_threads() * 4).max(1);
-        out.par_chunks_mut(c * rows_per_task).for_each(|rows| layer_norm_rows(rows, c, gamma.data(), beta.data(), eps));
+        let c = ops::layer_norm_check(x.shape(), gamma.shape(), beta.shape())?.max(1);
+        let rows_per_task = (x.len() / c).div_ceil(rayon::current_num_threads() * 4).max(1);
+        // Each task copies its rows into the output and normalises them there.
+        let out = copied_in_parallel(x.data(), c * rows_per_task, |_, rows| layer_norm_rows(rows, c, gamma.data(), beta.data(), eps));
         Tensor::new(x.shape(), out)
     }
 
@@ -330,9 +347,8 @@ impl Backend for CpuBackend {
             BinaryOp::Mul => x * y,
         };
         if a.shape() == b.shape() {
-            use rayon::prelude::*;
-            let mut data = a.data().to_vec();
-            data.par_chunks_mut(16_384).zip(b.data().par_chunks(16_384)).for_each(|(x, y)| x.iter_mut().zip(y).for_each(|(x, y)| *x = apply(*x, *y)));
+            const CHUNK: usize = 16_384;
+            let data = copied_in_parallel(a.data(), CHUNK, |i, x| x.iter_mut().zip(&b.data()[i * CHUNK..]).for_each(|(x, y)| *x = apply(*x, *y)));
             return Tensor::new(&out, data);
         }
         let (sa, sb) = (ops::broadcast_strides(a.shape(), &out), ops::broadcast_strides(b.shape(), &out));
