@@ -89,36 +89,12 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
     Tensor::new(&[g.batch, g.h, g.w, c], out)
 }
 
-/// Each row `i` of the `n x n` scores `s` (row stride `np`): adds the relative position bias and
-/// the shift mask (-100 between tokens of different regions), then the max-subtracted softmax
-/// (weights below e^-80 of the largest flushed to 0);
-/// compiled for the widest instruction set the CPU has, so that its loops vectorise.
-fn softmax_rows(s: &mut [f32], np: usize, n: usize, bias: &[f32], region: &[u32]) {
-    match isa::best() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the instruction set was detected at run time.
-        Some(isa::Isa::Avx512) => unsafe { softmax_avx512(s, np, n, bias, region) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        Some(isa::Isa::Avx2) => unsafe { softmax_avx2(s, np, n, bias, region) },
-        _ => softmax_each(s, np, n, bias, region),
-    }
-}
-
-/// # Safety
-/// The CPU supports AVX-512F.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn softmax_avx512(s: &mut [f32], np: usize, n: usize, bias: &[f32], region: &[u32]) {
-    softmax_each(s, np, n, bias, region)
-}
-
-/// # Safety
-/// The CPU supports AVX2 and FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn softmax_avx2(s: &mut [f32], np: usize, n: usize, bias: &[f32], region: &[u32]) {
-    softmax_each(s, np, n, bias, region)
+isa::per_isa! {
+    /// Each row `i` of the `n x n` scores `s` (row stride `np`): adds the relative position bias
+    /// and the shift mask (-100 between tokens of different regions), then the max-subtracted
+    /// softmax (weights below e^-80 of the largest flushed to 0); compiled for the widest
+    /// instruction set the CPU has, so that its loops vectorise.
+    fn softmax_rows(s: &mut [f32], np: usize, n: usize, bias: &[f32], region: &[u32]) => softmax_each
 }
 
 /// [`softmax_rows`], inlined into its caller: every step a separate loop that vectorises, the

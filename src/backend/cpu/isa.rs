@@ -1,5 +1,6 @@
 //! The x86-64 vector instruction sets the CPU backend's explicit SIMD paths (direct
-//! convolutions, elementwise activations) run on, detected once at run time.
+//! convolutions, GEMM, activations) run on, detected once at run time, and [`per_isa!`], which
+//! compiles a function's plain loops once per instruction set and calls the one the CPU has.
 
 /// A vector instruction set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -65,3 +66,34 @@ pub fn supported() -> Vec<Isa> {
 pub fn supported() -> Vec<Isa> {
     Vec::new()
 }
+
+/// Defines `fn $name(args)` that calls `$body` (an `#[inline(always)]` function taking the same
+/// arguments) compiled for AVX-512F or for AVX2 + FMA, whichever [`best`] chose, else for the
+/// baseline target: plain loops in `$body` then vectorise at the width the CPU has.
+macro_rules! per_isa {
+    ($(#[$attr:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:path) => {
+        $(#[$attr])*
+        $vis fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                unsafe fn avx512($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                unsafe fn avx2($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                match $crate::backend::cpu::isa::best() {
+                    // SAFETY: the instruction set was detected at run time.
+                    Some($crate::backend::cpu::isa::Isa::Avx512) => return unsafe { avx512($($arg),*) },
+                    // SAFETY: as above.
+                    Some($crate::backend::cpu::isa::Isa::Avx2) => return unsafe { avx2($($arg),*) },
+                    None => {}
+                }
+            }
+            $body($($arg),*)
+        }
+    };
+}
+pub(crate) use per_isa;

@@ -143,35 +143,11 @@ fn copied_in_parallel(src: &[f32], chunk: usize, f: impl Fn(usize, &mut [f32]) +
     out
 }
 
-/// Layer norm of each `c`-float row of `rows` in place: mean and variance in f64 (eight running
-/// partial sums, so that the sums vectorise), `(x - mean) / sqrt(var + eps) * gamma + beta`;
-/// compiled for the widest instruction set the CPU has.
-fn layer_norm_rows(rows: &mut [f32], c: usize, gamma: &[f32], beta: &[f32], eps: f32) {
-    match isa::best() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the instruction set was detected at run time.
-        Some(isa::Isa::Avx512) => unsafe { layer_norm_avx512(rows, c, gamma, beta, eps) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        Some(isa::Isa::Avx2) => unsafe { layer_norm_avx2(rows, c, gamma, beta, eps) },
-        _ => layer_norm_each(rows, c, gamma, beta, eps),
-    }
-}
-
-/// # Safety
-/// The CPU supports AVX-512F.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn layer_norm_avx512(rows: &mut [f32], c: usize, gamma: &[f32], beta: &[f32], eps: f32) {
-    layer_norm_each(rows, c, gamma, beta, eps)
-}
-
-/// # Safety
-/// The CPU supports AVX2 and FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn layer_norm_avx2(rows: &mut [f32], c: usize, gamma: &[f32], beta: &[f32], eps: f32) {
-    layer_norm_each(rows, c, gamma, beta, eps)
+isa::per_isa! {
+    /// Layer norm of each `c`-float row of `rows` in place: mean and variance in f64 (eight
+    /// running partial sums, so that the sums vectorise), `(x - mean) / sqrt(var + eps) * gamma +
+    /// beta`; compiled for the widest instruction set the CPU has.
+    fn layer_norm_rows(rows: &mut [f32], c: usize, gamma: &[f32], beta: &[f32], eps: f32) => layer_norm_each
 }
 
 /// [`layer_norm_rows`], inlined into its caller.
