@@ -266,7 +266,7 @@ impl Backend for CpuBackend {
         Tensor::new(&s.out, out)
     }
 
-    /// Packed once for the GEMM ([`gemm::pack_rhs`]: `weightᵀ`, `[in, out]`, panel after panel of
+    /// Packed once for the GEMM (`gemm::pack_rhs`: `weightᵀ`, `[in, out]`, panel after panel of
     /// output columns), so that [`Backend::linear`] streams it in order and never repacks it.
     /// The tensor keeps the logical shape `[in, out]`; only [`Backend::linear`] reads its data.
     fn upload_linear_weight(&self, w: &Tensor) -> Result<Tensor> {
