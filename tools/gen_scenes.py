@@ -118,13 +118,33 @@ def cloth_sheet(rng, base):
     return sheet
 
 
-def table(rng, split, cloth_prob=0.0):
+# Held-out table colours of the test split: a bluish box of RGB.
+TEST_TABLE = (np.array([0.0, 0.2, 0.5]), np.array([0.3, 0.5, 0.9]))
+
+
+def table_colour(rng, split, colours):
+    """The table colour: from the held-out box for the test split; for training, `warm` (the
+    first training set's reds, browns and yellows) or `all` (the whole RGB cube but the held-out
+    box)."""
+    if split == "test":
+        return rng.uniform(*TEST_TABLE)
+    if colours == "warm":
+        return rng.uniform([0.3, 0.2, 0.05], [0.95, 0.9, 0.5])
+    while True:
+        c = rng.uniform(0.03, 0.97, 3)
+        if not np.all((c >= TEST_TABLE[0]) & (c <= TEST_TABLE[1])):
+            return c
+
+
+def table(rng, split, cloth_prob=0.0, colours="warm"):
     plane = p.loadURDF("plane.urdf")
-    # Held-out table colours for the test split: bluish; training: everything else.
-    base = rng.uniform([0.0, 0.2, 0.5], [0.3, 0.5, 0.9]) if split == "test" else rng.uniform([0.3, 0.2, 0.05], [0.95, 0.9, 0.5])
+    base = table_colour(rng, split, colours)
     p.changeVisualShape(plane, -1, rgbaColor=list(base) + [1])
     if cloth_prob > 0 and rng.random() < cloth_prob:
         cloth_sheet(rng, base)
+    elif split == "train" and colours == "all" and rng.random() < 0.25:
+        # A flat procedural texture (folds and weave noise) on the table itself.
+        p.changeVisualShape(plane, -1, textureUniqueId=p.loadTexture(cloth_texture(rng, base)), rgbaColor=[1, 1, 1, 1])
     elif rng.random() < 0.4:
         tex = p.loadTexture(os.path.join(pybullet_data.getDataPath(), str(rng.choice(["checker_blue.png", "checker_grid.jpg"]))))
         p.changeVisualShape(plane, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
@@ -238,7 +258,7 @@ def scene(idx, args, rng, coco):
     p.resetSimulation()
     p.setAdditionalSearchPath(pybullet_data.getDataPath())
     p.setGravity(0, 0, -9.81)
-    table(rng, args.split, args.cloth_prob)
+    table(rng, args.split, args.cloth_prob, args.table_colours)
     spread = (0.13, 0.1)
     if args.tray_prob > 0 and rng.random() < args.tray_prob:
         half = tray(rng)
@@ -297,6 +317,8 @@ def main():
     ap.add_argument("--max-objects", type=int, default=20)
     ap.add_argument("--tray-prob", type=float, default=0.0, help="probability of a tray under the pile")
     ap.add_argument("--cloth-prob", type=float, default=0.0, help="probability of a wrinkled cloth-like sheet as background")
+    ap.add_argument("--table-colours", choices=["warm", "all"], default="all",
+                    help="training table colours: all (the RGB cube but the test split's held-out blues) or warm (the first training set's)")
     ap.add_argument("--check-grasps", action="store_true", help="execute every label with the simulated gripper")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)

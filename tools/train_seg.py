@@ -8,7 +8,7 @@ Configurations: `small` (Swin embed 32, depths 2-2-2-2, FPN 64, images resized t
 trains on this 2-core CPU in well under an hour) and `swin_t` (the full model of DESIGN.md, for a GPU).
 
 Usage: .venv/bin/python tools/train_seg.py --train data/train --test data/test --out weights/ssgd_seg.safetensors
-       [--config small|swin_t] [--minutes 25] [--resume ckpt.pt] [--device cpu|cuda]
+       [--config small|swin_t] [--minutes 25] [--resume ckpt.pt] [--device cpu|cuda] [--flip] [--jitter]
 """
 import argparse
 import json
@@ -66,6 +66,15 @@ def flipped(img, t, rng):
     return img, t
 
 
+def jittered(img, rng):
+    """Random brightness, contrast and saturation (factors 0.75-1.25, 0.75-1.25, 0.7-1.3), as a
+    camera's exposure and white balance vary."""
+    grey = img.mean(0, keepdim=True)
+    img = grey + (img - grey) * float(rng.uniform(0.7, 1.3))
+    img = img.mean() + (img - img.mean()) * float(rng.uniform(0.75, 1.25))
+    return (img * float(rng.uniform(0.75, 1.25))).clamp(0, 1)
+
+
 def scenes(root):
     return sorted(os.path.join(root, d) for d in os.listdir(root) if d.startswith("scene_"))
 
@@ -113,7 +122,7 @@ def evaluate(model, root, device):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--train", required=True)
+    ap.add_argument("--train", required=True, nargs="+", help="one or more scene folders")
     ap.add_argument("--test", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--config", default="small", choices=sorted(CONFIGS))
@@ -126,6 +135,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (the paper's 1e-3; lower it for a final fine-tuning run)")
     ap.add_argument("--flip", action="store_true", help="random horizontal / vertical flips of the training scenes")
+    ap.add_argument("--jitter", action="store_true", help="random brightness / contrast / saturation of the training scenes")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -141,7 +151,8 @@ def main():
             group["lr"] = args.lr
         step = ck["step"]
         print(f"resumed at step {step}")
-    train = scenes(args.train)
+    train = [d for root in args.train for d in scenes(root)]
+    print(f"{len(train)} training scenes")
     model.train()
     t0 = time.time()
     while time.time() - t0 < args.minutes * 60:
@@ -149,6 +160,8 @@ def main():
         batch = [(img, t) for img, t in batch if len(t["boxes"])]
         if args.flip:
             batch = [flipped(img, t, rng) for img, t in batch]
+        if args.jitter:
+            batch = [(jittered(img, rng), t) for img, t in batch]
         if not batch:
             continue
         losses = model([b[0].to(args.device) for b in batch], [{k: v.to(args.device) for k, v in b[1].items()} for b in batch])
@@ -166,7 +179,7 @@ def main():
     metrics = evaluate(model, args.test, args.device)
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
     meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()}),
-            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip,
+            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "jitter": args.jitter,
                                          "resumed_from": args.resume, "train": args.train,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     model.cpu()
