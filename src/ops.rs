@@ -200,7 +200,7 @@ pub fn conv2d_shape(x: &[usize], w: &[usize], bias: Option<&[usize]>, p: &Conv2d
     check(OP, p.groups >= 1 && p.stride.0 >= 1 && p.stride.1 >= 1 && p.dilation.0 >= 1 && p.dilation.1 >= 1, || {
         "groups, stride and dilation must be at least 1".into()
     })?;
-    check(OP, x[1] % p.groups == 0 && w[0] % p.groups == 0, || {
+    check(OP, x[1].is_multiple_of(p.groups) && w[0].is_multiple_of(p.groups), || {
         format!("{} input and {} output channels are not divisible by {} groups", x[1], w[0], p.groups)
     })?;
     check(OP, w[1] * p.groups == x[1], || {
@@ -222,7 +222,7 @@ pub fn conv_transpose2d_shape(x: &[usize], w: &[usize], bias: Option<&[usize]>, 
     check(OP, p.groups >= 1 && p.stride.0 >= 1 && p.stride.1 >= 1 && p.dilation.0 >= 1 && p.dilation.1 >= 1, || {
         "groups, stride and dilation must be at least 1".into()
     })?;
-    check(OP, w[0] == x[1] && x[1] % p.groups == 0, || {
+    check(OP, w[0] == x[1] && x[1].is_multiple_of(p.groups), || {
         format!("weight {w:?} expects {} input channels in {} groups, input {x:?}", w[0], p.groups)
     })?;
     check(OP, p.output_padding.0 < p.stride.0.max(p.dilation.0) && p.output_padding.1 < p.stride.1.max(p.dilation.1), || {
@@ -519,7 +519,7 @@ pub fn window_attention_shape(qkv: &[usize], qkv_bias: &[usize], rel_bias: &[usi
     const OP: &str = "window_attention";
     rank(OP, "qkv", qkv, 4)?;
     let c3 = qkv[3];
-    check(OP, c3 % 3 == 0 && (c3 / 3) % p.heads.max(1) == 0 && p.heads > 0, || {
+    check(OP, c3.is_multiple_of(3) && (c3 / 3).is_multiple_of(p.heads.max(1)) && p.heads > 0, || {
         format!("qkv last axis {c3} must be 3 x C with C divisible by {} heads", p.heads)
     })?;
     check(OP, p.window.0 > 0 && p.window.1 > 0, || "window must be at least 1 x 1".into())?;

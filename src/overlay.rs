@@ -33,8 +33,8 @@ pub fn line(img: &mut RgbImage, a: [f32; 2], b: [f32; 2], c: [u8; 3], thickness:
 pub fn tint(img: &mut RgbImage, mask: &[bool], c: [u8; 3], alpha: f32) {
     for (p, &m) in img.pixels_mut().zip(mask) {
         if m {
-            for k in 0..3 {
-                p.0[k] = ((1.0 - alpha) * p.0[k] as f32 + alpha * c[k] as f32) as u8;
+            for (v, &ck) in p.0.iter_mut().zip(&c) {
+                *v = ((1.0 - alpha) * *v as f32 + alpha * ck as f32) as u8;
             }
         }
     }

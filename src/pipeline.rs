@@ -166,7 +166,7 @@ impl<B: Backend> Detector<B> {
     pub fn new(backend: B, seg: &Weights, grasp: &Weights, opts: DetectorOptions) -> Result<Self> {
         let seg_model = SegmentationModel::load(&backend, seg, opts.seg.clone())?;
         let grasp_net = GraspNetwork::load(&backend, grasp, None)?;
-        if opts.crop_size == 0 || opts.crop_size % grasp_net.size_multiple() != 0 {
+        if opts.crop_size == 0 || !opts.crop_size.is_multiple_of(grasp_net.size_multiple()) {
             return Err(Error::Input(format!("crop size {} must be a positive multiple of {}", opts.crop_size, grasp_net.size_multiple())));
         }
         Ok(Detector { backend, seg: seg_model, grasp: grasp_net, opts })

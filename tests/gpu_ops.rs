@@ -31,7 +31,8 @@ fn conv2d_matches_cpu() {
     let cpu = CpuBackend;
     let mut table = ErrorTable::default();
     // (n, cin, h, w, cout, (kh, kw), stride, padding, dilation, groups, bias, residual, act)
-    let cases: Vec<(usize, usize, usize, usize, usize, (usize, usize), (usize, usize), (usize, usize), (usize, usize), usize, bool, bool, Activation)> = vec![
+    type Case = (usize, usize, usize, usize, usize, (usize, usize), (usize, usize), (usize, usize), (usize, usize), usize, bool, bool, Activation);
+    let cases: Vec<Case> = vec![
         (1, 3, 17, 19, 8, (3, 3), (1, 1), (1, 1), (1, 1), 1, true, false, Activation::None),
         (2, 4, 13, 11, 6, (3, 3), (2, 2), (1, 1), (1, 1), 2, true, false, Activation::Relu),
         (1, 8, 20, 20, 8, (3, 3), (1, 1), (2, 2), (2, 2), 8, false, false, Activation::None),
@@ -65,7 +66,8 @@ fn conv_transpose2d_matches_cpu() {
     let cpu = CpuBackend;
     let mut table = ErrorTable::default();
     // (n, cin, h, w, cout, (kh, kw), stride, padding, output_padding, dilation, groups, bias, act)
-    let cases: Vec<(usize, usize, usize, usize, usize, (usize, usize), usize, usize, usize, usize, usize, bool, Activation)> = vec![
+    type Case = (usize, usize, usize, usize, usize, (usize, usize), usize, usize, usize, usize, usize, bool, Activation);
+    let cases: Vec<Case> = vec![
         (1, 8, 7, 9, 4, (4, 4), 2, 1, 0, 1, 1, true, Activation::Relu),
         (2, 6, 5, 5, 6, (3, 3), 2, 1, 1, 1, 2, true, Activation::None),
         (1, 3, 4, 6, 5, (2, 2), 2, 0, 0, 1, 1, false, Activation::None),
@@ -91,7 +93,8 @@ fn matmul_matches_cpu() {
     let cpu = CpuBackend;
     let mut table = ErrorTable::default();
     // (a shape, b shape, transpose_b, bias, act)
-    let cases: Vec<(Vec<usize>, Vec<usize>, bool, bool, Activation)> = vec![
+    type Case = (Vec<usize>, Vec<usize>, bool, bool, Activation);
+    let cases: Vec<Case> = vec![
         (vec![1, 1], vec![1, 1], false, false, Activation::None),
         (vec![65, 33], vec![33, 70], false, true, Activation::None),
         (vec![2, 3, 17, 64], vec![2, 3, 64, 19], false, false, Activation::None),
@@ -371,7 +374,7 @@ fn mask_d_matches_cpu() {
         let got = down(&g, &g.mask_d(&up(&g, &frame), &up(&g, &masks), &up(&g, &boxes), &up(&g, &crops), &p).unwrap());
         let mask_of = |t: &Tensor| -> Vec<f32> { (0..3).flat_map(|k| t.data()[(k * 5 + 4) * 1024..(k * 5 + 5) * 1024].to_vec()).collect() };
         assert_eq!(mask_of(&got), mask_of(&expect), "crop masks");
-        assert!(mask_of(&got).iter().any(|&v| v == 1.0) && mask_of(&got).iter().any(|&v| v == 0.0), "masks are not trivial");
+        assert!(mask_of(&got).contains(&1.0) && mask_of(&got).contains(&0.0), "masks are not trivial");
         table.record("mask_d", assert_close(&format!("mask_d {layout:?}"), &got, &expect, TOL));
     }
     table.print("GPU vs CPU");

@@ -213,7 +213,7 @@ fn time_grasp<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights) -> Re
         ModelChoice::Grconvnet => GraspArch::Grconvnet,
     });
     let net = GraspNetwork::load(b, w, expected)?;
-    if a.crop == 0 || a.crop % net.size_multiple() != 0 {
+    if a.crop == 0 || !a.crop.is_multiple_of(net.size_multiple()) {
         return Err(Error::Input(format!("--crop {} must be a positive multiple of {}", a.crop, net.size_multiple())));
     }
     let x = Tensor::from_fn(&[a.objects, 4, a.crop, a.crop], |i| ((i * 7919) % 2000) as f32 / 1000.0 - 1.0);

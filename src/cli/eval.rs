@@ -225,6 +225,9 @@ pub fn decode_rle(counts: &[u64], h: usize, w: usize) -> Result<Vec<bool>> {
     Ok((0..h * w).map(|i| col_major[(i % w) * h + i / w]).collect())
 }
 
+/// One image to segment: width, height, RGB and its ground-truth masks.
+type SegImage = (usize, usize, Vec<u8>, Vec<Vec<bool>>);
+
 /// The images to segment, each with its ground-truth masks (read when needed).
 enum SegImages {
     Coco { root: PathBuf, images: Vec<serde_json::Value>, anns: Vec<serde_json::Value> },
@@ -251,8 +254,8 @@ impl SegImages {
         }
     }
 
-    /// Image `i`: (width, height, RGB, ground-truth masks).
-    fn get(&self, i: usize) -> Result<(usize, usize, Vec<u8>, Vec<Vec<bool>>)> {
+    /// Image `i`.
+    fn get(&self, i: usize) -> Result<SegImage> {
         match self {
             SegImages::Coco { root, images, anns } => {
                 let img = &images[i];

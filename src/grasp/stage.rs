@@ -83,7 +83,7 @@ impl<B: Backend> GraspStage<B> {
     /// One grasp per mask: all crops go through the network as one batch. Masks with no set
     /// pixel are skipped. The frame's depth must have no holes.
     pub fn per_object(&self, b: &B, frame: &RgbdFrame, masks: &[Mask]) -> Result<GraspRun> {
-        if self.crop_size == 0 || self.crop_size % self.net.size_multiple() != 0 {
+        if self.crop_size == 0 || !self.crop_size.is_multiple_of(self.net.size_multiple()) {
             return Err(Error::Input(format!("crop size {} must be a positive multiple of {}", self.crop_size, self.net.size_multiple())));
         }
         let t0 = Instant::now();

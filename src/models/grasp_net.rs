@@ -172,6 +172,9 @@ impl<B: Backend> SsgdGraspNet<B> {
     }
 }
 
+/// Adds one named tensor to a weight list.
+type Push<'a> = dyn FnMut(String, &[usize], Vec<f32>) + 'a;
+
 /// Seeded random weights of an SS-GD grasp net with `channels` base channels and `blocks`
 /// SE-Bottleneck blocks, under the reference module's keys (for benchmarks without a trained
 /// file; batch norms get non-trivial statistics).
@@ -181,11 +184,11 @@ pub fn random_weights(channels: usize, blocks: usize, seed: u64) -> Vec<(String,
     let mut out: Vec<(String, Tensor)> = Vec::new();
     let mut push = |name: String, shape: &[usize], data: Vec<f32>| out.push((name, Tensor::new(shape, data).expect("sized")));
     let c = channels;
-    let mut conv = |push: &mut dyn FnMut(String, &[usize], Vec<f32>), name: &str, shape: [usize; 4], fan_in: usize| {
+    let mut conv = |push: &mut Push, name: &str, shape: [usize; 4], fan_in: usize| {
         let n = shape.iter().product();
         push(format!("{name}.weight"), &shape, uniform(n, (1.0 / fan_in as f32).sqrt()));
     };
-    let bn = |push: &mut dyn FnMut(String, &[usize], Vec<f32>), name: &str, n: usize| {
+    let bn = |push: &mut Push, name: &str, n: usize| {
         push(format!("{name}.weight"), &[n], vec![1.0; n]);
         push(format!("{name}.bias"), &[n], vec![0.01; n]);
         push(format!("{name}.running_mean"), &[n], vec![0.0; n]);

@@ -66,6 +66,7 @@ impl GraspArch {
 }
 
 /// A loaded grasp network of either architecture.
+#[allow(clippy::large_enum_variant)] // one value per loaded model; boxing buys nothing
 pub enum GraspNetwork<B: Backend> {
     /// SS-GD.
     Ssgd(grasp_net::SsgdGraspNet<B>),
@@ -131,7 +132,7 @@ pub(crate) fn split_heads<B: Backend>(b: &B, heads: &B::Tensor) -> Result<GraspM
 
 /// Checks that `x` is a `[N, 4, H, W]` batch with H and W multiples of `multiple`.
 pub(crate) fn check_input(shape: &[usize], multiple: usize, model: &str) -> Result<()> {
-    if shape.len() != 4 || shape[1] != 4 || shape[2] % multiple != 0 || shape[3] % multiple != 0 || shape[2] == 0 || shape[3] == 0 {
+    if shape.len() != 4 || shape[1] != 4 || !shape[2].is_multiple_of(multiple) || !shape[3].is_multiple_of(multiple) || shape[2] == 0 || shape[3] == 0 {
         return Err(Error::shape("grasp network", format!("{model} needs [N, 4, H, W] with H, W multiples of {multiple}, got {shape:?}")));
     }
     Ok(())

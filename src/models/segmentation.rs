@@ -328,14 +328,14 @@ impl<B: Backend> SegmentationModel<B> {
         let levels: Vec<usize> = boxes.iter().map(|bx| detection::roi_level(bx, 2, 5)).collect();
         let mut parts = Vec::new();
         let mut order = Vec::new();
-        for lvl in 0..4 {
+        for (lvl, feat) in feats.iter().enumerate().take(4) {
             let idx: Vec<usize> = (0..boxes.len()).filter(|&i| levels[i] == lvl).collect();
             if idx.is_empty() {
                 continue;
             }
             let rois = Tensor::new(&[idx.len(), 5], idx.iter().flat_map(|&i| [0.0, boxes[i][0], boxes[i][1], boxes[i][2], boxes[i][3]]).collect())?;
             let p = RoiAlign { output: (size, size), spatial_scale: 1.0 / (4 << lvl) as f32, sampling_ratio: 2, aligned: false };
-            parts.push(b.roi_align(&feats[lvl], &b.upload(&rois)?, &p)?);
+            parts.push(b.roi_align(feat, &b.upload(&rois)?, &p)?);
             order.extend(idx);
         }
         let refs: Vec<&B::Tensor> = parts.iter().collect();

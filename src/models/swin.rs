@@ -64,12 +64,12 @@ impl<B: Backend> SwinBlock<B> {
     fn load(b: &B, w: &Weights, p: &str, dim: usize, shifted: bool) -> Result<Self> {
         let table_name = format!("{p}.attn.relative_position_bias_table");
         let table = w.get(&table_name)?;
-        let side = ((table.shape()[0] as f64).sqrt().round() as usize + 1) / 2;
+        let side = ((table.shape()[0] as f64).sqrt().round() as usize).div_ceil(2);
         if table.rank() != 2 || (2 * side - 1) * (2 * side - 1) != table.shape()[0] {
             return Err(Error::Weights(format!("{table_name} has shape {:?}, expected [(2w-1)^2, heads]", table.shape())));
         }
         let heads = table.shape()[1];
-        if heads == 0 || dim % heads != 0 {
+        if heads == 0 || !dim.is_multiple_of(heads) {
             return Err(Error::Weights(format!("{table_name}: {heads} heads do not divide {dim} channels")));
         }
         let window = (side, side);

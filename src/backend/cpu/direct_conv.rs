@@ -290,6 +290,7 @@ mod x86 {
     /// packed weights; this call writes the block's channels below `work.cout` at the segments'
     /// pixels of `work.out`.
     #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // register tile: one index over several fixed-size arrays
     unsafe fn tile<V: Vector, const CO: usize, const PV: usize>(work: &Work, w: *const f32, segs: &[Segment], co0: usize) {
         let (x, taps) = (work.x.as_ptr(), &work.job.taps);
         let mut acc = [[V::zero(); PV]; CO];

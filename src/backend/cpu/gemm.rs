@@ -289,6 +289,7 @@ mod x86 {
     /// # Safety
     /// As [`rows`].
     #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // register tile: one index over several fixed-size arrays
     unsafe fn tile<V: Vector, const MR: usize, const PV: usize>(g: &Gemm, panel: &Panel, i0: usize, out: SharedOut, ldc: usize) {
         let (j0, cols) = (panel.j0, panel.cols);
         let arow: [*const f32; MR] = std::array::from_fn(|r| g.a.as_ptr().add((i0 + r) * g.lda));

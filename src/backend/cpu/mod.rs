@@ -523,7 +523,7 @@ mod tests {
         xs.extend([0.0, -0.0, 9.0 * std::f32::consts::SQRT_2, -9.0 * std::f32::consts::SQRT_2, 87.0, -87.0, 88.7, 1e-30, -1e-30, 7.0]);
         let isas = isa::supported();
         println!("vector activations checked on {isas:?}");
-        assert!(xs.len() % 16 != 0, "the sweep must end in a partial vector");
+        assert!(!xs.len().is_multiple_of(16), "the sweep must end in a partial vector");
         for act in [Activation::Relu, Activation::Gelu, Activation::Sigmoid] {
             let want: Vec<u32> = xs.iter().map(|&x| activate(x, act).to_bits()).collect();
             for &isa in &isas {

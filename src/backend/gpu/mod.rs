@@ -308,7 +308,7 @@ impl Backend for GpuBackend {
     fn layer_norm(&self, x: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor, eps: f32) -> Result<GpuTensor> {
         let c = ops::layer_norm_check(&x.shape, &gamma.shape, &beta.shape)?;
         let out = self.alloc(&x.shape)?;
-        let rows = if c == 0 { 0 } else { x.len() / c };
+        let rows = x.len().checked_div(c).unwrap_or(0);
         let prm = NormParams { rows: rows as u32, cols: c as u32, inner: 1, eps };
         self.run(
             (Shader::Norm, "layer_norm"),
@@ -322,7 +322,7 @@ impl Backend for GpuBackend {
     fn softmax(&self, x: &GpuTensor) -> Result<GpuTensor> {
         let c = *x.shape.last().ok_or_else(|| Error::shape("softmax", "input must have rank >= 1"))?;
         let out = self.alloc(&x.shape)?;
-        let rows = if c == 0 { 0 } else { x.len() / c };
+        let rows = x.len().checked_div(c).unwrap_or(0);
         let prm = SoftmaxParams { rows: rows as u32, cols: c as u32, ..Default::default() };
         self.run((Shader::Softmax, "softmax"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), rows as u64)?;
         Ok(out)
