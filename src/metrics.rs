@@ -1,5 +1,6 @@
 //! Evaluation metrics: the grasp rectangle metric (GR-ConvNet's `GraspRectangle.iou`: angle
-//! within 30 degrees and rasterised-polygon IoU above 0.25, in f64 as there) and mask AP50 / mean IoU for instance segmentation.
+//! within 30 degrees and rasterised-polygon IoU above 0.25, in f64 as there), mask AP50 / mean IoU
+//! for instance segmentation, and where a cascade's grasps land on a scene's objects.
 
 /// A grasp rectangle: centre (x, y), angle (GR-ConvNet's convention), length (opening width)
 /// and width (jaw size), pixels.
@@ -208,6 +209,107 @@ impl MaskMetrics {
     }
 }
 
+/// Where a cascade's grasps land on one scene's ground-truth objects (an instance-id image,
+/// 0 = background): the end-to-end check that every visible object gets one grasp, on it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneGrasps {
+    /// Pixels in view of each object id (index 0: the background).
+    pub area: Vec<usize>,
+    /// Grasps whose centre lies on each object id (index 0: on no object).
+    pub hits: Vec<usize>,
+}
+
+impl SceneGrasps {
+    /// Tallies the grasp centres `(x, y)` (pixels, rounded to the nearest, clamped to the image)
+    /// on the `width`-wide id image `ids`.
+    pub fn new(ids: &[u32], width: usize, centres: &[(f32, f32)]) -> Self {
+        let n = ids.iter().copied().max().unwrap_or(0) as usize + 1;
+        let mut area = vec![0usize; n];
+        for &id in ids {
+            area[id as usize] += 1;
+        }
+        let mut hits = vec![0usize; n];
+        for &(x, y) in centres {
+            hits[Self::object_at(ids, width, x, y) as usize] += 1;
+        }
+        SceneGrasps { area, hits }
+    }
+
+    /// The object id under pixel (x, y) (rounded, clamped to the image; 0 = background).
+    pub fn object_at(ids: &[u32], width: usize, x: f32, y: f32) -> u32 {
+        let height = ids.len() / width.max(1);
+        if height == 0 {
+            return 0;
+        }
+        let (c, r) = ((x.round().max(0.0) as usize).min(width - 1), (y.round().max(0.0) as usize).min(height - 1));
+        ids[r * width + c]
+    }
+
+    /// Object ids with at least `min_px` pixels in view.
+    pub fn visible(&self, min_px: usize) -> Vec<usize> {
+        (1..self.area.len()).filter(|&k| self.area[k] > 0 && self.area[k] >= min_px).collect()
+    }
+
+    /// Grasps beyond the first on the same object.
+    pub fn duplicates(&self) -> usize {
+        self.hits.iter().skip(1).map(|&h| h.saturating_sub(1)).sum()
+    }
+
+    /// Grasps on no object.
+    pub fn off_object(&self) -> usize {
+        self.hits.first().copied().unwrap_or(0)
+    }
+
+    /// Every object with at least `min_px` pixels in view has a grasp, no object has two and no
+    /// grasp is off every object.
+    pub fn one_per_object(&self, min_px: usize) -> bool {
+        self.off_object() == 0 && self.duplicates() == 0 && self.visible(min_px).iter().all(|&k| self.hits[k] == 1)
+    }
+}
+
+/// Cascade metrics over scenes (see [`SceneGrasps`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CascadeMetrics {
+    /// Scenes seen.
+    pub scenes: usize,
+    /// Scenes where [`SceneGrasps::one_per_object`] holds.
+    pub one_per_object_scenes: usize,
+    /// Objects with at least the minimum pixels in view.
+    pub visible_objects: usize,
+    /// Those with at least one grasp on them.
+    pub visible_grasped: usize,
+    /// Grasps.
+    pub grasps: usize,
+    /// Grasps on no object.
+    pub off_object: usize,
+    /// Grasps beyond the first on an object.
+    pub duplicates: usize,
+}
+
+impl CascadeMetrics {
+    /// Adds one scene.
+    pub fn add(&mut self, s: &SceneGrasps, min_px: usize) {
+        let visible = s.visible(min_px);
+        self.scenes += 1;
+        self.one_per_object_scenes += s.one_per_object(min_px) as usize;
+        self.visible_objects += visible.len();
+        self.visible_grasped += visible.iter().filter(|&&k| s.hits[k] > 0).count();
+        self.grasps += s.hits.iter().sum::<usize>();
+        self.off_object += s.off_object();
+        self.duplicates += s.duplicates();
+    }
+
+    /// Visible objects with a grasp, of all visible objects.
+    pub fn recall(&self) -> f64 {
+        self.visible_grasped as f64 / self.visible_objects.max(1) as f64
+    }
+
+    /// Grasps on an object, of all grasps.
+    pub fn on_object(&self) -> f64 {
+        (self.grasps - self.off_object) as f64 / self.grasps.max(1) as f64
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -235,5 +337,26 @@ mod tests {
         let mut m = MaskMetrics::default();
         m.add(&[(0.9, a.clone())], &[a.clone(), b.clone()]);
         assert!((m.ap50() - 0.5).abs() < 1e-6 && (m.mean_iou() - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn grasps_on_a_scene_by_hand() {
+        // 4 x 3 ids: object 1 (4 px), object 2 (3 px), object 3 (1 px), background 4 px.
+        let ids = [1, 1, 0, 2, 1, 1, 0, 2, 0, 3, 0, 2];
+        // One grasp on 1, two on 2, one on the background, one past the edge (clamped onto 2).
+        let s = SceneGrasps::new(&ids, 4, &[(0.4, 0.6), (3.0, 0.0), (2.2, 1.0), (9.0, 2.0)]);
+        assert_eq!(s.area, vec![4, 4, 3, 1]);
+        assert_eq!(s.hits, vec![1, 1, 2, 0]);
+        assert_eq!((s.off_object(), s.duplicates()), (1, 1));
+        assert_eq!(s.visible(2), vec![1, 2]);
+        assert!(!s.one_per_object(2));
+        let clean = SceneGrasps::new(&ids, 4, &[(1.0, 1.0), (3.0, 2.0)]);
+        assert!(clean.one_per_object(2), "object 3 is below 2 px and needs no grasp");
+        assert!(!clean.one_per_object(1), "with 1 px visible, object 3 needs one");
+        let mut m = CascadeMetrics::default();
+        m.add(&s, 2);
+        m.add(&clean, 2);
+        assert_eq!((m.scenes, m.one_per_object_scenes, m.visible_objects, m.visible_grasped, m.grasps, m.off_object, m.duplicates), (2, 1, 4, 4, 6, 1, 1));
+        assert!((m.recall() - 1.0).abs() < 1e-12 && (m.on_object() - 5.0 / 6.0).abs() < 1e-12);
     }
 }

@@ -24,6 +24,8 @@ pub enum EvalCommand {
     Grasp(GraspEvalArgs),
     /// Mask AP50 and mean IoU of the segmentation against COCO annotations or GraspNet labels.
     Seg(SegEvalArgs),
+    /// The full cascade on generated scenes: does every visible object get one grasp, on it?
+    Detect(super::eval_detect::DetectEvalArgs),
 }
 
 /// Dataset layouts for `eval grasp`.
@@ -87,7 +89,8 @@ pub struct SegEvalArgs {
     pub json: Option<PathBuf>,
 }
 
-fn progress(label: &str, i: usize, n: usize) {
+/// A progress bar on stderr: `i` of `n` done.
+pub(super) fn progress(label: &str, i: usize, n: usize) {
     let filled = (i * 30) / n.max(1);
     eprint!("\r{label} [{}{}] {i}/{n}", "#".repeat(filled), ".".repeat(30 - filled));
     if i == n {
@@ -95,7 +98,8 @@ fn progress(label: &str, i: usize, n: usize) {
     }
 }
 
-fn scenes(root: &Path) -> Result<Vec<PathBuf>> {
+/// The scene folders (with grasps.json) of a `tools/gen_scenes.py` dataset, sorted.
+pub(super) fn scenes(root: &Path) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(root)
         .map_err(|e| Error::io(root, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -108,6 +112,21 @@ fn scenes(root: &Path) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
+/// A scene's grasp labels (grasps.json): (object id in mask.png, rectangle).
+pub(super) fn read_labels(dir: &Path) -> Result<Vec<(u32, Rect)>> {
+    let path = dir.join("grasps.json");
+    let truth: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?).map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
+    truth
+        .iter()
+        .map(|t| {
+            let f = |k: &str| t[k].as_f64().map(|v| v as f32).ok_or_else(|| Error::Input(format!("{}: a label without a numeric {k:?}", path.display())));
+            let id = t["object"].as_u64().ok_or_else(|| Error::Input(format!("{}: a label without an object id", path.display())))?;
+            Ok((id as u32, Rect { x: f("x")?, y: f("y")?, angle: f("angle_rad")?, length: f("width_open_px")?, width: f("jaw_px")? }))
+        })
+        .collect()
+}
+
 fn eval_grasp_on<B: Backend>(b: &B, a: &GraspEvalArgs, w: &Weights) -> Result<serde_json::Value> {
     let stage = GraspStage::new(GraspNetwork::load(b, w, None)?);
     let list = scenes(&a.path)?;
@@ -116,16 +135,11 @@ fn eval_grasp_on<B: Backend>(b: &B, a: &GraspEvalArgs, w: &Weights) -> Result<se
         let mut frame = super::grasp::load_frame(&dir.join("rgb.png"), &dir.join("depth.png"), 0.001)?;
         fill_depth_holes(&mut frame.depth, frame.width, frame.height)?;
         let inst = image_io::read_ids(&dir.join("mask.png"), frame.width, frame.height)?;
-        let truth: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(dir.join("grasps.json")).map_err(|e| Error::io(dir.join("grasps.json"), e))?)
-            .map_err(|e| Error::Input(format!("{}: {e}", dir.join("grasps.json").display())))?;
-        let ids: Vec<u32> = truth.iter().filter_map(|t| t["object"].as_u64().map(|v| v as u32)).collect();
-        let masks: Vec<Mask> = ids.iter().map(|&k| Mask { width: frame.width, height: frame.height, data: inst.iter().map(|&v| v == k).collect() }).collect();
+        let truth = read_labels(dir)?;
+        let masks: Vec<Mask> = truth.iter().map(|&(k, _)| Mask { width: frame.width, height: frame.height, data: inst.iter().map(|&v| v == k).collect() }).collect();
         let run = stage.per_object(b, &frame, &masks)?;
         for g in &run.grasps {
-            let t = &truth[g.object];
-            let f = |k: &str| t[k].as_f64().unwrap_or(0.0) as f32;
-            let gt = Rect { x: f("x"), y: f("y"), angle: f("angle_rad"), length: f("width_open_px"), width: f("jaw_px") };
-            correct += grasp_correct(&Rect::from(&g.grasp), &[GraspPolygon::from(&gt)]) as usize;
+            correct += grasp_correct(&Rect::from(&g.grasp), &[GraspPolygon::from(&truth[g.object].1)]) as usize;
         }
         total += masks.len();
         progress("eval grasp", i + 1, list.len());
@@ -314,5 +328,6 @@ pub fn run(c: &EvalCommand) -> Result<()> {
             let v = with_backend!(&any, b => eval_seg_on(b, a, &w)?);
             emit_json(&v, a.json.as_deref())
         }
+        EvalCommand::Detect(a) => super::eval_detect::run(a),
     }
 }

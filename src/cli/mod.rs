@@ -4,6 +4,7 @@ pub mod backbone;
 pub mod bench;
 pub mod detect;
 pub mod eval;
+pub mod eval_detect;
 pub mod grasp;
 pub mod info;
 pub mod segment;
@@ -37,7 +38,8 @@ pub enum Command {
     Segment(segment::SegmentArgs),
     /// Run the Swin backbone alone on a .npy tensor and dump every stage (parity tool).
     Backbone(backbone::BackboneArgs),
-    /// Evaluate: grasp rectangle metric on a dataset, mask AP50 / mean IoU on COCO annotations.
+    /// Evaluate: grasp rectangle metric on a dataset, mask AP50 / mean IoU on COCO annotations,
+    /// the full cascade on generated scenes.
     #[command(subcommand)]
     Eval(eval::EvalCommand),
     /// Time a stage: latency median/p90/min after warm-up, throughput, peak memory.
