@@ -9,6 +9,7 @@ pub mod camera;
 pub mod cli;
 pub mod datasets;
 pub mod detection;
+pub mod duplicates;
 pub mod error;
 pub mod frame;
 pub mod grasp;

@@ -56,8 +56,10 @@ pub struct DetectorOptions {
     pub camera: Option<Intrinsics>,
     /// Camera to robot transform.
     pub extrinsic: Extrinsic,
-    /// Mask IoU above which two detections are the same object (the lower-scored is dropped).
-    pub duplicate_iou: f32,
+    /// Fraction of the smaller of two masks lying inside the other above which they are the same
+    /// object, the lower-scored dropped (`duplicates::repeated`: a part of an object beside the
+    /// whole; 0.6 also takes every pair of mask IoU above 0.5).
+    pub duplicate_overlap: f32,
     /// Keep the intermediate tensors (for `--dump-dir`).
     pub keep_tensors: bool,
 }
@@ -71,7 +73,7 @@ impl Default for DetectorOptions {
             decode: DecodeParams::default(),
             camera: None,
             extrinsic: Extrinsic::default(),
-            duplicate_iou: 0.5,
+            duplicate_overlap: 0.6,
             keep_tensors: false,
         }
     }
@@ -149,16 +151,6 @@ fn robust_depth(raw: &[f32], w: usize, h: usize, x: usize, y: usize) -> Option<f
     }
     v.sort_by(f32::total_cmp);
     v.get(v.len() / 2).copied()
-}
-
-fn mask_iou(a: &[f32], b: &[f32], t: f32) -> f32 {
-    let (mut inter, mut union) = (0usize, 0usize);
-    for (x, y) in a.iter().zip(b) {
-        let (p, q) = (*x > t, *y > t);
-        inter += (p && q) as usize;
-        union += (p || q) as usize;
-    }
-    if union == 0 { 0.0 } else { inter as f32 / union as f32 }
 }
 
 impl<B: Backend> Detector<B> {
@@ -245,17 +237,18 @@ impl<B: Backend> Detector<B> {
         let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
         let plane = |t: &Tensor, i: usize| Map { h: s, w: s, data: t.data()[i * s * s..(i + 1) * s * s].to_vec() };
         let thresh = self.opts.seg.mask_thresh;
-        // Each object's maps decoded in parallel (duplicates and empty crops skipped), then the
+        // Each object's maps decoded in parallel (repeated objects and empty crops skipped), then the
         // grasps in object order.
         use rayon::prelude::*;
-        let (duplicate_iou, params, lambda) = (self.opts.duplicate_iou, &self.opts.decode, self.opts.lambda);
+        let masks: Vec<&[f32]> = objects.iter().map(|o| o.mask_prob.as_slice()).collect();
+        let repeated = crate::duplicates::repeated(&masks, w, thresh, self.opts.duplicate_overlap);
+        let (params, lambda) = (&self.opts.decode, self.opts.lambda);
         let image_grasps: Vec<Option<ImageGrasp>> = (0..objects.len())
             .into_par_iter()
             .map(|i| {
-                let (d, crop) = (&objects[i], &crops[i]);
-                let duplicate = objects[..i].iter().any(|o| mask_iou(&o.mask_prob, &d.mask_prob, thresh) > duplicate_iou);
+                let crop = &crops[i];
                 let cm: Vec<bool> = host[4].data()[i * s * s..(i + 1) * s * s].iter().map(|&v| v > 0.5).collect();
-                if duplicate || !cm.iter().any(|&v| v) {
+                if repeated[i] || !cm.iter().any(|&v| v) {
                     return None;
                 }
                 let dec = decode(&plane(&host[0], i), &plane(&host[1], i), &plane(&host[2], i), &plane(&host[3], i), params);
