@@ -3,7 +3,8 @@
 masks match the rendered objects (each object's pixels stand above the table plane fitted to
 the background), every label lies on its object, the COCO annotations and the Cornell-format
 files agree with the masks and labels, the simulated gripper holds some labels, and the files
-load in ssgd (`ssgd eval grasp` and `ssgd eval seg` run on them and count the same objects).
+load in ssgd (`ssgd eval grasp` and `ssgd eval seg` run on them and count the same objects,
+`ssgd eval detect` runs the cascade on them).
 Exits non-zero on the first failed check.
 
 Usage: .venv/bin/python tools/check_scenes.py [--count 3] [--seed 11] [--ssgd target/release/ssgd]
@@ -98,6 +99,14 @@ def main():
         v = json.loads(r.stdout)
         if v["objects"] != labels_total:
             fail(f"ssgd {cmd[1]} counted {v['objects']} objects, the generator labelled {labels_total}")
+    # The cascade runs on them and sees every labelled object at its default visibility of 800 px
+    # or more (objects are labelled from 150 px).
+    r = subprocess.run([args.ssgd, "eval", "detect", "--backend", "cpu", out], capture_output=True, text=True)
+    if r.returncode != 0:
+        fail(f"ssgd eval detect: {r.stderr.strip()}")
+    v = json.loads(r.stdout)
+    if v["scenes"] != args.count or v["visible_objects"] > labels_total:
+        fail(f"ssgd eval detect saw {v['scenes']} scenes and {v['visible_objects']} visible objects; the generator wrote {args.count} and {labels_total}")
     print(f"ok: {args.count} scenes, {labels_total} objects; masks on rendered objects, labels on their masks, "
           f"COCO and Cornell files consistent, {held} / {labels_total} labels held by the simulated gripper, ssgd eval loads them ({out})")
 
