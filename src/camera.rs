@@ -64,6 +64,11 @@ impl Default for Extrinsic {
 }
 
 impl Extrinsic {
+    /// True for the identity transform (the default: robot frame = camera frame).
+    pub fn is_identity(&self) -> bool {
+        self.0 == Isometry3::identity()
+    }
+
     /// A transform from a 4 x 4 row-major matrix, which must be rigid: a rotation (orthonormal
     /// to 1e-4, determinant +1), a translation, and a last row of 0 0 0 1.
     pub fn from_matrix(m: &Matrix4<f64>) -> Result<Self> {

@@ -107,7 +107,8 @@ pub struct RobotGrasp {
 
 /// What [`Detector::detect`] returns.
 pub struct Detections {
-    /// One grasp per object, highest (largest robot z) first.
+    /// One grasp per object, highest first: largest robot z, or with the identity extrinsic
+    /// (robot frame = camera frame, z into the scene) smallest camera z.
     pub grasps: Vec<RobotGrasp>,
     /// The segmentation's detections (original image coordinates).
     pub objects: Vec<Detection>,
@@ -263,7 +264,13 @@ impl<B: Backend> Detector<B> {
                 grasps.push(self.robot_grasp(i, &objects[i], g, &intr, &frame.depth, &depth, w, h));
             }
         }
-        grasps.sort_by(|a, b| b.robot_xyz_m[2].total_cmp(&a.robot_xyz_m[2]));
+        if self.opts.extrinsic.is_identity() {
+            // No hand-eye transform: the robot frame is the camera frame, whose z points into the
+            // scene, so the highest object is the nearest to the camera.
+            grasps.sort_by(|a, b| a.camera_xyz_m[2].total_cmp(&b.camera_xyz_m[2]));
+        } else {
+            grasps.sort_by(|a, b| b.robot_xyz_m[2].total_cmp(&a.robot_xyz_m[2]));
+        }
         timings.push(("decode_and_transform".to_string(), ms(t)));
         timings.push(("total".to_string(), ms(t_all)));
         if self.opts.keep_tensors {

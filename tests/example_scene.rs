@@ -1,8 +1,8 @@
 //! The README's first command on the shipped example scene with the shipped default weights:
 //! `ssgd detect` must give one grasp per visible object of `examples/scene_pile`, each on its
 //! object, checked against the generator's instance mask (`mask.png`: ids of the rendered
-//! objects, which the engine does not read); `ssgd eval detect examples` must score the scene the
-//! same way.
+//! objects, which the engine does not read), nearest to the camera first (no extrinsic given);
+//! `ssgd eval detect examples` must score the scene the same way.
 //!
 //! "Visible" is `ssgd eval detect`'s default: at least 800 pixels of the object in view (0.26 % of
 //! the image; the generator labels objects from 150). A sliver of an object under the pile has
@@ -51,6 +51,9 @@ fn the_example_pile_gets_one_grasp_per_visible_object_each_on_its_object() {
         assert_eq!(tally.hits[k], 1, "object {k} ({} px in view) has no grasp", tally.area[k]);
     }
     assert!(tally.one_per_object(MIN_VISIBLE_PX));
+    // No extrinsic: the robot frame is the camera frame, so highest first is nearest first.
+    let z: Vec<f64> = grasps.iter().map(|g| g["camera_xyz_m"][2].as_f64().unwrap()).collect();
+    assert!(z.windows(2).all(|p| p[0] <= p[1]), "not nearest first: {z:?}");
 
     let eval = ssgd(&["eval", "detect", "examples", "--backend", "cpu", "--min-visible", &MIN_VISIBLE_PX.to_string()]);
     println!("eval detect examples: {}", eval["per_scene"]);

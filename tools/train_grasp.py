@@ -92,7 +92,7 @@ def evaluate(net, root, rgbd):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--train", required=True)
+    ap.add_argument("--train", required=True, nargs="+", help="one or more scene folders")
     ap.add_argument("--test", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--channels", type=int, default=16)
@@ -118,7 +118,8 @@ def main():
         opt.load_state_dict(ck["opt"])
         step = ck["step"]
         print(f"resumed at step {step}")
-    train = scenes(args.train)
+    train = [d for root in args.train for d in scenes(root)]
+    print(f"{len(train)} training scenes")
     pool = []
     t0 = time.time()
     while time.time() - t0 < args.minutes * 60:
