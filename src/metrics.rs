@@ -215,7 +215,9 @@ impl MaskMetrics {
 pub struct SceneGrasps {
     /// Pixels in view of each object id (index 0: the background).
     pub area: Vec<usize>,
-    /// Grasps whose centre lies on each object id (index 0: on no object).
+    /// The object id under each grasp centre, in the order given (0: on no object).
+    pub on: Vec<u32>,
+    /// Grasps whose centre lies on each object id (index 0: on no object), the tally of `on`.
     pub hits: Vec<usize>,
 }
 
@@ -228,11 +230,12 @@ impl SceneGrasps {
         for &id in ids {
             area[id as usize] += 1;
         }
+        let on: Vec<u32> = centres.iter().map(|&(x, y)| Self::object_at(ids, width, x, y)).collect();
         let mut hits = vec![0usize; n];
-        for &(x, y) in centres {
-            hits[Self::object_at(ids, width, x, y) as usize] += 1;
+        for &k in &on {
+            hits[k as usize] += 1;
         }
-        SceneGrasps { area, hits }
+        SceneGrasps { area, on, hits }
     }
 
     /// The object id under pixel (x, y) (rounded, clamped to the image; 0 = background).
@@ -248,6 +251,11 @@ impl SceneGrasps {
     /// Object ids with at least `min_px` pixels in view.
     pub fn visible(&self, min_px: usize) -> Vec<usize> {
         (1..self.area.len()).filter(|&k| self.area[k] > 0 && self.area[k] >= min_px).collect()
+    }
+
+    /// Objects with at least `min_px` pixels in view and a grasp on them.
+    pub fn visible_grasped(&self, min_px: usize) -> usize {
+        self.visible(min_px).iter().filter(|&&k| self.hits[k] > 0).count()
     }
 
     /// Grasps beyond the first on the same object.
@@ -289,12 +297,11 @@ pub struct CascadeMetrics {
 impl CascadeMetrics {
     /// Adds one scene.
     pub fn add(&mut self, s: &SceneGrasps, min_px: usize) {
-        let visible = s.visible(min_px);
         self.scenes += 1;
         self.one_per_object_scenes += s.one_per_object(min_px) as usize;
-        self.visible_objects += visible.len();
-        self.visible_grasped += visible.iter().filter(|&&k| s.hits[k] > 0).count();
-        self.grasps += s.hits.iter().sum::<usize>();
+        self.visible_objects += s.visible(min_px).len();
+        self.visible_grasped += s.visible_grasped(min_px);
+        self.grasps += s.on.len();
         self.off_object += s.off_object();
         self.duplicates += s.duplicates();
     }
@@ -347,6 +354,8 @@ mod tests {
         let s = SceneGrasps::new(&ids, 4, &[(0.4, 0.6), (3.0, 0.0), (2.2, 1.0), (9.0, 2.0)]);
         assert_eq!(s.area, vec![4, 4, 3, 1]);
         assert_eq!(s.hits, vec![1, 1, 2, 0]);
+        assert_eq!(s.on, vec![1, 2, 0, 2]);
+        assert_eq!(s.visible_grasped(2), 2);
         assert_eq!((s.off_object(), s.duplicates()), (1, 1));
         assert_eq!(s.visible(2), vec![1, 2]);
         assert!(!s.one_per_object(2));

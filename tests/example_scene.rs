@@ -39,8 +39,8 @@ fn the_example_pile_gets_one_grasp_per_visible_object_each_on_its_object() {
     let grasps = result["grasps"].as_array().unwrap();
     let centres: Vec<(f32, f32)> = grasps.iter().map(|g| (g["pixel"]["x"].as_f64().unwrap() as f32, g["pixel"]["y"].as_f64().unwrap() as f32)).collect();
     let tally = SceneGrasps::new(&ids, w, &centres);
-    for (g, &(x, y)) in grasps.iter().zip(&centres) {
-        println!("grasp at ({x}, {y}) score {:.3} quality {:.3}: on object {}", g["score"].as_f64().unwrap(), g["quality"].as_f64().unwrap(), SceneGrasps::object_at(&ids, w, x, y));
+    for ((g, &(x, y)), on) in grasps.iter().zip(&centres).zip(&tally.on) {
+        println!("grasp at ({x}, {y}) score {:.3} quality {:.3}: on object {on}", g["score"].as_f64().unwrap(), g["quality"].as_f64().unwrap());
     }
     for k in 1..tally.area.len() {
         println!("object {k}: {} px in view, {} grasp(s)", tally.area[k], tally.hits[k]);

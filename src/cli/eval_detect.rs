@@ -53,18 +53,16 @@ fn eval_on<B: Backend>(b: B, a: &DetectEvalArgs, seg: &Weights, grasp: &Weights)
         let centres: Vec<(f32, f32)> = d.grasps.iter().map(|g| (g.image.x, g.image.y)).collect();
         let s = SceneGrasps::new(&ids, frame.width, &centres);
         let mut correct = 0usize;
-        for g in &d.grasps {
-            let on = SceneGrasps::object_at(&ids, frame.width, g.image.x, g.image.y);
-            if let Some((_, truth)) = labels.iter().find(|(k, _)| *k == on && on != 0) {
+        for (g, &on) in d.grasps.iter().zip(&s.on) {
+            if let Some((_, truth)) = labels.iter().find(|(k, _)| on != 0 && *k == on) {
                 correct += grasp_correct(&Rect::from(&g.image), &[GraspPolygon::from(truth)]) as usize;
             }
         }
         rect_correct += correct;
         m.add(&s, a.min_visible);
-        let visible = s.visible(a.min_visible);
         per_scene.push(json!({
-            "scene": dir.file_name().map(|n| n.to_string_lossy().into_owned()), "visible_objects": visible.len(),
-            "visible_grasped": visible.iter().filter(|&&k| s.hits[k] > 0).count(), "grasps": d.grasps.len(), "off_object": s.off_object(),
+            "scene": dir.file_name().map(|n| n.to_string_lossy().into_owned()), "visible_objects": s.visible(a.min_visible).len(),
+            "visible_grasped": s.visible_grasped(a.min_visible), "grasps": d.grasps.len(), "off_object": s.off_object(),
             "duplicates": s.duplicates(), "rect_correct": correct, "one_per_object": s.one_per_object(a.min_visible),
         }));
         progress("eval detect", i + 1, list.len());

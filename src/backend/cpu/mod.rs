@@ -403,10 +403,10 @@ impl Backend for CpuBackend {
         if total == 0 {
             return Tensor::new(&out_shape, Vec::new());
         }
-        // Output rows in parallel; each column's taps computed once.
+        // Output rows in parallel; each column's taps computed once, for the mode in use only.
         let nearest = |o: usize, s: f32, n: usize| ((o as f32 * s).floor() as usize).min(n - 1);
-        let x_near: Vec<usize> = (0..ow).map(|ox| nearest(ox, sx, iw)).collect();
-        let x_taps: Vec<(usize, usize, f32)> = (0..ow).map(|ox| bilinear_taps(ox, sx, iw)).collect();
+        let x_near: Vec<usize> = if mode == ResizeMode::Nearest { (0..ow).map(|ox| nearest(ox, sx, iw)).collect() } else { Vec::new() };
+        let x_taps: Vec<(usize, usize, f32)> = if mode == ResizeMode::Bilinear { (0..ow).map(|ox| bilinear_taps(ox, sx, iw)).collect() } else { Vec::new() };
         use rayon::prelude::*;
         let mut data = vec![0.0f32; total];
         data.par_chunks_mut(ow).enumerate().for_each(|(r, row)| {
