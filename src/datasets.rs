@@ -172,3 +172,53 @@ pub fn graspnet_samples(scenes: &Path, camera: &str) -> Result<Vec<SegSample>> {
     }
     Ok(out)
 }
+
+/// One frame of a directory in the `../shared/real_frames` layout.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RealFrame {
+    /// Its name (`frameN`), the key of its objects in `objects.json`.
+    pub name: String,
+    /// Colour image (`frameN-rgb.png`).
+    pub rgb: PathBuf,
+    /// Aligned 16-bit depth in millimetres (`frameN-depth.png`).
+    pub depth: PathBuf,
+    /// The hand-labelled objects on it.
+    pub objects: Vec<crate::metrics::LabelledObject>,
+}
+
+/// The frames of `dir` (`frameN-rgb.png` beside `frameN-depth.png`, `objects.json` with
+/// `{"frameN": [[u, v, r, name], ...]}`; keys starting with `_` are comments), in name order.
+/// An error names a frame without depth or labels, a malformed label, or a label without a frame.
+pub fn real_frames(dir: &Path) -> Result<Vec<RealFrame>> {
+    let labels_path = dir.join("objects.json");
+    let text = std::fs::read_to_string(&labels_path).map_err(|e| Error::io(&labels_path, e))?;
+    let labels: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", labels_path.display())))?;
+    let bad = |key: &str, what: &str| Error::Input(format!("{}: {key}: {what}", labels_path.display()));
+    let mut frames = Vec::new();
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?.map(|e| e.map(|e| e.path()).map_err(|e| Error::io(dir, e))).collect::<Result<_>>()?;
+    entries.sort();
+    for rgb in entries {
+        let Some(name) = rgb.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix("-rgb.png")) else { continue };
+        let depth = dir.join(format!("{name}-depth.png"));
+        if !depth.is_file() {
+            return Err(Error::Input(format!("{}: no depth {} beside it", rgb.display(), depth.display())));
+        }
+        let list = labels.get(name).and_then(|v| v.as_array()).ok_or_else(|| bad(name, "no list of objects for this frame"))?;
+        let mut objects = Vec::new();
+        for (k, o) in list.iter().enumerate() {
+            let f = |i: usize| o.get(i).and_then(|v| v.as_f64()).filter(|v| v.is_finite());
+            match (f(0), f(1), f(2), o.get(3).and_then(|v| v.as_str()), o.as_array().map(|a| a.len())) {
+                (Some(u), Some(v), Some(r), Some(n), Some(4)) if r > 0.0 => objects.push(crate::metrics::LabelledObject { u, v, r, name: n.to_string() }),
+                _ => return Err(bad(name, &format!("object {k} is not [u, v, r > 0, name]"))),
+            }
+        }
+        frames.push(RealFrame { name: name.to_string(), rgb, depth, objects });
+    }
+    if let Some(k) = labels.keys().find(|k| !k.starts_with('_') && !frames.iter().any(|f| &f.name == *k)) {
+        return Err(bad(k, "labelled, but there is no such -rgb.png frame"));
+    }
+    if frames.is_empty() {
+        return Err(Error::Input(format!("{} holds no frameN-rgb.png frames", dir.display())));
+    }
+    Ok(frames)
+}

@@ -25,6 +25,7 @@ pub mod seeded;
 pub mod ops;
 pub mod tensor;
 pub mod weights;
+pub mod workspace;
 
 pub use error::{Error, Result};
 pub use tensor::Tensor;

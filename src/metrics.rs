@@ -317,6 +317,80 @@ impl CascadeMetrics {
     }
 }
 
+/// An object labelled by hand on a real frame: a centre pixel and a radius (`objects.json` of
+/// `../shared/real_frames`). A grasp whose centre lies within the radius is on the object.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LabelledObject {
+    /// Centre column.
+    pub u: f64,
+    /// Centre row.
+    pub v: f64,
+    /// Radius, pixels.
+    pub r: f64,
+    /// What it is.
+    pub name: String,
+}
+
+impl LabelledObject {
+    /// Whether the point (x, y) lies within the object's radius.
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        (x - self.u).hypot(y - self.v) <= self.r
+    }
+}
+
+/// Grasps matched one-to-one to hand-labelled objects: the largest matching in which each grasp
+/// takes at most one object whose radius holds its centre and each object at most one grasp
+/// (augmenting paths, so that a grasp inside two overlapping circles never costs the other
+/// object its match).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CircleMatch {
+    /// The object each grasp was matched to, in the order given (None: unmatched).
+    pub grasp_object: Vec<Option<usize>>,
+    /// The grasp each object was matched to (None: the object was missed).
+    pub object_grasp: Vec<Option<usize>>,
+    /// Grasps whose centre lies within no object's radius.
+    pub strays: usize,
+    /// Grasps within some object's radius left unmatched: second grasps on an object.
+    pub seconds: usize,
+}
+
+impl CircleMatch {
+    /// Matches the grasp centres `(x, y)` to `objects`.
+    pub fn new(objects: &[LabelledObject], centres: &[(f64, f64)]) -> Self {
+        let edges: Vec<Vec<usize>> = centres.iter().map(|&(x, y)| (0..objects.len()).filter(|&j| objects[j].contains(x, y)).collect()).collect();
+        let mut object_grasp: Vec<Option<usize>> = vec![None; objects.len()];
+        fn augment(g: usize, edges: &[Vec<usize>], seen: &mut [bool], object_grasp: &mut [Option<usize>]) -> bool {
+            for &j in &edges[g] {
+                if !seen[j] {
+                    seen[j] = true;
+                    if object_grasp[j].is_none_or(|other| augment(other, edges, seen, object_grasp)) {
+                        object_grasp[j] = Some(g);
+                        return true;
+                    }
+                }
+            }
+            false
+        }
+        for g in 0..centres.len() {
+            augment(g, &edges, &mut vec![false; objects.len()], &mut object_grasp);
+        }
+        let mut grasp_object = vec![None; centres.len()];
+        for (j, g) in object_grasp.iter().enumerate() {
+            if let Some(g) = g {
+                grasp_object[*g] = Some(j);
+            }
+        }
+        let strays = edges.iter().filter(|e| e.is_empty()).count();
+        let seconds = centres.len() - strays - grasp_object.iter().flatten().count();
+        CircleMatch { grasp_object, object_grasp, strays, seconds }
+    }
+
+    /// Objects with a grasp.
+    pub fn grasped(&self) -> usize {
+        self.object_grasp.iter().flatten().count()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -367,5 +441,22 @@ mod tests {
         m.add(&clean, 2);
         assert_eq!((m.scenes, m.one_per_object_scenes, m.visible_objects, m.visible_grasped, m.grasps, m.off_object, m.duplicates), (2, 1, 4, 4, 6, 1, 1));
         assert!((m.recall() - 1.0).abs() < 1e-12 && (m.on_object() - 5.0 / 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn grasps_matched_to_labelled_circles_by_hand() {
+        let o = |u: f64, v: f64, r: f64| LabelledObject { u, v, r, name: String::new() };
+        // A can (radius 8) inside a bowl (radius 30), and a box far away.
+        let objects = [o(105.0, 100.0, 8.0), o(100.0, 100.0, 30.0), o(300.0, 50.0, 20.0)];
+        // Grasp 0 lies in both the can and the bowl and is tried on the can first; grasp 1 lies
+        // in the can only: the matching must move grasp 0 to the bowl so that the can keeps
+        // grasp 1. Grasp 2 is a second grasp on the bowl, grasp 3 lies on nothing, grasp 4 sits
+        // exactly on the box's radius.
+        let m = CircleMatch::new(&objects, &[(102.0, 100.0), (107.0, 101.0), (80.0, 100.0), (200.0, 200.0), (300.0, 70.0)]);
+        assert_eq!(m.grasp_object, vec![Some(1), Some(0), None, None, Some(2)]);
+        assert_eq!(m.object_grasp, vec![Some(1), Some(0), Some(4)]);
+        assert_eq!((m.grasped(), m.strays, m.seconds), (3, 1, 1));
+        let none = CircleMatch::new(&objects, &[]);
+        assert_eq!((none.grasped(), none.strays, none.seconds), (0, 0, 0));
     }
 }

@@ -3,6 +3,7 @@
 
 use crate::frame::RgbdFrame;
 use crate::grasp::ImageGrasp;
+use crate::pipeline::Detections;
 use image::{Rgb, RgbImage};
 
 const PALETTE: [[u8; 3]; 8] = [[255, 40, 40], [40, 220, 40], [60, 120, 255], [255, 200, 0], [255, 0, 255], [0, 230, 230], [255, 128, 0], [160, 80, 255]];
@@ -59,5 +60,31 @@ pub fn draw_grasp(img: &mut RgbImage, g: &ImageGrasp, rank: usize) {
     for k in 0..=rank.min(9) {
         let p = [g.x + 4.0 + 4.0 * k as f32, g.y - 6.0];
         line(img, p, p, c, 3);
+    }
+}
+
+/// The frame with each detected object's mask tinted (masks at `mask_thresh`) and each grasp
+/// drawn by rank: what `ssgd detect --overlay` writes.
+pub fn detections(frame: &RgbdFrame, d: &Detections, mask_thresh: f32) -> RgbImage {
+    let mut img = base(frame);
+    for (i, o) in d.objects.iter().enumerate() {
+        let m: Vec<bool> = o.mask_prob.iter().map(|&p| p > mask_thresh).collect();
+        tint(&mut img, &m, colour(i), 0.35);
+    }
+    for (rank, g) in d.grasps.iter().enumerate() {
+        draw_grasp(&mut img, &g.image, rank);
+    }
+    img
+}
+
+/// Draws a circle of radius `r` around (x, y), 2 pixels thick.
+pub fn circle(img: &mut RgbImage, x: f32, y: f32, r: f32, c: [u8; 3]) {
+    let steps = (r * 8.0).ceil().max(16.0) as usize;
+    let at = |k: usize| {
+        let t = k as f32 / steps as f32 * std::f32::consts::TAU;
+        [x + r * t.cos(), y + r * t.sin()]
+    };
+    for k in 0..steps {
+        line(img, at(k), at(k + 1), c, 2);
     }
 }

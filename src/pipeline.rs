@@ -35,6 +35,7 @@ use crate::models::segmentation::{Detection, SegConfig, SegmentationModel};
 use crate::models::{GraspArch, GraspNetwork};
 use crate::ops::{MaskD, SliceAxis};
 use crate::weights::Weights;
+use crate::workspace::{SupportPlane, Verdict, WorkspacePrior};
 use crate::Tensor;
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -60,6 +61,8 @@ pub struct DetectorOptions {
     /// object, the lower-scored dropped (`duplicates::repeated`: a part of an object beside the
     /// whole; 0.6 also takes every pair of mask IoU above 0.5).
     pub duplicate_overlap: f32,
+    /// The support-plane workspace prior (drops detections that are not objects on the table).
+    pub workspace: WorkspacePrior,
     /// Keep the intermediate tensors (for `--dump-dir`).
     pub keep_tensors: bool,
 }
@@ -74,6 +77,7 @@ impl Default for DetectorOptions {
             camera: None,
             extrinsic: Extrinsic::default(),
             duplicate_overlap: 0.6,
+            workspace: WorkspacePrior::default(),
             keep_tensors: false,
         }
     }
@@ -110,8 +114,17 @@ pub struct Detections {
     /// One grasp per object, highest first: largest robot z, or with the identity extrinsic
     /// (robot frame = camera frame, z into the scene) smallest camera z.
     pub grasps: Vec<RobotGrasp>,
-    /// The segmentation's detections (original image coordinates).
+    /// The segmentation's detections that passed the workspace prior (original image
+    /// coordinates); [`RobotGrasp::object`] indexes them.
     pub objects: Vec<Detection>,
+    /// Detections the workspace prior dropped: flat (texture, shadow, floor), off the support
+    /// region (furniture past the table), outside the user's workspace mask.
+    pub dropped_by_workspace: [usize; 3],
+    /// The fitted support plane (None with the prior off or no plane in the depth).
+    pub support: Option<SupportPlane>,
+    /// How many of `objects`, at the end, are raised patches of the depth that the segmentation
+    /// did not report ([`WorkspacePrior::depth_objects`]); their score is 0.
+    pub depth_objects: usize,
     /// Milliseconds per stage.
     pub timings_ms: Vec<(String, f64)>,
     /// Depth pixels filled.
@@ -201,10 +214,30 @@ impl<B: Backend> Detector<B> {
                 tensors.push((format!("backbone.fpn.{}", ["0", "1", "2", "3", "pool"][i]), f.clone()));
             }
         }
-        let objects = seg.detections;
+        let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
+        let t = Instant::now();
+        let (mut objects, mut device_masks, dropped, support) = self.workspace_filter(seg.detections, device_masks, &frame.depth, &intr, w, h)?;
+        let mut depth_objects = 0;
+        if let (Some(plane), true) = (&support, self.opts.workspace.depth_objects) {
+            let masks: Vec<Vec<bool>> = objects.iter().map(|o| o.mask_prob.iter().map(|&p| p > self.opts.seg.mask_thresh).collect()).collect();
+            let min_area = (self.opts.workspace.min_object_px * (w * h) as f64 / (640.0 * 480.0)).ceil() as usize;
+            let found = self.opts.workspace.uncovered_objects(&frame.depth, w, &intr, plane, &masks, min_area.max(1));
+            if !found.is_empty() {
+                let m = 28;
+                let host = Tensor::new(&[found.len(), m, m], found.iter().flat_map(|o| o.box_mask(w, m)).collect())?;
+                let up = b.upload(&host)?;
+                device_masks = Some(match &device_masks {
+                    Some(d) => b.concat(&[d, &up], 0)?,
+                    None => up,
+                });
+                depth_objects = found.len();
+                objects.extend(found.into_iter().map(|o| Detection { bbox: o.bbox, score: 0.0, mask_prob: o.mask.iter().map(|&v| v as u8 as f32).collect() }));
+            }
+        }
+        timings.push(("workspace_prior".to_string(), ms(t)));
         let Some(device_masks) = device_masks else {
             timings.push(("total".to_string(), ms(t_all)));
-            return Ok(Detections { grasps: Vec::new(), objects, timings_ms: timings, depth_holes_filled: holes, tensors });
+            return Ok(Detections { grasps: Vec::new(), objects, dropped_by_workspace: dropped, support, depth_objects, timings_ms: timings, depth_holes_filled: holes, tensors });
         };
 
         // Mask-D on the backend from the masks still there, then one batched grasp pass.
@@ -235,7 +268,6 @@ impl<B: Backend> Detector<B> {
         timings.push(("mask_d_and_grasp_network".to_string(), ms(t)));
 
         let t = Instant::now();
-        let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
         let plane = |t: &Tensor, i: usize| Map { h: s, w: s, data: t.data()[i * s * s..(i + 1) * s * s].to_vec() };
         let thresh = self.opts.seg.mask_thresh;
         // Each object's maps decoded in parallel (repeated objects and empty crops skipped), then the
@@ -278,7 +310,50 @@ impl<B: Backend> Detector<B> {
                 tensors.push((name.to_string(), host[k].clone()));
             }
         }
-        Ok(Detections { grasps, objects, timings_ms: timings, depth_holes_filled: holes, tensors })
+        Ok(Detections { grasps, objects, dropped_by_workspace: dropped, support, depth_objects, timings_ms: timings, depth_holes_filled: holes, tensors })
+    }
+
+    /// The detections the workspace prior keeps (all of them with the prior off), their device
+    /// masks (None when none is left), the dropped counts by [`Verdict`] and the support plane.
+    #[allow(clippy::type_complexity)]
+    fn workspace_filter(&self, dets: Vec<Detection>, masks: Option<B::Tensor>, raw: &[f32], intr: &Intrinsics, w: usize, h: usize) -> Result<(Vec<Detection>, Option<B::Tensor>, [usize; 3], Option<SupportPlane>)> {
+        let prior = &self.opts.workspace;
+        let masks = match masks {
+            Some(m) if prior.enabled => m,
+            other => return Ok((dets, other, [0; 3], None)),
+        };
+        if let Some(m) = &prior.mask {
+            if m.len() != w * h {
+                return Err(Error::Input(format!("the workspace mask has {} pixels, the frame {w} x {h}", m.len())));
+            }
+        }
+        let support = SupportPlane::fit(raw, w, h, intr, prior.plane_tolerance_m, &self.opts.extrinsic);
+        let thresh = self.opts.seg.mask_thresh;
+        use rayon::prelude::*;
+        let verdicts: Vec<Verdict> = dets
+            .par_iter()
+            .map(|d| {
+                let m: Vec<bool> = d.mask_prob.iter().map(|&p| p > thresh).collect();
+                prior.judge(&m, raw, w, intr, support.as_ref())
+            })
+            .collect();
+        let mut dropped = [0usize; 3];
+        for v in &verdicts {
+            match v {
+                Verdict::Object => {}
+                Verdict::Flat => dropped[0] += 1,
+                Verdict::OffSupport => dropped[1] += 1,
+                Verdict::OutsideMask => dropped[2] += 1,
+            }
+        }
+        let keep: Vec<usize> = (0..dets.len()).filter(|&i| verdicts[i] == Verdict::Object).collect();
+        if keep.len() == dets.len() {
+            return Ok((dets, Some(masks), dropped, support));
+        }
+        let b = &self.backend;
+        let kept_masks = if keep.is_empty() { None } else { Some(b.gather_rows(&masks, &b.upload(&Tensor::new(&[keep.len()], keep.iter().map(|&i| i as f32).collect())?)?)?) };
+        let kept: Vec<Detection> = dets.into_iter().zip(&verdicts).filter(|(_, v)| **v == Verdict::Object).map(|(d, _)| d).collect();
+        Ok((kept, kept_masks, dropped, support))
     }
 
     #[allow(clippy::too_many_arguments)]

@@ -26,6 +26,9 @@ pub enum EvalCommand {
     Seg(SegEvalArgs),
     /// The full cascade on generated scenes: does every visible object get one grasp, on it?
     Detect(super::eval_detect::DetectEvalArgs),
+    /// The full cascade on real frames with hand-labelled objects (`../shared/real_frames`
+    /// layout): objects grasped, stray grasps, second grasps, per frame and in total.
+    Real(super::eval_real::RealEvalArgs),
 }
 
 /// Dataset layouts for `eval grasp`.
@@ -329,5 +332,6 @@ pub fn run(c: &EvalCommand) -> Result<()> {
             emit_json(&v, a.json.as_deref())
         }
         EvalCommand::Detect(a) => super::eval_detect::run(a),
+        EvalCommand::Real(a) => super::eval_real::run(a),
     }
 }

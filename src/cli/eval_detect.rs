@@ -30,6 +30,9 @@ pub struct DetectEvalArgs {
     /// 640 x 480: slivers under the pile have nothing for a gripper to close on).
     #[arg(long, default_value_t = 800)]
     pub min_visible: usize,
+    /// The support-plane workspace prior.
+    #[command(flatten)]
+    pub workspace: super::detect::WorkspaceArgs,
     /// Where to run.
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     pub backend: BackendChoice,
@@ -41,7 +44,8 @@ pub struct DetectEvalArgs {
 fn eval_on<B: Backend>(b: B, a: &DetectEvalArgs, seg: &Weights, grasp: &Weights) -> Result<serde_json::Value> {
     let (backend, adapter) = backend_labels(&b);
     let list = scenes(&a.path)?;
-    let opts = DetectorOptions { seg: a.seg.config(seg)?, ..Default::default() };
+    let (w, h) = image_io::read_rgb(&list[0].join("rgb.png")).map(|(w, h, _)| (w, h))?;
+    let opts = DetectorOptions { seg: a.seg.config(seg)?, workspace: a.workspace.prior(w, h)?, ..Default::default() };
     let detector = Detector::new(b, seg, grasp, opts)?;
     let (mut m, mut rect_correct) = (CascadeMetrics::default(), 0usize);
     let mut per_scene = Vec::new();

@@ -5,6 +5,7 @@ pub mod bench;
 pub mod detect;
 pub mod eval;
 pub mod eval_detect;
+pub mod eval_real;
 pub mod grasp;
 pub mod info;
 pub mod segment;

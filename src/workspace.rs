@@ -1,0 +1,545 @@
+//! The workspace prior: the support surface (table top) fitted from the depth, and the test that
+//! keeps a detection only when it is an object standing on it.
+//!
+//! The plane is found by RANSAC on the back-projected points of a pixel grid. Of the two largest
+//! planes, a second one parallel to the first and at least 0.25 m nearer the camera wins (a table
+//! top seen above the floor, not the tops of boxes in a pile); with a hand-eye transform, only planes facing the robot's +z are candidates. The
+//! support region is the convex hull, in the image, of the largest connected patch of plane
+//! points. A detection is dropped when fewer than half of its mask pixels with depth rise above
+//! the plane (wood grain, shadows, printed patterns on the table, the floor below it), when the
+//! foot of the object (its points dropped onto the plane) lies outside the support region
+//! (chairs and people past the table's edge), or, with a user workspace mask (GraspNet's
+//! `workspace_mask.png`), when fewer than half of its pixels lie inside that mask.
+
+use crate::camera::{Extrinsic, Intrinsics};
+use crate::seeded::Uniform;
+use nalgebra::{Matrix3, Point3, Vector3};
+
+/// Settings of the workspace prior (on by default).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorkspacePrior {
+    /// Whether detections are filtered at all.
+    pub enabled: bool,
+    /// RANSAC inlier distance to the plane, metres (a RealSense at 0.5 - 1.5 m: 5 - 10 mm).
+    pub plane_tolerance_m: f64,
+    /// Height above the plane from which a pixel belongs to an object, metres.
+    pub min_height_m: f64,
+    /// Fraction of a detection's mask pixels with depth that must rise above `min_height_m`.
+    pub min_above_fraction: f64,
+    /// Margin around the support region within which an object's foot still counts, pixels.
+    pub region_margin_px: f64,
+    /// A user workspace mask (`width * height`, true = workspace); None: the fitted region only.
+    pub mask: Option<Vec<bool>>,
+    /// Add the raised patches of the depth that no detection covers as objects.
+    pub depth_objects: bool,
+    /// Smallest such patch, pixels at 640 x 480 (scaled with the frame's area).
+    pub min_object_px: f64,
+}
+
+impl Default for WorkspacePrior {
+    fn default() -> Self {
+        WorkspacePrior { enabled: true, plane_tolerance_m: 0.008, min_height_m: 0.012, min_above_fraction: 0.5, region_margin_px: 12.0, mask: None, depth_objects: true, min_object_px: 400.0 }
+    }
+}
+
+/// Grid step of the plane fit, pixels.
+const STRIDE: usize = 4;
+/// RANSAC hypotheses per plane.
+const ITERATIONS: usize = 300;
+/// A second plane must hold this fraction of the grid points with depth to become the support.
+const MIN_SECOND_FRACTION: f64 = 0.08;
+/// A parallel plane nearer the camera is a table above the floor only when it is this much
+/// nearer (metres): tables stand 0.45 - 0.8 m tall, the tops of objects in a pile lie closer.
+const MIN_LEVEL_GAP_M: f64 = 0.25;
+/// Planes within this angle are parallel (degrees).
+const PARALLEL_DEG: f64 = 12.0;
+/// With a hand-eye transform, a support plane's normal lies within this angle of robot +z.
+const UPRIGHT_DEG: f64 = 30.0;
+/// Neighbouring pixels belong to one raised patch when their depths differ by less (metres).
+const DEPTH_STEP_M: f32 = 0.015;
+/// A raised patch is already detected when the detections' masks cover this fraction of it.
+const COVERED: f64 = 0.3;
+/// Height above the support plane of an object's core (metres): objects touching at their
+/// bases are apart above it.
+const CORE_HEIGHT_M: f64 = 0.03;
+
+/// A plane `normal · p + offset = 0` in camera coordinates, the normal towards the camera (so
+/// `height(p) > 0` on the camera's side), and the support region in the image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SupportPlane {
+    /// Unit normal, pointing to the camera's side.
+    pub normal: Vector3<f64>,
+    /// Offset: the camera's height above the plane.
+    pub offset: f64,
+    /// Convex hull of the largest connected patch of plane points, image (x, y), counter-clockwise.
+    pub hull: Vec<[f64; 2]>,
+    /// Grid points with depth, and of those on the plane (for reports).
+    pub points: (usize, usize),
+}
+
+impl SupportPlane {
+    /// Signed height of camera-frame point `p` above the plane, metres.
+    pub fn height(&self, p: &Point3<f64>) -> f64 {
+        self.normal.dot(&p.coords) + self.offset
+    }
+
+    /// Whether image point (x, y) lies inside the support region or within `margin` pixels of it.
+    pub fn in_region(&self, x: f64, y: f64, margin: f64) -> bool {
+        let n = self.hull.len();
+        n >= 3
+            && (0..n).all(|i| {
+                let (a, b) = (self.hull[i], self.hull[(i + 1) % n]);
+                let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+                let len = ex.hypot(ey);
+                // Counter-clockwise on screen (y down): the inside lies to the right of each
+                // edge in x-right / y-down terms, at this signed distance.
+                len == 0.0 || (ey * (x - a[0]) - ex * (y - a[1])) / len >= -margin
+            })
+    }
+
+    /// Fits the support plane of a depth map (metres, 0 / NaN = hole; `width * height`), or None
+    /// when the depth holds no plane. With a non-identity `extrinsic`, only planes whose normal
+    /// lies within 30 degrees of robot +z are considered.
+    pub fn fit(depth: &[f32], width: usize, height: usize, intr: &Intrinsics, tolerance: f64, extrinsic: &Extrinsic) -> Option<SupportPlane> {
+        let (gw, gh) = (width.div_ceil(STRIDE), height.div_ceil(STRIDE));
+        let mut grid: Vec<Option<Point3<f64>>> = vec![None; gw * gh];
+        for gy in 0..gh {
+            for gx in 0..gw {
+                let (x, y) = (gx * STRIDE, gy * STRIDE);
+                let d = depth[y * width + x];
+                if d.is_finite() && d > 0.0 {
+                    grid[gy * gw + gx] = Some(intr.deproject(x as f64, y as f64, d as f64));
+                }
+            }
+        }
+        let points: Vec<(usize, Point3<f64>)> = grid.iter().enumerate().filter_map(|(i, p)| p.map(|p| (i, p))).collect();
+        if points.len() < 100 {
+            return None;
+        }
+        let up = (!extrinsic.is_identity()).then(|| extrinsic.0.inverse().rotation * Vector3::z());
+        let upright = |n: &Vector3<f64>| up.is_none_or(|u| n.dot(&u) >= UPRIGHT_DEG.to_radians().cos());
+        let first = ransac(&points, tolerance, 1, &upright)?;
+        let rest: Vec<(usize, Point3<f64>)> = points.iter().filter(|(_, p)| first.distance(p) > tolerance).copied().collect();
+        let mut support = first;
+        if let Some(second) = ransac(&rest, tolerance, 2, &upright) {
+            let parallel = second.normal.dot(&first.normal).abs() >= PARALLEL_DEG.to_radians().cos();
+            let held = rest.iter().filter(|(_, p)| second.distance(p) <= tolerance).count();
+            if parallel && held as f64 >= MIN_SECOND_FRACTION * points.len() as f64 && second.offset < first.offset - MIN_LEVEL_GAP_M {
+                support = second;
+            }
+        }
+        let on: Vec<bool> = grid.iter().map(|p| p.is_some_and(|p| support.distance(&p) <= tolerance)).collect();
+        let patch = largest_component(&on, gw, gh);
+        let corners: Vec<[f64; 2]> = patch.iter().map(|&i| [((i % gw) * STRIDE) as f64, ((i / gw) * STRIDE) as f64]).collect();
+        Some(SupportPlane { normal: support.normal, offset: support.offset, hull: convex_hull(corners), points: (points.len(), on.iter().filter(|&&v| v).count()) })
+    }
+}
+
+/// A plane hypothesis: unit normal towards the camera and offset.
+#[derive(Clone, Copy, Debug)]
+struct Plane {
+    normal: Vector3<f64>,
+    offset: f64,
+}
+
+impl Plane {
+    fn distance(&self, p: &Point3<f64>) -> f64 {
+        (self.normal.dot(&p.coords) + self.offset).abs()
+    }
+
+    /// The plane through three points, or None when they are (nearly) collinear.
+    fn through(a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>) -> Option<Plane> {
+        let n = (b - a).cross(&(c - a));
+        let len = n.norm();
+        (len > 1e-9).then(|| Plane::facing_camera(n / len, a))
+    }
+
+    /// The plane of unit normal `n` through `p`, the normal turned to the camera's side.
+    fn facing_camera(n: Vector3<f64>, p: &Point3<f64>) -> Plane {
+        let offset = -n.dot(&p.coords);
+        if offset < 0.0 {
+            Plane { normal: -n, offset: -offset }
+        } else {
+            Plane { normal: n, offset }
+        }
+    }
+
+    /// The least-squares plane of `pts` (the smallest principal axis through their centroid).
+    fn least_squares(pts: &[Point3<f64>]) -> Option<Plane> {
+        let c = pts.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / pts.len() as f64;
+        let cov = pts.iter().fold(Matrix3::zeros(), |s, p| s + (p.coords - c) * (p.coords - c).transpose());
+        let eig = cov.symmetric_eigen();
+        let k = eig.eigenvalues.imin();
+        let n = eig.eigenvectors.column(k).into_owned();
+        n.iter().all(|v| v.is_finite()).then(|| Plane::facing_camera(n.normalize(), &Point3::from(c)))
+    }
+}
+
+/// The plane with the most points within `tolerance` (deterministic hypotheses from `seed`),
+/// refined by least squares on its inliers; only `upright` normals count.
+fn ransac(points: &[(usize, Point3<f64>)], tolerance: f64, seed: u64, upright: &dyn Fn(&Vector3<f64>) -> bool) -> Option<Plane> {
+    if points.len() < 3 {
+        return None;
+    }
+    let mut rng = Uniform::new(seed);
+    let mut pick = || (((rng.next(1.0) + 1.0) / 2.0 * points.len() as f32) as usize).min(points.len() - 1);
+    let count = |pl: &Plane| points.iter().filter(|(_, p)| pl.distance(p) <= tolerance).count();
+    let mut best: Option<(usize, Plane)> = None;
+    for _ in 0..ITERATIONS {
+        let (a, b, c) = (pick(), pick(), pick());
+        let Some(pl) = Plane::through(&points[a].1, &points[b].1, &points[c].1) else { continue };
+        if !upright(&pl.normal) {
+            continue;
+        }
+        let n = count(&pl);
+        if best.is_none_or(|(m, _)| n > m) {
+            best = Some((n, pl));
+        }
+    }
+    let (_, mut plane) = best?;
+    for _ in 0..2 {
+        let inliers: Vec<Point3<f64>> = points.iter().filter(|(_, p)| plane.distance(p) <= tolerance).map(|(_, p)| *p).collect();
+        match Plane::least_squares(&inliers) {
+            Some(refined) if inliers.len() >= 3 && upright(&refined.normal) => plane = refined,
+            _ => break,
+        }
+    }
+    Some(plane)
+}
+
+/// Indices of the largest 8-connected patch of `on` in a `w x h` grid.
+fn largest_component(on: &[bool], w: usize, h: usize) -> Vec<usize> {
+    let mut label = vec![false; on.len()];
+    let mut best = Vec::new();
+    for start in 0..on.len() {
+        if !on[start] || label[start] {
+            continue;
+        }
+        label[start] = true;
+        let (mut patch, mut stack) = (Vec::new(), vec![start]);
+        while let Some(i) = stack.pop() {
+            patch.push(i);
+            let (x, y) = ((i % w) as isize, (i / w) as isize);
+            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
+                    let j = ny as usize * w + nx as usize;
+                    if on[j] && !label[j] {
+                        label[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        if patch.len() > best.len() {
+            best = patch;
+        }
+    }
+    best
+}
+
+/// The convex hull of `pts` (Andrew's monotone chain), counter-clockwise in a y-down image.
+fn convex_hull(mut pts: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    pts.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * pts.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
+        for &p in iter {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) >= 0.0 {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Why the workspace prior dropped a detection.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// An object on the support surface: kept.
+    Object,
+    /// Too few of its pixels rise above the support plane (texture, shadow, the floor).
+    Flat,
+    /// Its foot lies outside the support region (furniture, people past the table).
+    OffSupport,
+    /// Mostly outside the user's workspace mask.
+    OutsideMask,
+}
+
+impl WorkspacePrior {
+    /// Judges one detection's mask (`width * height`, true = object) against the support plane
+    /// (None: no plane was found, only the user mask applies) on the raw depth (holes kept).
+    pub fn judge(&self, mask: &[bool], depth: &[f32], width: usize, intr: &Intrinsics, plane: Option<&SupportPlane>) -> Verdict {
+        let area = mask.iter().filter(|&&m| m).count();
+        if let Some(ws) = &self.mask {
+            let inside = mask.iter().zip(ws).filter(|&(&m, &w)| m && w).count();
+            if (inside as f64) < 0.5 * area as f64 {
+                return Verdict::OutsideMask;
+            }
+        }
+        let Some(plane) = plane else { return Verdict::Object };
+        let (mut valid, mut above) = (0usize, Vec::new());
+        for (i, _) in mask.iter().enumerate().filter(|(_, &m)| m) {
+            let d = depth[i];
+            if d.is_finite() && d > 0.0 {
+                valid += 1;
+                let p = intr.deproject((i % width) as f64, (i / width) as f64, d as f64);
+                if plane.height(&p) > self.min_height_m {
+                    above.push(p);
+                }
+            }
+        }
+        if valid == 0 {
+            // No depth to judge by (a dark or shiny object the camera cannot see): kept.
+            return Verdict::Object;
+        }
+        if (above.len() as f64) < self.min_above_fraction * valid as f64 {
+            return Verdict::Flat;
+        }
+        // The foot: the mean of the raised points dropped onto the plane, back into the image.
+        let mean = above.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / above.len() as f64;
+        let foot = mean - plane.normal * (plane.normal.dot(&mean) + plane.offset);
+        if foot.z <= 0.0 {
+            return Verdict::OffSupport;
+        }
+        let (x, y) = (intr.fx * foot.x / foot.z + intr.cx, intr.fy * foot.y / foot.z + intr.cy);
+        if plane.in_region(x, y, self.region_margin_px) {
+            Verdict::Object
+        } else {
+            Verdict::OffSupport
+        }
+    }
+}
+
+/// An object the segmentation did not report, found in the depth: a connected patch of pixels
+/// raised above the support plane, with its foot on the support region.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DepthObject {
+    /// Its pixels (`width * height`, true = object).
+    pub mask: Vec<bool>,
+    /// Its box `[x1, y1, x2, y2]` (pixel edges, as the segmentation's boxes).
+    pub bbox: [f32; 4],
+    /// Pixels.
+    pub area: usize,
+}
+
+impl DepthObject {
+    /// Its mask resampled to `m x m` over its box (the area of each cell covered, in [0, 1]):
+    /// the form of the segmentation's mask probabilities, so that it pastes back at its box.
+    pub fn box_mask(&self, width: usize, m: usize) -> Vec<f32> {
+        let [x1, y1, x2, y2] = self.bbox;
+        let (cw, ch) = ((x2 - x1) / m as f32, (y2 - y1) / m as f32);
+        let mut out = vec![0f32; m * m];
+        for (i, v) in out.iter_mut().enumerate() {
+            let (cx0, cy0) = (x1 + (i % m) as f32 * cw, y1 + (i / m) as f32 * ch);
+            let (xs, ys) = (cx0.floor() as usize..((cx0 + cw).ceil() as usize).max(cx0.floor() as usize + 1), cy0.floor() as usize..((cy0 + ch).ceil() as usize).max(cy0.floor() as usize + 1));
+            let (mut on, mut all) = (0usize, 0usize);
+            for y in ys {
+                for x in xs.clone() {
+                    let k = y * width + x;
+                    if x < width && k < self.mask.len() {
+                        all += 1;
+                        on += self.mask[k] as usize;
+                    }
+                }
+            }
+            *v = on as f32 / all.max(1) as f32;
+        }
+        out
+    }
+}
+
+impl WorkspacePrior {
+    /// The objects in the depth (`width * height`, raw: holes kept) that no kept detection
+    /// covers. Pixels more than `min_height_m` above the plane are raised; neighbours belong
+    /// together when their depths differ by under `DEPTH_STEP_M`. Each connected patch of pixels
+    /// more than `CORE_HEIGHT_M` up is an object's core (objects touching at their bases split
+    /// there); a core of which the detections cover `COVERED` or more is a detected object and
+    /// is left alone. The other cores grow over the raised pixels the detections do not cover
+    /// (breadth first, all at once), and raised patches that no core reaches (flat objects) are
+    /// objects of their own unless covered likewise. Objects of `min_area` pixels up to a quarter
+    /// of the frame that the prior would keep ([`WorkspacePrior::judge`]) are returned.
+    pub fn uncovered_objects(&self, depth: &[f32], width: usize, intr: &Intrinsics, plane: &SupportPlane, detections: &[Vec<bool>], min_area: usize) -> Vec<DepthObject> {
+        let n = depth.len();
+        let height = n / width.max(1);
+        let up: Vec<f64> = depth
+            .iter()
+            .enumerate()
+            .map(|(i, &d)| if d.is_finite() && d > 0.0 { plane.height(&intr.deproject((i % width) as f64, (i / width) as f64, d as f64)) } else { f64::NAN })
+            .collect();
+        let raised: Vec<bool> = up.iter().map(|&h| h > self.min_height_m).collect();
+        let mut covered = vec![false; n];
+        for m in detections {
+            covered.iter_mut().zip(m).for_each(|(c, &v)| *c |= v);
+        }
+        let neighbours = |i: usize| {
+            let (x, y) = (i % width, i / width);
+            [(x > 0).then(|| i - 1), (x + 1 < width).then(|| i + 1), (y > 0).then(|| i - width), (y + 1 < height).then(|| i + width)]
+        };
+        let joined = |i: usize, j: usize| (depth[j] - depth[i]).abs() < DEPTH_STEP_M;
+        // Connected patches of `member` pixels, each as its list of pixels.
+        let patches = |member: &dyn Fn(usize) -> bool| {
+            let mut seen = vec![false; n];
+            let mut out: Vec<Vec<usize>> = Vec::new();
+            for start in 0..n {
+                if !member(start) || seen[start] {
+                    continue;
+                }
+                seen[start] = true;
+                let (mut patch, mut stack) = (Vec::new(), vec![start]);
+                while let Some(i) = stack.pop() {
+                    patch.push(i);
+                    for j in neighbours(i).into_iter().flatten() {
+                        if member(j) && !seen[j] && joined(i, j) {
+                            seen[j] = true;
+                            stack.push(j);
+                        }
+                    }
+                }
+                out.push(patch);
+            }
+            out
+        };
+        let is_covered = |p: &[usize]| p.iter().filter(|&&i| covered[i]).count() as f64 >= COVERED * p.len() as f64;
+        // Label 0: free; usize::MAX: taken by a detected object's core.
+        let mut label = vec![0usize; n];
+        let mut queue = std::collections::VecDeque::new();
+        let mut regions: Vec<Vec<usize>> = Vec::new();
+        for core in patches(&|i| up[i] > CORE_HEIGHT_M) {
+            let id = if is_covered(&core) { usize::MAX } else { regions.len() + 1 };
+            for &i in &core {
+                label[i] = id;
+            }
+            if id != usize::MAX {
+                queue.extend(core.iter().copied().filter(|&i| !covered[i]));
+                regions.push(core.into_iter().filter(|&i| !covered[i]).collect());
+            }
+        }
+        while let Some(i) = queue.pop_front() {
+            for j in neighbours(i).into_iter().flatten() {
+                if raised[j] && label[j] == 0 && !covered[j] && joined(i, j) {
+                    label[j] = label[i];
+                    regions[label[i] - 1].push(j);
+                    queue.push_back(j);
+                }
+            }
+        }
+        regions.extend(patches(&|i| raised[i] && label[i] == 0).into_iter().filter(|p| !is_covered(p)).map(|p| p.into_iter().filter(|&i| !covered[i]).collect()));
+        regions
+            .into_iter()
+            .filter(|p| p.len() >= min_area && p.len() <= n / 4)
+            .filter_map(|patch| {
+                let mut mask = vec![false; n];
+                let (mut x1, mut y1, mut x2, mut y2) = (width, height, 0, 0);
+                for &i in &patch {
+                    mask[i] = true;
+                    let (x, y) = (i % width, i / width);
+                    (x1, y1, x2, y2) = (x1.min(x), y1.min(y), x2.max(x + 1), y2.max(y + 1));
+                }
+                (self.judge(&mask, depth, width, intr, Some(plane)) == Verdict::Object).then(|| DepthObject { area: patch.len(), mask, bbox: [x1 as f32, y1 as f32, x2 as f32, y2 as f32] })
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 160 x 120 camera looking straight down at a table 1 m away that covers the middle
+    /// (columns 40..120), a floor 1.7 m away around it, and a 5 cm tall box on the table.
+    fn scene() -> (Vec<f32>, Intrinsics, usize, usize) {
+        let (w, h) = (160, 120);
+        let intr = Intrinsics { fx: 150.0, fy: 150.0, cx: 79.5, cy: 59.5, width: w, height: h };
+        let mut d = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                d[y * w + x] = if (40..120).contains(&x) { 1.0 } else { 1.7 };
+                if (70..90).contains(&x) && (50..70).contains(&y) {
+                    d[y * w + x] = 0.95;
+                }
+            }
+        }
+        (d, intr, w, h)
+    }
+
+    fn rect_mask(w: usize, h: usize, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>) -> Vec<bool> {
+        (0..w * h).map(|i| xs.contains(&(i % w)) && ys.contains(&(i / w))).collect()
+    }
+
+    #[test]
+    fn the_table_above_the_floor_is_the_support() {
+        let (d, intr, w, h) = scene();
+        // The floor holds more points than the table: the nearer parallel plane still wins.
+        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
+        assert!((plane.offset - 1.0).abs() < 1e-6 && (plane.normal.z + 1.0).abs() < 1e-6, "{plane:?}");
+        assert!(plane.in_region(80.0, 60.0, 0.0) && !plane.in_region(10.0, 60.0, 0.0) && !plane.in_region(150.0, 60.0, 0.0));
+        let prior = WorkspacePrior::default();
+        let judge = |m: &[bool]| prior.judge(m, &d, w, &intr, Some(&plane));
+        assert_eq!(judge(&rect_mask(w, h, 70..90, 50..70)), Verdict::Object, "the box");
+        assert_eq!(judge(&rect_mask(w, h, 50..65, 20..40)), Verdict::Flat, "a patch of table texture");
+        assert_eq!(judge(&rect_mask(w, h, 5..30, 20..40)), Verdict::Flat, "the floor lies below the table");
+        // Half box, half table: 100 of 200 valid pixels raised is not less than half.
+        assert_eq!(judge(&rect_mask(w, h, 70..90, 60..80)), Verdict::Object);
+        assert_eq!(judge(&rect_mask(w, h, 70..90, 55..90)), Verdict::Flat, "75 of 300 raised");
+        let no_depth = vec![0f32; w * h];
+        assert_eq!(prior.judge(&rect_mask(w, h, 70..90, 50..70), &no_depth, w, &intr, Some(&plane)), Verdict::Object, "nothing to judge by");
+        let user = WorkspacePrior { mask: Some(rect_mask(w, h, 0..75, 0..h)), ..WorkspacePrior::default() };
+        assert_eq!(user.judge(&rect_mask(w, h, 70..90, 50..70), &d, w, &intr, Some(&plane)), Verdict::OutsideMask, "a quarter inside the user's mask");
+    }
+
+    #[test]
+    fn an_object_past_the_table_edge_is_off_support() {
+        // A chair back 1.2 m from the camera beside the table (above the floor, above the table
+        // plane too): it rises above the table plane but stands outside the table.
+        let (mut d, intr, w, h) = scene();
+        for y in 30..60 {
+            for x in 5..25 {
+                d[y * w + x] = 0.9;
+            }
+        }
+        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
+        let prior = WorkspacePrior::default();
+        assert_eq!(prior.judge(&rect_mask(w, h, 5..25, 30..60), &d, w, &intr, Some(&plane)), Verdict::OffSupport);
+    }
+
+    #[test]
+    fn hull_of_a_square() {
+        let pts = vec![[0.0, 0.0], [2.0, 0.0], [1.0, 1.0], [2.0, 2.0], [0.0, 2.0], [1.0, 0.0]];
+        let hull = convex_hull(pts);
+        assert_eq!(hull.len(), 4, "{hull:?}");
+        let sp = SupportPlane { normal: Vector3::z(), offset: 1.0, hull, points: (0, 0) };
+        assert!(sp.in_region(1.0, 1.0, 0.0) && sp.in_region(2.0, 1.0, 0.0) && !sp.in_region(2.5, 1.0, 0.0) && sp.in_region(2.5, 1.0, 0.6));
+    }
+
+    #[test]
+    fn raised_patches_no_detection_covers_become_objects() {
+        // Beside the 5 cm box of `scene`, a 6 cm box at columns 95..110, rows 20..35.
+        let (mut d, intr, w, h) = scene();
+        for y in 20..35 {
+            for x in 95..110 {
+                d[y * w + x] = 0.94;
+            }
+        }
+        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
+        let prior = WorkspacePrior::default();
+        let first = rect_mask(w, h, 70..90, 50..70);
+        let found = prior.uncovered_objects(&d, w, &intr, &plane, std::slice::from_ref(&first), 50);
+        assert_eq!(found.len(), 1, "the second box only");
+        assert_eq!((found[0].bbox, found[0].area), ([95.0, 20.0, 110.0, 35.0], 225));
+        assert!(found[0].box_mask(w, 28).iter().all(|&v| (v - 1.0).abs() < 1e-6), "a box-filling mask is 1 in every cell");
+        assert_eq!(prior.uncovered_objects(&d, w, &intr, &plane, &[], 50).len(), 2, "nothing detected: both boxes");
+        // A detection over a third of the second box's pixels makes it a detected object.
+        let part = rect_mask(w, h, 95..100, 20..35);
+        assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first.clone(), part], 50).is_empty());
+        assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first], 300).is_empty(), "under the smallest area");
+    }
+}
