@@ -34,7 +34,7 @@ fn args(extra: &[&str]) -> Vec<String> {
         "detect", "--rgb", &scene("rgb.png"), "--depth", &scene("depth.png"), "--camera", &scene("camera.json"),
         "--extrinsic", &scene("extrinsic.json"), "--seg-weights", &model("seg_small.safetensors"),
         "--grasp-weights", &model("grasp_net_trained.safetensors"), "--min-size", "128", "--max-size", "160",
-        "--score-thresh", "0.3", "--crop-size", "64",
+        "--score-thresh", "0.3", "--crop-size", "64", "--no-workspace-prior",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -48,8 +48,22 @@ fn ssgd(args: &[String]) -> std::process::Output {
 }
 
 fn detect(backend: &str) -> Value {
-    let out = tmp().join(format!("detect-{backend}.json"));
-    let o = ssgd(&args(&["--backend", backend, "--json", out.to_str().unwrap(), "--overlay", tmp().join(format!("detect-{backend}.png")).to_str().unwrap()]));
+    detect_with(backend, &[])
+}
+
+/// `detect` on `backend` with `extra` arguments, its JSON.
+fn detect_with(backend: &str, extra: &[&str]) -> Value {
+    let out = tmp().join(format!("detect-{backend}{}.json", extra.len()));
+    let mut a = vec!["--backend", backend, "--json", out.to_str().unwrap()];
+    let overlay = tmp().join(format!("detect-{backend}{}.png", extra.len()));
+    a.extend(["--overlay", overlay.to_str().unwrap()]);
+    a.extend(extra);
+    let mut all = args(&a);
+    if !extra.is_empty() {
+        // With extra arguments the workspace prior stays on.
+        all.retain(|s| s != "--no-workspace-prior");
+    }
+    let o = ssgd(&all);
     assert!(o.status.success(), "detect --backend {backend}: {}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap()
 }
@@ -213,5 +227,28 @@ fn auto_backend_takes_a_hardware_gpu_or_the_cpu_with_a_notice() {
         assert!(err.contains("notice:"), "the fallback must say so: {err}");
     } else {
         assert_eq!(v["backend"], "gpu", "a hardware GPU is there: auto must use it");
+    }
+}
+
+#[test]
+fn the_workspace_prior_runs_the_same_on_both_backends() {
+    // The fixture's small random-like segmenter reports flat detections on the table: the prior
+    // drops them (the plane is the scene's table, 0.6 m from the camera) on either backend.
+    let cpu = detect_with("cpu", &["--plane-tolerance", "0.008"]);
+    let ws = &cpu["workspace"];
+    assert!(ws["dropped_flat"].as_u64().unwrap() >= 1, "{ws}");
+    assert!((f(&ws["support_plane"]["camera_height_m"]) - 0.6).abs() < 0.01, "{ws}");
+    let off = detect("cpu");
+    assert!(cpu["grasps"].as_array().unwrap().len() < off["grasps"].as_array().unwrap().len(), "the prior drops grasps");
+    if common::gpu("ssgd detect CLI, workspace prior").is_none() {
+        return;
+    }
+    let gpu = detect_with("gpu", &["--plane-tolerance", "0.008"]);
+    assert_eq!(cpu["workspace"], gpu["workspace"]);
+    let (gc, gg) = (cpu["grasps"].as_array().unwrap(), gpu["grasps"].as_array().unwrap());
+    assert_eq!(gc.len(), gg.len());
+    for (c, g) in gc.iter().zip(gg) {
+        assert_eq!(c["object"], g["object"]);
+        assert!((f(&c["pixel"]["x"]) - f(&g["pixel"]["x"])).abs() <= 1.0 && (f(&c["pixel"]["y"]) - f(&g["pixel"]["y"])).abs() <= 1.0, "{c} vs {g}");
     }
 }
