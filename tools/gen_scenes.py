@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Synthetic cluttered-scene generator on pybullet (headless TinyRenderer).
+"""Synthetic cluttered-scene generator on pybullet (headless: TinyRenderer, or EGL for --style real).
 
 Objects from ../shared/ycb (collision mesh as the visual where the visual mesh is missing),
 pybullet_data's random_urdfs and primitive shapes are dropped into piles of 1 to 20 objects on a
@@ -17,16 +17,36 @@ gripper (tools/sim_gripper.py: approach, close, lift 15 cm, hold 1 s) and record
 
 The `test` split holds out objects (random_urdfs 900-999, three YCB models) and table colours.
 
+`--style real` (the default style `top` is the above) renders scenes like a RealSense D435 on a
+person or robot looking at a table (tools/real_world.py): an oblique camera (elevation 30-90
+degrees, 0.4-1.5 m from the pile, roll up to 10 degrees, fx = fy in 600-630 px, principal point
+near the centre; camera.json has the values), a finite table on legs with a photographic top
+(mostly wood grain) standing on a textured floor, sometimes walls, chairs, a second table, boxes
+and cables around it, and 1-15 objects on the table top, sparse or in a heap; only those are
+labelled (tools/real_objects.py: textured YCB models, random_urdfs and primitives in colours,
+photographs or printed-packaging patterns; tools/real_textures.py: the committed textures,
+tools/assets/SOURCES.md, with a fifth held out for the test split's tables). It renders with
+pybullet's EGL plugin and ER_BULLET_HARDWARE_OPENGL (OpenGL through Mesa's llvmpipe on a CPU, one
+thread: shadow map, specular highlights, random light direction), then adds D435-like depth
+errors and colour-camera effects (tools/real_sensor.py). --min/--max-objects, --tray-prob,
+--cloth-prob, --table-colours and --check-grasps belong to the top style.
+
+Scene folders appear complete or not at all, and annotations.json is rewritten every 20 scenes,
+so the folder of a run still going is usable.
+
 Usage: .venv/bin/python tools/gen_scenes.py --out data/train --count 200 --split train --seed 0
        [--check-grasps] [--tray-prob 0.3] [--cloth-prob 0.3]
+       .venv/bin/python tools/gen_scenes.py --style real --out data/real_train --count 400 --split train --seed 7000
 """
 import argparse
 import json
 import math
 import os
+import pkgutil
+import shutil
 import sys
-
 import tempfile
+import time
 
 import numpy as np
 import pybullet as p
@@ -36,6 +56,11 @@ from PIL import Image
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from grasp_targets import grasp_rectangle, rect_corners  # noqa: E402
 from sim_gripper import Gripper, execute  # noqa: E402
+import real_meshes  # noqa: E402
+import real_objects  # noqa: E402
+import real_sensor  # noqa: E402
+import real_textures  # noqa: E402
+import real_world  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 YCB = os.path.join(HERE, "..", "..", "shared", "ycb")
@@ -241,6 +266,17 @@ def check_grasp(grip, state, pose, body, bodies):
     return got == body
 
 
+def grasp_checker(view, depth, bodies):
+    """`check(body, mask, cx, cy, angle, width)` for write_scene: executes one label with a new
+    simulated gripper from the scene's current state."""
+    grip = Gripper()
+    state = p.saveState()
+
+    def check(body, m, cx, cy, ang, wo):
+        return check_grasp(grip, state, world_grasp(view, depth, m, cx, cy, ang, wo), body, bodies)
+    return check
+
+
 def rle(mask):
     """COCO uncompressed RLE (column-major run lengths, starting with zeros)."""
     flat = mask.T.reshape(-1).astype(np.uint8)
@@ -255,6 +291,7 @@ def rle(mask):
 
 
 def scene(idx, args, rng, coco):
+    """One top-down scene (the `top` style)."""
     p.resetSimulation()
     p.setAdditionalSearchPath(pybullet_data.getDataPath())
     p.setGravity(0, 0, -9.81)
@@ -267,15 +304,31 @@ def scene(idx, args, rng, coco):
     bodies = drop_pile(rng, args.split, n, spread)
     rgb, depth, seg, view = render(rng)
     depth_noisy = realsense_noise(depth, rng)
+    check = grasp_checker(view, depth, bodies) if args.check_grasps else None
+    camera = {"fx": F, "fy": F, "cx": (W - 1) / 2, "cy": (H - 1) / 2, "width": W, "height": H}
+    return write_scene(args.out, idx, rgb, depth_noisy, seg, bodies, camera, coco, check)
+
+
+def scene_real(idx, args, rng, coco, world):
+    """One scene of the `real` style (tools/real_world.py, real_sensor.py)."""
+    bodies, cam, light = real_world.build_scene(rng, *world)
+    rgb, depth, seg = real_world.render(cam, light)
+    depth_noisy = real_sensor.realsense_depth(depth, rgb, cam.fx, rng)
+    rgb = real_sensor.augment_rgb(rgb, rng)
+    return write_scene(args.out, idx, rgb, depth_noisy, seg, bodies, cam.intrinsics(), coco)
+
+
+def write_scene(root, idx, rgb, depth_noisy, seg, bodies, camera, coco, check=None):
+    """Labels the bodies with at least 150 visible pixels (instance ids in `bodies` order, grasp
+    rectangles, COCO annotations; `check(body, mask, cx, cy, angle, width)` runs the simulated
+    gripper) and writes the scene folder, complete or not at all (it is renamed into place).
+    Returns the number of labelled objects."""
     name = f"scene_{idx:05d}"
-    out = os.path.join(args.out, name)
+    out = os.path.join(root, f".tmp_{name}")
     os.makedirs(out, exist_ok=True)
     inst = np.zeros((H, W), np.uint16)
     grasps = []
     cpos, cneg = [], []
-    if args.check_grasps:
-        grip = Gripper()
-        state = p.saveState()
     k = 0
     for body in bodies:
         m = seg == body
@@ -288,8 +341,8 @@ def scene(idx, args, rng, coco):
         bbox = [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)]
         label = {"object": k, "x": cx, "y": cy, "angle_rad": ang, "width_open_px": wo, "jaw_px": jaw}
         ok = True
-        if args.check_grasps:
-            ok = check_grasp(grip, state, world_grasp(view, depth, m, cx, cy, ang, wo), body, bodies)
+        if check:
+            ok = check(body, m, cx, cy, ang, wo)
             label["sim_success"] = ok
         grasps.append(label)
         (cpos if ok else cneg).extend(f"{x:.2f} {y:.2f}" for x, y in rect_corners(cx, cy, ang, wo, jaw))
@@ -299,12 +352,34 @@ def scene(idx, args, rng, coco):
     Image.fromarray(rgb).save(os.path.join(out, "rgb.png"))
     Image.fromarray(np.clip(np.round(depth_noisy * 1000), 0, 65535).astype(np.uint16)).save(os.path.join(out, "depth.png"))
     Image.fromarray(inst).save(os.path.join(out, "mask.png"))
-    json.dump({"fx": F, "fy": F, "cx": (W - 1) / 2, "cy": (H - 1) / 2, "width": W, "height": H}, open(os.path.join(out, "camera.json"), "w"))
+    json.dump(camera, open(os.path.join(out, "camera.json"), "w"))
     json.dump(grasps, open(os.path.join(out, "grasps.json"), "w"), indent=1)
-    for name, lines in (("grasps_cpos.txt", cpos), ("grasps_cneg.txt", cneg)):
-        if lines or name == "grasps_cpos.txt":
-            open(os.path.join(out, name), "w").write("".join(line + "\n" for line in lines))
+    for fname, lines in (("grasps_cpos.txt", cpos), ("grasps_cneg.txt", cneg)):
+        if lines or fname == "grasps_cpos.txt":
+            open(os.path.join(out, fname), "w").write("".join(line + "\n" for line in lines))
+    final = os.path.join(root, name)
+    shutil.rmtree(final, ignore_errors=True)
+    os.rename(out, final)
     return k
+
+
+def save_coco(coco, root):
+    """Writes annotations.json (through a temporary file, so a reader never sees half of it)."""
+    tmp = os.path.join(root, ".annotations.json.tmp")
+    json.dump(coco, open(tmp, "w"))
+    os.replace(tmp, os.path.join(root, "annotations.json"))
+
+
+def real_setup(args, rng):
+    """The `real` style's EGL renderer (one llvmpipe thread on a CPU) and its texture, object and
+    mesh sources."""
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    p.loadPlugin(pkgutil.get_loader("eglRenderer").get_filename(), "_eglRendererPlugin")
+    p.setGravity(0, 0, -9.81)
+    real_world.warm_up()
+    meshes = real_meshes.MeshDir()
+    textures = real_textures.Textures(args.split, rng, tempfile.mkdtemp(prefix="ssgd_textures_"))
+    return textures, real_objects.Objects(args.split, HELD_OUT_YCB, textures, meshes), meshes
 
 
 def main():
@@ -319,25 +394,33 @@ def main():
     ap.add_argument("--cloth-prob", type=float, default=0.0, help="probability of a wrinkled cloth-like sheet as background")
     ap.add_argument("--table-colours", choices=["warm", "all"], default="all",
                     help="training table colours: all (the RGB cube but the test split's held-out blues) or warm (the first training set's)")
-    ap.add_argument("--check-grasps", action="store_true", help="execute every label with the simulated gripper")
+    ap.add_argument("--check-grasps", action="store_true", help="execute every label with the simulated gripper (top style)")
+    ap.add_argument("--style", choices=["top", "real"], default="top",
+                    help="top: the top-down piles; real: oblique views of furnished rooms (see the docstring)")
     args = ap.parse_args()
+    if args.style == "real" and args.check_grasps:
+        ap.error("--check-grasps needs the top-down camera of --style top")
     os.makedirs(args.out, exist_ok=True)
     p.connect(p.DIRECT)
     rng = np.random.default_rng(args.seed)
+    world = real_setup(args, rng) if args.style == "real" else None
     coco = {"images": [], "annotations": [], "categories": [{"id": 1, "name": "object"}]}
     checked = held = 0
     for i in range(args.count):
-        k = scene(i, args, rng, coco)
+        t0 = time.time()
+        k = scene_real(i, args, rng, coco, world) if world else scene(i, args, rng, coco)
         line = f"scene {i + 1}/{args.count}: {k} visible objects"
         if args.check_grasps:
             labels = json.load(open(os.path.join(args.out, f"scene_{i:05d}", "grasps.json")))
             checked += len(labels)
             held += sum(g["sim_success"] for g in labels)
             line += f", {sum(g['sim_success'] for g in labels)} labels held in simulation"
-        print(line, flush=True)
+        print(f"{line} ({time.time() - t0:.1f} s)", flush=True)
+        if (i + 1) % 20 == 0:
+            save_coco(coco, args.out)
     if args.check_grasps:
         print(f"simulated label check: {held} / {checked} grasps held ({100 * held / max(1, checked):.1f} %)")
-    json.dump(coco, open(os.path.join(args.out, "annotations.json"), "w"))
+    save_coco(coco, args.out)
     p.disconnect()
 
 
