@@ -444,7 +444,7 @@ impl WorkspacePrior {
                     let (x, y) = (i % width, i / width);
                     (x1, y1, x2, y2) = (x1.min(x), y1.min(y), x2.max(x + 1), y2.max(y + 1));
                 }
-                (self.judge(&mask, depth, width, intr, Some(plane)) == Verdict::Object).then(|| DepthObject { area: patch.len(), mask, bbox: [x1 as f32, y1 as f32, x2 as f32, y2 as f32] })
+                (self.judge(&mask, depth, width, intr, Some(plane)) == Verdict::Object).then_some(DepthObject { area: patch.len(), mask, bbox: [x1 as f32, y1 as f32, x2 as f32, y2 as f32] })
             })
             .collect()
     }
