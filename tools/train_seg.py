@@ -8,7 +8,11 @@ Configurations: `small` (Swin embed 32, depths 2-2-2-2, FPN 64, images resized t
 trains on this 2-core CPU in well under an hour) and `swin_t` (the full model of DESIGN.md, for a GPU).
 
 Usage: .venv/bin/python tools/train_seg.py --train data/train --test data/test --out weights/ssgd_seg.safetensors
-       [--config small|swin_t] [--minutes 25] [--resume ckpt.pt] [--device cpu|cuda] [--flip] [--jitter]
+       [--config small|swin_t] [--minutes 25] [--resume ckpt.pt | --init W.safetensors] [--device cpu|cuda]
+       [--flip | --hflip] [--jitter]
+
+`--init` starts from exported weights (a fresh optimiser); the training folders are listed again
+at every checkpoint, so scenes a generator writes meanwhile join the training.
 """
 import argparse
 import json
@@ -48,9 +52,9 @@ def load_scene(d):
     return rgb, t
 
 
-def flipped(img, t, rng):
-    """Random horizontal and vertical flips (the camera looks down on the table, so both are
-    plausible views); boxes and masks follow the image."""
+def flipped(img, t, rng, vertical=True):
+    """Random horizontal and (with `vertical`) vertical flips: a camera looking straight down on
+    the table makes both plausible; an oblique view stays upright. Boxes and masks follow."""
     h, w = img.shape[1:]
     t = dict(t)
     if rng.random() < 0.5:
@@ -58,7 +62,7 @@ def flipped(img, t, rng):
         b = t["boxes"].clone()
         b[:, 0], b[:, 2] = w - t["boxes"][:, 2], w - t["boxes"][:, 0]
         t["boxes"] = b
-    if rng.random() < 0.5:
+    if vertical and rng.random() < 0.5:
         img, t["masks"] = img.flip(1), t["masks"].flip(1)
         b = t["boxes"].clone()
         b[:, 1], b[:, 3] = h - t["boxes"][:, 3], h - t["boxes"][:, 1]
@@ -76,6 +80,9 @@ def jittered(img, rng):
 
 
 def scenes(root):
+    """The scene folders of `root` (none while a generator has not made it yet)."""
+    if not os.path.isdir(root):
+        return []
     return sorted(os.path.join(root, d) for d in os.listdir(root) if d.startswith("scene_"))
 
 
@@ -135,6 +142,8 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (the paper's 1e-3; lower it for a final fine-tuning run)")
     ap.add_argument("--flip", action="store_true", help="random horizontal / vertical flips of the training scenes")
+    ap.add_argument("--hflip", action="store_true", help="random horizontal flips only (oblique views stay upright)")
+    ap.add_argument("--init", help="start from these exported weights (safetensors) with a fresh optimiser")
     ap.add_argument("--jitter", action="store_true", help="random brightness / contrast / saturation of the training scenes")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -151,15 +160,26 @@ def main():
             group["lr"] = args.lr
         step = ck["step"]
         print(f"resumed at step {step}")
-    train = [d for root in args.train for d in scenes(root)]
-    print(f"{len(train)} training scenes")
+    elif args.init:
+        from safetensors.torch import load_file
+        missing, unexpected = model.load_state_dict(load_file(args.init), strict=False)
+        if unexpected or any(not k.endswith("relative_position_index") for k in missing):
+            sys.exit(f"{args.init} does not fit the {args.config} configuration: missing {missing}, unexpected {unexpected}")
+        print(f"initialised from {args.init}")
+
+    def listed():
+        found = [d for root in args.train for d in scenes(root)]
+        print(f"{len(found)} training scenes", flush=True)
+        return found
+
+    train = listed()
     model.train()
     t0 = time.time()
     while time.time() - t0 < args.minutes * 60:
         batch = [load_scene(train[i]) for i in rng.integers(0, len(train), args.batch)]
         batch = [(img, t) for img, t in batch if len(t["boxes"])]
-        if args.flip:
-            batch = [flipped(img, t, rng) for img, t in batch]
+        if args.flip or args.hflip:
+            batch = [flipped(img, t, rng, vertical=args.flip) for img, t in batch]
         if args.jitter:
             batch = [(jittered(img, rng), t) for img, t in batch]
         if not batch:
@@ -175,11 +195,12 @@ def main():
             print(f"step {step} {time.time() - t0:.0f}s loss {loss.item():.3f} " + " ".join(f"{k}={v.item():.3f}" for k, v in losses.items()), flush=True)
         if step % 200 == 0:
             torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step}, args.checkpoint)
+            train = listed()
     torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step}, args.checkpoint)
     metrics = evaluate(model, args.test, args.device)
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
     meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()}),
-            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "jitter": args.jitter,
+            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter,
                                          "resumed_from": args.resume, "train": args.train,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     model.cpu()
