@@ -59,6 +59,8 @@ const UPRIGHT_DEG: f64 = 30.0;
 const DEPTH_STEP_M: f32 = 0.015;
 /// A raised patch is already detected when the detections' masks cover this fraction of it.
 const COVERED: f64 = 0.3;
+/// A detection lying this much within a raised patch's box is a fragment of that patch's object.
+const FRAGMENT_INSIDE: f64 = 0.8;
 /// Height above the support plane of an object's core (metres): objects touching at their
 /// bases are apart above it.
 const CORE_HEIGHT_M: f64 = 0.03;
@@ -366,7 +368,9 @@ impl WorkspacePrior {
     /// is left alone. The other cores grow over the raised pixels the detections do not cover
     /// (breadth first, all at once), and raised patches that no core reaches (flat objects) are
     /// objects of their own unless covered likewise. Objects of `min_area` pixels up to a quarter
-    /// of the frame that the prior would keep ([`WorkspacePrior::judge`]) are returned.
+    /// of the frame that the prior would keep ([`WorkspacePrior::judge`]) are returned, but for
+    /// the rest of a detected object whose mask covers it only in part (a detection lying 80 %
+    /// within the patch's box while half of the patch lies within the detection's box).
     pub fn uncovered_objects(&self, depth: &[f32], width: usize, intr: &Intrinsics, plane: &SupportPlane, detections: &[Vec<bool>], min_area: usize) -> Vec<DepthObject> {
         let n = depth.len();
         let height = n / width.max(1);
@@ -409,6 +413,24 @@ impl WorkspacePrior {
             out
         };
         let is_covered = |p: &[usize]| p.iter().filter(|&&i| covered[i]).count() as f64 >= COVERED * p.len() as f64;
+        // Each detection's pixels and box (x1, y1, x2, y2 inclusive). A patch is the rest of a
+        // detected object, which that object's mask reaches only in part, when the detection
+        // lies almost wholly within the patch's box and the patch half within the detection's.
+        let fragments: Vec<(Vec<usize>, [usize; 4])> = detections
+            .iter()
+            .filter_map(|m| {
+                let px: Vec<usize> = m.iter().enumerate().filter(|(_, &v)| v).map(|(i, _)| i).collect();
+                let (xs, ys) = (px.iter().map(|&i| i % width), px.iter().map(|&i| i / width));
+                let b = [xs.clone().min()?, ys.clone().min()?, xs.max()?, ys.max()?];
+                Some((px, b))
+            })
+            .collect();
+        let inside = |px: &[usize], b: &[usize; 4]| px.iter().filter(|&&i| (b[0]..=b[2]).contains(&(i % width)) && (b[1]..=b[3]).contains(&(i / width))).count();
+        let rest_of_a_detection = |p: &[usize]| {
+            let (xs, ys) = (p.iter().map(|&i| i % width), p.iter().map(|&i| i / width));
+            let pb = [xs.clone().min().unwrap_or(0), ys.clone().min().unwrap_or(0), xs.max().unwrap_or(0), ys.max().unwrap_or(0)];
+            fragments.iter().any(|(px, b)| inside(px, &pb) as f64 >= FRAGMENT_INSIDE * px.len() as f64 && inside(p, b) * 2 >= p.len())
+        };
         // Label 0: free; usize::MAX: taken by a detected object's core.
         let mut label = vec![0usize; n];
         let mut queue = std::collections::VecDeque::new();
@@ -435,7 +457,7 @@ impl WorkspacePrior {
         regions.extend(patches(&|i| raised[i] && label[i] == 0).into_iter().filter(|p| !is_covered(p)).map(|p| p.into_iter().filter(|&i| !covered[i]).collect()));
         regions
             .into_iter()
-            .filter(|p| p.len() >= min_area && p.len() <= n / 4)
+            .filter(|p| p.len() >= min_area && p.len() <= n / 4 && !rest_of_a_detection(p))
             .filter_map(|patch| {
                 let mut mask = vec![false; n];
                 let (mut x1, mut y1, mut x2, mut y2) = (width, height, 0, 0);
@@ -540,6 +562,10 @@ mod tests {
         // A detection over a third of the second box's pixels makes it a detected object.
         let part = rect_mask(w, h, 95..100, 20..35);
         assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first.clone(), part], 50).is_empty());
+        // A sparse detection (two 3 x 3 corners of the second box, 8 % of it) whose box spans the
+        // box: the rest of a detected object, not a new one.
+        let corners: Vec<bool> = (0..w * h).map(|i| ((95..98).contains(&(i % w)) && (20..23).contains(&(i / w))) || ((107..110).contains(&(i % w)) && (32..35).contains(&(i / w)))).collect();
+        assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first.clone(), corners], 50).is_empty(), "a fragment's object");
         assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first], 300).is_empty(), "under the smallest area");
     }
 }
