@@ -209,35 +209,48 @@ fn ransac(points: &[(usize, Point3<f64>)], tolerance: f64, seed: u64, upright: &
     Some(plane)
 }
 
-/// Indices of the largest 8-connected patch of `on` in a `w x h` grid.
-fn largest_component(on: &[bool], w: usize, h: usize) -> Vec<usize> {
-    let mut label = vec![false; on.len()];
-    let mut best = Vec::new();
-    for start in 0..on.len() {
-        if !on[start] || label[start] {
+/// The connected patches of the `n` cells that `member` holds, each as its cells, found by
+/// flood fill from the lowest unvisited cell; `links(i)` gives the cells joined to cell `i`.
+fn components<L: IntoIterator<Item = usize>>(n: usize, member: impl Fn(usize) -> bool, links: impl Fn(usize) -> L) -> Vec<Vec<usize>> {
+    let mut seen = vec![false; n];
+    let mut out = Vec::new();
+    for start in 0..n {
+        if !member(start) || seen[start] {
             continue;
         }
-        label[start] = true;
+        seen[start] = true;
         let (mut patch, mut stack) = (Vec::new(), vec![start]);
         while let Some(i) = stack.pop() {
             patch.push(i);
-            let (x, y) = ((i % w) as isize, (i / w) as isize);
-            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
-                    let j = ny as usize * w + nx as usize;
-                    if on[j] && !label[j] {
-                        label[j] = true;
-                        stack.push(j);
-                    }
+            for j in links(i) {
+                if member(j) && !seen[j] {
+                    seen[j] = true;
+                    stack.push(j);
                 }
             }
         }
-        if patch.len() > best.len() {
-            best = patch;
-        }
+        out.push(patch);
     }
-    best
+    out
+}
+
+/// Indices of the largest 8-connected patch of `on` in a `w x h` grid (the first of equals).
+fn largest_component(on: &[bool], w: usize, h: usize) -> Vec<usize> {
+    let eight = |i: usize| {
+        let (x, y) = ((i % w) as isize, (i / w) as isize);
+        [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)]
+            .into_iter()
+            .map(move |(dx, dy)| (x + dx, y + dy))
+            .filter(|&(nx, ny)| nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h)
+            .map(|(nx, ny)| ny as usize * w + nx as usize)
+    };
+    components(on.len(), |i| on[i], eight).into_iter().fold(Vec::new(), |best, p| if p.len() > best.len() { p } else { best })
+}
+
+/// The box `[x1, y1, x2, y2]` (inclusive) of the pixels `px` of a `width`-wide image.
+fn bounds(px: &[usize], width: usize) -> Option<[usize; 4]> {
+    let (xs, ys) = (px.iter().map(|&i| i % width), px.iter().map(|&i| i / width));
+    Some([xs.clone().min()?, ys.clone().min()?, xs.max()?, ys.max()?])
 }
 
 /// The convex hull of `pts` (Andrew's monotone chain), counter-clockwise in a y-down image.
@@ -389,29 +402,8 @@ impl WorkspacePrior {
             [(x > 0).then(|| i - 1), (x + 1 < width).then(|| i + 1), (y > 0).then(|| i - width), (y + 1 < height).then(|| i + width)]
         };
         let joined = |i: usize, j: usize| (depth[j] - depth[i]).abs() < DEPTH_STEP_M;
-        // Connected patches of `member` pixels, each as its list of pixels.
-        let patches = |member: &dyn Fn(usize) -> bool| {
-            let mut seen = vec![false; n];
-            let mut out: Vec<Vec<usize>> = Vec::new();
-            for start in 0..n {
-                if !member(start) || seen[start] {
-                    continue;
-                }
-                seen[start] = true;
-                let (mut patch, mut stack) = (Vec::new(), vec![start]);
-                while let Some(i) = stack.pop() {
-                    patch.push(i);
-                    for j in neighbours(i).into_iter().flatten() {
-                        if member(j) && !seen[j] && joined(i, j) {
-                            seen[j] = true;
-                            stack.push(j);
-                        }
-                    }
-                }
-                out.push(patch);
-            }
-            out
-        };
+        // Connected patches of `member` pixels, neighbours joined by depth.
+        let patches = |member: &dyn Fn(usize) -> bool| components(n, member, |i| neighbours(i).into_iter().flatten().filter(move |&j| joined(i, j)));
         let is_covered = |p: &[usize]| p.iter().filter(|&&i| covered[i]).count() as f64 >= COVERED * p.len() as f64;
         // Each detection's pixels and box (x1, y1, x2, y2 inclusive). A patch is the rest of a
         // detected object, which that object's mask reaches only in part, when the detection
@@ -420,15 +412,13 @@ impl WorkspacePrior {
             .iter()
             .filter_map(|m| {
                 let px: Vec<usize> = m.iter().enumerate().filter(|(_, &v)| v).map(|(i, _)| i).collect();
-                let (xs, ys) = (px.iter().map(|&i| i % width), px.iter().map(|&i| i / width));
-                let b = [xs.clone().min()?, ys.clone().min()?, xs.max()?, ys.max()?];
+                let b = bounds(&px, width)?;
                 Some((px, b))
             })
             .collect();
         let inside = |px: &[usize], b: &[usize; 4]| px.iter().filter(|&&i| (b[0]..=b[2]).contains(&(i % width)) && (b[1]..=b[3]).contains(&(i / width))).count();
         let rest_of_a_detection = |p: &[usize]| {
-            let (xs, ys) = (p.iter().map(|&i| i % width), p.iter().map(|&i| i / width));
-            let pb = [xs.clone().min().unwrap_or(0), ys.clone().min().unwrap_or(0), xs.max().unwrap_or(0), ys.max().unwrap_or(0)];
+            let pb = bounds(p, width).unwrap_or([0; 4]);
             fragments.iter().any(|(px, b)| inside(px, &pb) as f64 >= FRAGMENT_INSIDE * px.len() as f64 && inside(p, b) * 2 >= p.len())
         };
         // Label 0: free; usize::MAX: taken by a detected object's core.
@@ -460,13 +450,11 @@ impl WorkspacePrior {
             .filter(|p| p.len() >= min_area && p.len() <= n / 4 && !rest_of_a_detection(p))
             .filter_map(|patch| {
                 let mut mask = vec![false; n];
-                let (mut x1, mut y1, mut x2, mut y2) = (width, height, 0, 0);
-                for &i in &patch {
-                    mask[i] = true;
-                    let (x, y) = (i % width, i / width);
-                    (x1, y1, x2, y2) = (x1.min(x), y1.min(y), x2.max(x + 1), y2.max(y + 1));
-                }
-                (self.judge(&mask, depth, width, intr, Some(plane)) == Verdict::Object).then_some(DepthObject { area: patch.len(), mask, bbox: [x1 as f32, y1 as f32, x2 as f32, y2 as f32] })
+                patch.iter().for_each(|&i| mask[i] = true);
+                let [x1, y1, x2, y2] = bounds(&patch, width)?;
+                // Pixel edges, as the segmentation's boxes: the last row and column end one further.
+                let bbox = [x1 as f32, y1 as f32, (x2 + 1) as f32, (y2 + 1) as f32];
+                (self.judge(&mask, depth, width, intr, Some(plane)) == Verdict::Object).then_some(DepthObject { area: patch.len(), mask, bbox })
             })
             .collect()
     }
@@ -491,6 +479,13 @@ mod tests {
             }
         }
         (d, intr, w, h)
+    }
+
+    /// Sets the depth of columns `xs`, rows `ys` to `z`.
+    fn raise(d: &mut [f32], w: usize, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>, z: f32) {
+        for y in ys {
+            d[y * w + xs.start..y * w + xs.end].fill(z);
+        }
     }
 
     fn rect_mask(w: usize, h: usize, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>) -> Vec<bool> {
@@ -523,11 +518,7 @@ mod tests {
         // A chair back 1.2 m from the camera beside the table (above the floor, above the table
         // plane too): it rises above the table plane but stands outside the table.
         let (mut d, intr, w, h) = scene();
-        for y in 30..60 {
-            for x in 5..25 {
-                d[y * w + x] = 0.9;
-            }
-        }
+        raise(&mut d, w, 5..25, 30..60, 0.9);
         let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
         let prior = WorkspacePrior::default();
         assert_eq!(prior.judge(&rect_mask(w, h, 5..25, 30..60), &d, w, &intr, Some(&plane)), Verdict::OffSupport);
@@ -546,11 +537,7 @@ mod tests {
     fn raised_patches_no_detection_covers_become_objects() {
         // Beside the 5 cm box of `scene`, a 6 cm box at columns 95..110, rows 20..35.
         let (mut d, intr, w, h) = scene();
-        for y in 20..35 {
-            for x in 95..110 {
-                d[y * w + x] = 0.94;
-            }
-        }
+        raise(&mut d, w, 95..110, 20..35, 0.94);
         let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
         let prior = WorkspacePrior::default();
         let first = rect_mask(w, h, 70..90, 50..70);
