@@ -9,10 +9,12 @@ trains on this 2-core CPU in well under an hour) and `swin_t` (the full model of
 
 Usage: .venv/bin/python tools/train_seg.py --train data/train --test data/test --out weights/ssgd_seg.safetensors
        [--config small|swin_t] [--minutes 25] [--resume ckpt.pt | --init W.safetensors] [--device cpu|cuda]
-       [--flip | --hflip] [--jitter]
+       [--flip | --hflip] [--jitter] [--balance]
 
 `--init` starts from exported weights (a fresh optimiser); the training folders are listed again
-at every checkpoint, so scenes a generator writes meanwhile join the training.
+at every checkpoint, so scenes a generator writes meanwhile join the training. `--train
+data/real_a,data/real_b data/top --balance` draws the two groups (comma-joined folders) equally
+often, whatever their sizes.
 """
 import argparse
 import json
@@ -129,7 +131,10 @@ def evaluate(model, root, device):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--train", required=True, nargs="+", help="one or more scene folders")
+    ap.add_argument("--train", required=True, nargs="+",
+                    help="one or more training groups: a scene folder, or several joined by commas")
+    ap.add_argument("--balance", action="store_true",
+                    help="draw each training group equally often (else every scene equally often)")
     ap.add_argument("--test", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--config", default="small", choices=sorted(CONFIGS))
@@ -168,15 +173,24 @@ def main():
         print(f"initialised from {args.init}")
 
     def listed():
-        found = [d for root in args.train for d in scenes(root)]
-        print(f"{len(found)} training scenes", flush=True)
-        return found
+        groups = [[d for root in group.split(",") for d in scenes(root)] for group in args.train]
+        print("training scenes: " + ", ".join(f"{group} {len(found)}" for group, found in zip(args.train, groups)), flush=True)
+        groups = [found for found in groups if found]
+        if not groups:
+            sys.exit("no training scenes in " + " ".join(args.train))
+        return groups if args.balance else [[d for found in groups for d in found]]
+
+    def drawn(groups):
+        """A batch of scene folders (unbalanced: the draw of the runs before --balance existed)."""
+        if len(groups) == 1:
+            return [groups[0][i] for i in rng.integers(0, len(groups[0]), args.batch)]
+        return [found[rng.integers(0, len(found))] for found in (groups[g] for g in rng.integers(0, len(groups), args.batch))]
 
     train = listed()
     model.train()
     t0 = time.time()
     while time.time() - t0 < args.minutes * 60:
-        batch = [load_scene(train[i]) for i in rng.integers(0, len(train), args.batch)]
+        batch = [load_scene(d) for d in drawn(train)]
         batch = [(img, t) for img, t in batch if len(t["boxes"])]
         if args.flip or args.hflip:
             batch = [flipped(img, t, rng, vertical=args.flip) for img, t in batch]
@@ -200,7 +214,7 @@ def main():
     metrics = evaluate(model, args.test, args.device)
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
     meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()}),
-            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter,
+            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter, "balance": args.balance,
                                          "resumed_from": args.resume, "train": args.train,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     model.cpu()
