@@ -10,8 +10,8 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use ssgd::backend::cpu::CpuBackend;
 use ssgd::backend::gpu::GpuBackend;
 use ssgd::backend::Backend;
+use ssgd::core::shapes::{Activation, Conv2d, ConvTranspose2d, WindowAttention};
 use ssgd::models::{grasp_net, GraspNetwork};
-use ssgd::ops::{Activation, Conv2d, ConvTranspose2d, WindowAttention};
 use ssgd::weights::{self, Weights};
 use ssgd::Tensor;
 use std::time::Duration;
@@ -71,12 +71,16 @@ fn bench_backend<B: Backend>(c: &mut Criterion, b: &B, label: &str) {
         let w = b.upload(&input(&[cin, cout, k, k])).unwrap();
         let p = ConvTranspose2d::new(s, pad, 0);
         g.throughput(Throughput::Elements((2 * cin * cout * hw * hw * k * k) as u64));
-        g.bench_with_input(BenchmarkId::from_parameter(format!("{cin}x{hw}x{hw}->{cout}_k{k}_s{s}")), &k, |bench, _| {
-            bench.iter(|| {
-                let z = b.conv_transpose2d(&x, &w, None, &p).unwrap();
-                b.download(&[&z]).unwrap()
-            })
-        });
+        g.bench_with_input(
+            BenchmarkId::from_parameter(format!("{cin}x{hw}x{hw}->{cout}_k{k}_s{s}")),
+            &k,
+            |bench, _| {
+                bench.iter(|| {
+                    let z = b.conv_transpose2d(&x, &w, None, &p).unwrap();
+                    b.download(&[&z]).unwrap()
+                })
+            },
+        );
     }
     g.finish();
     let mut g = c.benchmark_group(format!("window_attention/{label}"));
@@ -100,7 +104,11 @@ fn bench_backend<B: Backend>(c: &mut Criterion, b: &B, label: &str) {
 
 /// The SS-GD grasp network (C = 16, the shipped size, seeded random weights) on one 224 crop.
 fn end_to_end<B: Backend>(c: &mut Criterion, b: &B, label: &str) {
-    let w = Weights::from_bytes(weights::to_bytes(&grasp_net::random_weights(16, 5, 0), None).unwrap(), "seeded random SS-GD").unwrap();
+    let w = Weights::from_bytes(
+        weights::to_bytes(&grasp_net::random_weights(16, 5, 0), None).unwrap(),
+        "seeded random SS-GD",
+    )
+    .unwrap();
     let net = GraspNetwork::load(b, &w, None).unwrap();
     let x = input(&[1, 4, 224, 224]);
     let mut g = c.benchmark_group(format!("grasp_net/{label}"));

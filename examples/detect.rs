@@ -42,8 +42,8 @@ fn main() -> ssgd::Result<()> {
         [r, d] => (Path::new(r).to_path_buf(), Path::new(d).to_path_buf()),
         _ => (root.join("rgb.png"), root.join("depth.png")),
     };
-    let (w, h, rgb) = ssgd::image_io::read_rgb(&rgb_path)?;
-    let (_, _, depth) = ssgd::image_io::read_depth(&depth_path, 0.001)?;
+    let (w, h, rgb) = ssgd::io::image::read_rgb(&rgb_path)?;
+    let (_, _, depth) = ssgd::io::image::read_depth(&depth_path, 0.001)?;
     let frame = RgbdFrame::new(w, h, rgb, depth)?;
     let camera = Intrinsics::load(&root.join("camera.json")).unwrap_or_else(|_| Intrinsics::default_for(w, h));
     match GpuBackend::new() {

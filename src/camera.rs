@@ -1,6 +1,6 @@
 //! Camera intrinsics, the hand-eye transform `T_robot_camera`, and deprojection (nalgebra).
 
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -27,16 +27,28 @@ impl Intrinsics {
     /// 69.4 x 42.5 degree field of view: fx = fy = 615), scaled to `width x height`.
     pub fn default_for(width: usize, height: usize) -> Self {
         let s = width as f64 / 640.0;
-        Intrinsics { fx: 615.0 * s, fy: 615.0 * s, cx: (width as f64 - 1.0) / 2.0, cy: (height as f64 - 1.0) / 2.0, width, height }
+        Intrinsics {
+            fx: 615.0 * s,
+            fy: 615.0 * s,
+            cx: (width as f64 - 1.0) / 2.0,
+            cy: (height as f64 - 1.0) / 2.0,
+            width,
+            height,
+        }
     }
 
     /// Reads `{"fx","fy","cx","cy","width","height"}` and checks it.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Input(format!("cannot read camera file {}: {e}", path.display())))?;
-        let c: Intrinsics = serde_json::from_str(&text).map_err(|e| Error::Input(format!("camera file {}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::Input(format!("cannot read camera file {}: {e}", path.display())))?;
+        let c: Intrinsics =
+            serde_json::from_str(&text).map_err(|e| Error::Input(format!("camera file {}: {e}", path.display())))?;
         let finite = [c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite());
         if !finite || c.fx <= 0.0 || c.fy <= 0.0 || c.width == 0 || c.height == 0 {
-            return Err(Error::Input(format!("camera file {}: fx and fy must be positive and finite, width and height positive", path.display())));
+            return Err(Error::Input(format!(
+                "camera file {}: fx and fy must be positive and finite, width and height positive",
+                path.display()
+            )));
         }
         Ok(c)
     }
@@ -75,7 +87,11 @@ impl Extrinsic {
         let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into();
         let ortho = (r.transpose() * r - Matrix3::identity()).abs().max();
         let last = m.row(3);
-        if !m.iter().all(|v| v.is_finite()) || ortho > 1e-4 || (r.determinant() - 1.0).abs() > 1e-4 || (last - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0)).abs().max() > 1e-9 {
+        if !m.iter().all(|v| v.is_finite())
+            || ortho > 1e-4
+            || (r.determinant() - 1.0).abs() > 1e-4
+            || (last - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0)).abs().max() > 1e-9
+        {
             return Err(Error::Input(format!(
                 "T_robot_camera is not a rigid transform (rotation error {ortho:.2e}, determinant {:.4}, last row {last})",
                 r.determinant()
@@ -87,8 +103,10 @@ impl Extrinsic {
 
     /// Reads `{"T_robot_camera": [[...4], ...4]}` (row-major) and checks it.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Input(format!("cannot read extrinsic file {}: {e}", path.display())))?;
-        let f: ExtrinsicFile = serde_json::from_str(&text).map_err(|e| Error::Input(format!("extrinsic file {}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::Input(format!("cannot read extrinsic file {}: {e}", path.display())))?;
+        let f: ExtrinsicFile =
+            serde_json::from_str(&text).map_err(|e| Error::Input(format!("extrinsic file {}: {e}", path.display())))?;
         if f.t.len() != 4 || f.t.iter().any(|r| r.len() != 4) {
             return Err(Error::Input(format!("extrinsic file {}: T_robot_camera must be 4 x 4", path.display())));
         }

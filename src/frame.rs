@@ -1,6 +1,6 @@
 //! An RGB-D frame and object masks: the inputs of the grasp stage and of the cascade.
 
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 
 /// A colour image and a registered depth map of the same size.
 #[derive(Clone, Debug)]
@@ -93,11 +93,15 @@ pub fn fill_depth_holes(depth: &mut [f32], width: usize, height: usize) -> Resul
     }
     let neighbours = |i: usize| {
         let (x, y) = (i % width, i / width);
-        [(x > 0).then(|| i - 1), (x + 1 < width).then(|| i + 1), (y > 0).then(|| i - width), (y + 1 < height).then(|| i + width)]
+        [
+            (x > 0).then(|| i - 1),
+            (x + 1 < width).then(|| i + 1),
+            (y > 0).then(|| i - width),
+            (y + 1 < height).then(|| i + width),
+        ]
     };
-    let mut queue: std::collections::VecDeque<usize> = (0..depth.len())
-        .filter(|&i| !known[i] && neighbours(i).iter().flatten().any(|&n| known[n]))
-        .collect();
+    let mut queue: std::collections::VecDeque<usize> =
+        (0..depth.len()).filter(|&i| !known[i] && neighbours(i).iter().flatten().any(|&n| known[n])).collect();
     let mut queued: Vec<bool> = vec![false; depth.len()];
     queue.iter().for_each(|&i| queued[i] = true);
     let mut filled = 0;
@@ -135,7 +139,8 @@ mod tests {
 
     #[test]
     fn bbox_and_area() {
-        let m = Mask::new(4, 3, vec![false, false, false, false, false, true, true, false, false, true, false, false]).unwrap();
+        let m = Mask::new(4, 3, vec![false, false, false, false, false, true, true, false, false, true, false, false])
+            .unwrap();
         assert_eq!(m.bbox(), Some([1, 1, 2, 2]));
         assert_eq!(m.area(), 3);
         assert_eq!(Mask::new(2, 2, vec![false; 4]).unwrap().bbox(), None);

@@ -2,30 +2,26 @@
 //!
 //! Model code is written once against [`backend::Backend`]; [`backend::cpu::CpuBackend`] is the
 //! oracle and fallback, [`backend::gpu::GpuBackend`] records WGSL kernels into one command
-//! encoder per forward pass.
+//! encoder per forward pass. The modules, lowest layer first (each imports only from those
+//! above it in this list; `tests/architecture.rs` checks it, ARCHITECTURE.md explains it):
+//! [`core`], [`frame`] and [`camera`], [`io`], [`weights`], [`backend`], [`segmentation`],
+//! [`workspace`], [`nn`], [`models`], [`grasp`], [`pipeline`], [`eval`], [`overlay`], [`cli`].
 
 pub mod backend;
 pub mod camera;
 pub mod cli;
-pub mod datasets;
-pub mod detection;
-pub mod duplicates;
-pub mod error;
+pub mod core;
+pub mod eval;
 pub mod frame;
 pub mod grasp;
-pub mod host_memory;
-pub mod image_io;
 pub mod io;
-pub mod metrics;
 pub mod models;
 pub mod nn;
 pub mod overlay;
 pub mod pipeline;
-pub mod seeded;
-pub mod ops;
-pub mod tensor;
+pub mod segmentation;
 pub mod weights;
 pub mod workspace;
 
-pub use error::{Error, Result};
-pub use tensor::Tensor;
+pub use crate::core::error::{Error, Result};
+pub use crate::core::tensor::Tensor;

@@ -4,7 +4,8 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    ssgd::host_memory::keep_freed_memory();
+    ssgd::core::host_memory::keep_freed_memory();
+    ssgd::backend::gpu::quiet_mesa_without_session();
     let cli = ssgd::cli::Cli::parse();
     match ssgd::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,

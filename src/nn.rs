@@ -2,9 +2,9 @@
 //! transposed-conv and linear layers loaded by state_dict prefix.
 
 use crate::backend::Backend;
-use crate::error::{Error, Result};
-use crate::ops::{Activation, Conv2d, ConvTranspose2d};
-use crate::tensor::Tensor;
+use crate::core::error::{Error, Result};
+use crate::core::shapes::{Activation, Conv2d, ConvTranspose2d};
+use crate::core::tensor::Tensor;
 use crate::weights::Weights;
 
 /// An inference-mode batch norm's parameters (`weight`, `bias`, `running_mean`, `running_var`).
@@ -26,7 +26,13 @@ impl BatchNorm {
     /// Loads `{prefix}.weight/bias/running_mean/running_var`, each `[channels]`.
     pub fn load(w: &Weights, prefix: &str, channels: usize) -> Result<Self> {
         let get = |s: &str| w.get_shaped(&format!("{prefix}.{s}"), &[channels]);
-        Ok(BatchNorm { weight: get("weight")?, bias: get("bias")?, mean: get("running_mean")?, var: get("running_var")?, eps: 1e-5 })
+        Ok(BatchNorm {
+            weight: get("weight")?,
+            bias: get("bias")?,
+            mean: get("running_mean")?,
+            var: get("running_var")?,
+            eps: 1e-5,
+        })
     }
 
     /// The per-channel `(scale, shift)` with `bn(x) = x * scale + shift`.
@@ -47,7 +53,10 @@ impl BatchNorm {
 pub fn fold_batch_norm(weight: &Tensor, bias: Option<&Tensor>, bn: &BatchNorm) -> Result<(Tensor, Tensor)> {
     let cout = weight.shape()[0];
     if bn.weight.len() != cout {
-        return Err(Error::shape("fold_batch_norm", format!("batch norm over {} channels after a conv with {cout}", bn.weight.len())));
+        return Err(Error::shape(
+            "fold_batch_norm",
+            format!("batch norm over {} channels after a conv with {cout}", bn.weight.len()),
+        ));
     }
     let (scale, shift) = bn.scale_shift();
     let per = weight.len() / cout.max(1);
@@ -61,7 +70,10 @@ pub fn fold_batch_norm_transposed(weight: &Tensor, bias: Option<&Tensor>, bn: &B
     let s = weight.shape();
     let cout = s[1];
     if bn.weight.len() != cout {
-        return Err(Error::shape("fold_batch_norm", format!("batch norm over {} channels after a transposed conv with {cout}", bn.weight.len())));
+        return Err(Error::shape(
+            "fold_batch_norm",
+            format!("batch norm over {} channels after a transposed conv with {cout}", bn.weight.len()),
+        ));
     }
     let (scale, shift) = bn.scale_shift();
     let khw = s[2] * s[3];
@@ -84,7 +96,10 @@ impl<B: Backend> Conv<B> {
     pub fn load(b: &B, w: &Weights, prefix: &str, bn: Option<&str>, params: Conv2d) -> Result<Self> {
         let weight = w.get(&format!("{prefix}.weight"))?;
         if weight.rank() != 4 {
-            return Err(Error::Weights(format!("{prefix}.weight has shape {:?}, expected a 4-D conv weight", weight.shape())));
+            return Err(Error::Weights(format!(
+                "{prefix}.weight has shape {:?}, expected a 4-D conv weight",
+                weight.shape()
+            )));
         }
         let bias_name = format!("{prefix}.bias");
         let bias = if w.contains(&bias_name) { Some(w.get_shaped(&bias_name, &[weight.shape()[0]])?) } else { None };
@@ -121,7 +136,10 @@ impl<B: Backend> Deconv<B> {
     pub fn load(b: &B, w: &Weights, prefix: &str, bn: Option<&str>, params: ConvTranspose2d) -> Result<Self> {
         let weight = w.get(&format!("{prefix}.weight"))?;
         if weight.rank() != 4 {
-            return Err(Error::Weights(format!("{prefix}.weight has shape {:?}, expected a 4-D transposed conv weight", weight.shape())));
+            return Err(Error::Weights(format!(
+                "{prefix}.weight has shape {:?}, expected a 4-D transposed conv weight",
+                weight.shape()
+            )));
         }
         let cout = weight.shape()[1] * params.groups;
         let bias_name = format!("{prefix}.bias");
@@ -157,7 +175,11 @@ impl<B: Backend> Linear<B> {
             return Err(Error::Weights(format!("{prefix}.weight has shape {:?}, expected [out, in]", weight.shape())));
         }
         let bias_name = format!("{prefix}.bias");
-        let bias = if w.contains(&bias_name) { Some(b.upload(&w.get_shaped(&bias_name, &[weight.shape()[0]])?)?) } else { None };
+        let bias = if w.contains(&bias_name) {
+            Some(b.upload(&w.get_shaped(&bias_name, &[weight.shape()[0]])?)?)
+        } else {
+            None
+        };
         Ok(Linear { weight: b.upload_linear_weight(&weight)?, bias, act })
     }
 

@@ -6,7 +6,16 @@ use crate::grasp::ImageGrasp;
 use crate::pipeline::Detections;
 use image::{Rgb, RgbImage};
 
-const PALETTE: [[u8; 3]; 8] = [[255, 40, 40], [40, 220, 40], [60, 120, 255], [255, 200, 0], [255, 0, 255], [0, 230, 230], [255, 128, 0], [160, 80, 255]];
+const PALETTE: [[u8; 3]; 8] = [
+    [255, 40, 40],
+    [40, 220, 40],
+    [60, 120, 255],
+    [255, 200, 0],
+    [255, 0, 255],
+    [0, 230, 230],
+    [255, 128, 0],
+    [160, 80, 255],
+];
 
 /// A colour per index, cycling.
 pub fn colour(i: usize) -> [u8; 3] {

@@ -26,14 +26,15 @@
 use crate::backend::gpu::{GpuBackend, GpuContext};
 use crate::backend::Backend;
 use crate::camera::{Extrinsic, Intrinsics};
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
+use crate::core::sampling::Crop;
+use crate::core::shapes::{MaskD, SliceAxis};
 use crate::frame::{fill_depth_holes, RgbdFrame};
-use crate::grasp::decode::{best_in_mask, decode, DecodeParams, Map};
-use crate::grasp::input::{crops_tensor, Crop};
+use crate::grasp::decode::{object_grasp, DecodeParams};
+use crate::grasp::input::crops_tensor;
 use crate::grasp::{ImageGrasp, DEFAULT_LAMBDA};
 use crate::models::segmentation::{Detection, SegConfig, SegmentationModel};
 use crate::models::{GraspArch, GraspNetwork};
-use crate::ops::{MaskD, SliceAxis};
 use crate::weights::Weights;
 use crate::workspace::{SupportPlane, Verdict, WorkspacePrior};
 use crate::Tensor;
@@ -58,7 +59,7 @@ pub struct DetectorOptions {
     /// Camera to robot transform.
     pub extrinsic: Extrinsic,
     /// Fraction of the smaller of two masks lying inside the other above which they are the same
-    /// object, the lower-scored dropped (`duplicates::repeated`: a part of an object beside the
+    /// object, the lower-scored dropped (`repeated_masks::repeated`: a part of an object beside the
     /// whole; 0.6 also takes every pair of mask IoU above 0.5).
     pub duplicate_overlap: f32,
     /// The support-plane workspace prior (drops detections that are not objects on the table).
@@ -143,7 +144,14 @@ pub struct Detector<B: Backend> {
 
 impl Detector<GpuBackend> {
     /// A detector on the caller's wgpu device and queue (e.g. an application's renderer).
-    pub fn with_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo, seg: &Weights, grasp: &Weights, opts: DetectorOptions) -> Result<Self> {
+    pub fn with_device(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        info: wgpu::AdapterInfo,
+        seg: &Weights,
+        grasp: &Weights,
+        opts: DetectorOptions,
+    ) -> Result<Self> {
         Self::new(GpuBackend::with_context(Arc::new(GpuContext::from_device(device, queue, info))), seg, grasp, opts)
     }
 }
@@ -173,7 +181,11 @@ impl<B: Backend> Detector<B> {
         let seg_model = SegmentationModel::load(&backend, seg, opts.seg.clone())?;
         let grasp_net = GraspNetwork::load(&backend, grasp, None)?;
         if opts.crop_size == 0 || !opts.crop_size.is_multiple_of(grasp_net.size_multiple()) {
-            return Err(Error::Input(format!("crop size {} must be a positive multiple of {}", opts.crop_size, grasp_net.size_multiple())));
+            return Err(Error::Input(format!(
+                "crop size {} must be a positive multiple of {}",
+                opts.crop_size,
+                grasp_net.size_multiple()
+            )));
         }
         Ok(Detector { backend, seg: seg_model, grasp: grasp_net, opts })
     }
@@ -216,10 +228,12 @@ impl<B: Backend> Detector<B> {
         }
         let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
         let t = Instant::now();
-        let (mut objects, mut device_masks, dropped, support) = self.workspace_filter(seg.detections, device_masks, &frame.depth, &intr, w, h)?;
+        let (mut objects, mut device_masks, dropped, support) =
+            self.workspace_filter(seg.detections, device_masks, &frame.depth, &intr, w, h)?;
         let mut depth_objects = 0;
         if let (Some(plane), true) = (&support, self.opts.workspace.depth_objects) {
-            let masks: Vec<Vec<bool>> = objects.iter().map(|o| o.mask_prob.iter().map(|&p| p > self.opts.seg.mask_thresh).collect()).collect();
+            let masks: Vec<Vec<bool>> =
+                objects.iter().map(|o| o.mask_prob.iter().map(|&p| p > self.opts.seg.mask_thresh).collect()).collect();
             let min_area = (self.opts.workspace.min_object_px * (w * h) as f64 / (640.0 * 480.0)).ceil() as usize;
             let found = self.opts.workspace.uncovered_objects(&frame.depth, w, &intr, plane, &masks, min_area.max(1));
             if !found.is_empty() {
@@ -231,13 +245,26 @@ impl<B: Backend> Detector<B> {
                     None => up,
                 });
                 depth_objects = found.len();
-                objects.extend(found.into_iter().map(|o| Detection { bbox: o.bbox, score: 0.0, mask_prob: o.mask.iter().map(|&v| v as u8 as f32).collect() }));
+                objects.extend(found.into_iter().map(|o| Detection {
+                    bbox: o.bbox,
+                    score: 0.0,
+                    mask_prob: o.mask.iter().map(|&v| v as u8 as f32).collect(),
+                }));
             }
         }
         timings.push(("workspace_prior".to_string(), ms(t)));
         let Some(device_masks) = device_masks else {
             timings.push(("total".to_string(), ms(t_all)));
-            return Ok(Detections { grasps: Vec::new(), objects, dropped_by_workspace: dropped, support, depth_objects, timings_ms: timings, depth_holes_filled: holes, tensors });
+            return Ok(Detections {
+                grasps: Vec::new(),
+                objects,
+                dropped_by_workspace: dropped,
+                support,
+                depth_objects,
+                timings_ms: timings,
+                depth_holes_filled: holes,
+                tensors,
+            });
         };
 
         // Mask-D on the backend from the masks still there, then one batched grasp pass.
@@ -246,16 +273,28 @@ impl<B: Backend> Detector<B> {
         let crops: Vec<Crop> = objects
             .iter()
             .map(|d| {
-                let bb = [d.bbox[0].max(0.0) as usize, d.bbox[1].max(0.0) as usize, (d.bbox[2].ceil() as usize).clamp(1, w) - 1, (d.bbox[3].ceil() as usize).clamp(1, h) - 1];
+                let bb = [
+                    d.bbox[0].max(0.0) as usize,
+                    d.bbox[1].max(0.0) as usize,
+                    (d.bbox[2].ceil() as usize).clamp(1, w) - 1,
+                    (d.bbox[3].ceil() as usize).clamp(1, h) - 1,
+                ];
                 let bb = [bb[0].min(bb[2]), bb[1].min(bb[3]), bb[2], bb[3]];
                 Crop::around(bb, w, h, s)
             })
             .collect();
         let boxes = Tensor::new(&[objects.len(), 4], objects.iter().flat_map(|d| d.bbox).collect())?;
         let n = w * h;
-        let frame_t = Tensor::from_fn(&[1, 4, h, w], |i| if i < 3 * n { frame.rgb[(i % n) * 3 + i / n] as f32 } else { depth[i - 3 * n] });
+        let frame_t = Tensor::from_fn(&[1, 4, h, w], |i| {
+            if i < 3 * n {
+                frame.rgb[(i % n) * 3 + i / n] as f32
+            } else {
+                depth[i - 3 * n]
+            }
+        });
         let p = MaskD { size: s, layout: self.grasp.input_layout(), mask_thresh: self.opts.seg.mask_thresh };
-        let batch = b.mask_d(&b.upload(&frame_t)?, &device_masks, &b.upload(&boxes)?, &b.upload(&crops_tensor(&crops))?, &p)?;
+        let batch =
+            b.mask_d(&b.upload(&frame_t)?, &device_masks, &b.upload(&boxes)?, &b.upload(&crops_tensor(&crops))?, &p)?;
         let input = b.slice(&batch, SliceAxis { dim: 1, start: 0, end: 4, step: 1 })?;
         let crop_masks = b.slice(&batch, SliceAxis { dim: 1, start: 4, end: 5, step: 1 })?;
         let maps = self.grasp.forward(b, &input)?;
@@ -268,13 +307,12 @@ impl<B: Backend> Detector<B> {
         timings.push(("mask_d_and_grasp_network".to_string(), ms(t)));
 
         let t = Instant::now();
-        let plane = |t: &Tensor, i: usize| Map { h: s, w: s, data: t.data()[i * s * s..(i + 1) * s * s].to_vec() };
         let thresh = self.opts.seg.mask_thresh;
         // Each object's maps decoded in parallel (repeated objects and empty crops skipped), then the
         // grasps in object order.
         use rayon::prelude::*;
         let masks: Vec<&[f32]> = objects.iter().map(|o| o.mask_prob.as_slice()).collect();
-        let repeated = crate::duplicates::repeated(&masks, w, thresh, self.opts.duplicate_overlap);
+        let repeated = crate::segmentation::repeated_masks::repeated(&masks, w, thresh, self.opts.duplicate_overlap);
         let (params, lambda) = (&self.opts.decode, self.opts.lambda);
         let image_grasps: Vec<Option<ImageGrasp>> = (0..objects.len())
             .into_par_iter()
@@ -284,10 +322,7 @@ impl<B: Backend> Detector<B> {
                 if repeated[i] || !cm.iter().any(|&v| v) {
                     return None;
                 }
-                let dec = decode(&plane(&host[0], i), &plane(&host[1], i), &plane(&host[2], i), &plane(&host[3], i), params);
-                let (r, c) = best_in_mask(&dec.q, &cm)?;
-                let (x, y) = crop.to_frame(c as f32, r as f32);
-                Some(ImageGrasp::new(y, x, dec.angle.at(r, c), dec.width.at(r, c) * crop.scale, dec.q.at(r, c), lambda))
+                object_grasp([&host[0], &host[1], &host[2], &host[3]], i, crop, &cm, params, lambda).1
             })
             .collect();
         let mut grasps = Vec::new();
@@ -306,17 +341,37 @@ impl<B: Backend> Detector<B> {
         timings.push(("decode_and_transform".to_string(), ms(t)));
         timings.push(("total".to_string(), ms(t_all)));
         if self.opts.keep_tensors {
-            for (k, name) in ["grasp.pos", "grasp.cos", "grasp.sin", "grasp.width", "grasp.crop_mask", "grasp.input"].iter().enumerate() {
+            for (k, name) in ["grasp.pos", "grasp.cos", "grasp.sin", "grasp.width", "grasp.crop_mask", "grasp.input"]
+                .iter()
+                .enumerate()
+            {
                 tensors.push((name.to_string(), host[k].clone()));
             }
         }
-        Ok(Detections { grasps, objects, dropped_by_workspace: dropped, support, depth_objects, timings_ms: timings, depth_holes_filled: holes, tensors })
+        Ok(Detections {
+            grasps,
+            objects,
+            dropped_by_workspace: dropped,
+            support,
+            depth_objects,
+            timings_ms: timings,
+            depth_holes_filled: holes,
+            tensors,
+        })
     }
 
     /// The detections the workspace prior keeps (all of them with the prior off), their device
     /// masks (None when none is left), the dropped counts by [`Verdict`] and the support plane.
     #[allow(clippy::type_complexity)]
-    fn workspace_filter(&self, dets: Vec<Detection>, masks: Option<B::Tensor>, raw: &[f32], intr: &Intrinsics, w: usize, h: usize) -> Result<(Vec<Detection>, Option<B::Tensor>, [usize; 3], Option<SupportPlane>)> {
+    fn workspace_filter(
+        &self,
+        dets: Vec<Detection>,
+        masks: Option<B::Tensor>,
+        raw: &[f32],
+        intr: &Intrinsics,
+        w: usize,
+        h: usize,
+    ) -> Result<(Vec<Detection>, Option<B::Tensor>, [usize; 3], Option<SupportPlane>)> {
         let prior = &self.opts.workspace;
         let masks = match masks {
             Some(m) if prior.enabled => m,
@@ -351,13 +406,31 @@ impl<B: Backend> Detector<B> {
             return Ok((dets, Some(masks), dropped, support));
         }
         let b = &self.backend;
-        let kept_masks = if keep.is_empty() { None } else { Some(b.gather_rows(&masks, &b.upload(&Tensor::new(&[keep.len()], keep.iter().map(|&i| i as f32).collect())?)?)?) };
-        let kept: Vec<Detection> = dets.into_iter().zip(&verdicts).filter(|(_, v)| **v == Verdict::Object).map(|(d, _)| d).collect();
+        let kept_masks = if keep.is_empty() {
+            None
+        } else {
+            Some(b.gather_rows(
+                &masks,
+                &b.upload(&Tensor::new(&[keep.len()], keep.iter().map(|&i| i as f32).collect())?)?,
+            )?)
+        };
+        let kept: Vec<Detection> =
+            dets.into_iter().zip(&verdicts).filter(|(_, v)| **v == Verdict::Object).map(|(d, _)| d).collect();
         Ok((kept, kept_masks, dropped, support))
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn robot_grasp(&self, object: usize, d: &Detection, g: ImageGrasp, intr: &Intrinsics, raw: &[f32], filled: &[f32], w: usize, h: usize) -> RobotGrasp {
+    fn robot_grasp(
+        &self,
+        object: usize,
+        d: &Detection,
+        g: ImageGrasp,
+        intr: &Intrinsics,
+        raw: &[f32],
+        filled: &[f32],
+        w: usize,
+        h: usize,
+    ) -> RobotGrasp {
         let (xi, yi) = ((g.x.round().max(0.0) as usize).min(w - 1), (g.y.round().max(0.0) as usize).min(h - 1));
         let z = robust_depth(raw, w, h, xi, yi).unwrap_or(filled[yi * w + xi]) as f64;
         let pc = intr.deproject(g.x as f64, g.y as f64, z);

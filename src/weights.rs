@@ -1,11 +1,11 @@
 //! Memory-mapped safetensors weights, looked up by PyTorch state_dict key, widened to f32.
 
-use crate::error::{Error, Result};
-use crate::tensor::Tensor;
+use crate::core::error::{Error, Result};
+use crate::core::tensor::Tensor;
 use safetensors::tensor::{Dtype, Metadata};
 use safetensors::SafeTensors;
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 enum Storage {
     Mapped(memmap2::Mmap),
@@ -30,9 +30,12 @@ pub struct Weights {
 }
 
 impl Weights {
-    /// Maps `path` and parses its header.
+    /// Maps `path` and parses its header ("weights file ... not found" when there is no such file).
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
+        if !path.is_file() {
+            return Err(Error::Input(format!("weights file {} not found", path.display())));
+        }
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
         // SAFETY: the file is opened read-only and not modified by ssgd while mapped; a file
         // truncated by another process is outside what any mmap reader can guard against.
@@ -104,11 +107,20 @@ impl Weights {
             Dtype::F32 => bytemuck::pod_collect_to_vec(raw),
             Dtype::F16 => raw.chunks_exact(2).map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
             Dtype::BF16 => raw.chunks_exact(2).map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
-            Dtype::F64 => raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8-byte chunk")) as f32).collect(),
-            other => return Err(Error::Weights(format!("{}: tensor {name} has unsupported dtype {other:?}", self.source))),
+            Dtype::F64 => {
+                raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8-byte chunk")) as f32).collect()
+            }
+            other => {
+                return Err(Error::Weights(format!("{}: tensor {name} has unsupported dtype {other:?}", self.source)))
+            }
         };
         if data.len() != n {
-            return Err(Error::Weights(format!("{}: tensor {name} holds {} values for shape {:?}", self.source, data.len(), info.shape)));
+            return Err(Error::Weights(format!(
+                "{}: tensor {name} holds {} values for shape {:?}",
+                self.source,
+                data.len(),
+                info.shape
+            )));
         }
         Tensor::new(&info.shape, data)
     }
@@ -117,7 +129,9 @@ impl Weights {
     pub fn expect_shape(&self, name: &str, expected: &[usize]) -> Result<()> {
         match self.shape_of(name) {
             None => Err(Error::Weights(format!("{}: missing tensor {name}", self.source))),
-            Some(s) if s != expected => Err(Error::Weights(format!("{}: tensor {name} has shape {s:?}, expected {expected:?}", self.source))),
+            Some(s) if s != expected => {
+                Err(Error::Weights(format!("{}: tensor {name} has shape {s:?}, expected {expected:?}", self.source)))
+            }
             Some(_) => Ok(()),
         }
     }
@@ -152,14 +166,5 @@ pub fn to_bytes(tensors: &[(String, Tensor)], metadata: Option<HashMap<String, S
 /// Writes `tensors` as an f32 safetensors file at `path` (through a temporary file renamed when
 /// complete), with optional `__metadata__`.
 pub fn save(path: &Path, tensors: &[(String, Tensor)], metadata: Option<HashMap<String, String>>) -> Result<()> {
-    crate::io::write_atomic(path, &to_bytes(tensors, metadata)?)
-}
-
-/// The path of a weights file, checked to exist.
-pub fn existing(path: &Path) -> Result<PathBuf> {
-    if path.is_file() {
-        Ok(path.to_path_buf())
-    } else {
-        Err(Error::Input(format!("weights file {} not found", path.display())))
-    }
+    crate::io::files::write_atomic(path, &to_bytes(tensors, metadata)?)
 }

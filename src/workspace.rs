@@ -12,7 +12,7 @@
 //! `workspace_mask.png`), when fewer than half of its pixels lie inside that mask.
 
 use crate::camera::{Extrinsic, Intrinsics};
-use crate::seeded::Uniform;
+use crate::core::seeded::Uniform;
 use nalgebra::{Matrix3, Point3, Vector3};
 
 /// Settings of the workspace prior (on by default).
@@ -38,7 +38,16 @@ pub struct WorkspacePrior {
 
 impl Default for WorkspacePrior {
     fn default() -> Self {
-        WorkspacePrior { enabled: true, plane_tolerance_m: 0.008, min_height_m: 0.012, min_above_fraction: 0.5, region_margin_px: 12.0, mask: None, depth_objects: true, min_object_px: 400.0 }
+        WorkspacePrior {
+            enabled: true,
+            plane_tolerance_m: 0.008,
+            min_height_m: 0.012,
+            min_above_fraction: 0.5,
+            region_margin_px: 12.0,
+            mask: None,
+            depth_objects: true,
+            min_object_px: 400.0,
+        }
     }
 }
 
@@ -102,7 +111,14 @@ impl SupportPlane {
     /// Fits the support plane of a depth map (metres, 0 / NaN = hole; `width * height`), or None
     /// when the depth holds no plane. With a non-identity `extrinsic`, only planes whose normal
     /// lies within 30 degrees of robot +z are considered.
-    pub fn fit(depth: &[f32], width: usize, height: usize, intr: &Intrinsics, tolerance: f64, extrinsic: &Extrinsic) -> Option<SupportPlane> {
+    pub fn fit(
+        depth: &[f32],
+        width: usize,
+        height: usize,
+        intr: &Intrinsics,
+        tolerance: f64,
+        extrinsic: &Extrinsic,
+    ) -> Option<SupportPlane> {
         let (gw, gh) = (width.div_ceil(STRIDE), height.div_ceil(STRIDE));
         let mut grid: Vec<Option<Point3<f64>>> = vec![None; gw * gh];
         for gy in 0..gh {
@@ -114,26 +130,37 @@ impl SupportPlane {
                 }
             }
         }
-        let points: Vec<(usize, Point3<f64>)> = grid.iter().enumerate().filter_map(|(i, p)| p.map(|p| (i, p))).collect();
+        let points: Vec<(usize, Point3<f64>)> =
+            grid.iter().enumerate().filter_map(|(i, p)| p.map(|p| (i, p))).collect();
         if points.len() < 100 {
             return None;
         }
         let up = (!extrinsic.is_identity()).then(|| extrinsic.0.inverse().rotation * Vector3::z());
         let upright = |n: &Vector3<f64>| up.is_none_or(|u| n.dot(&u) >= UPRIGHT_DEG.to_radians().cos());
         let first = ransac(&points, tolerance, 1, &upright)?;
-        let rest: Vec<(usize, Point3<f64>)> = points.iter().filter(|(_, p)| first.distance(p) > tolerance).copied().collect();
+        let rest: Vec<(usize, Point3<f64>)> =
+            points.iter().filter(|(_, p)| first.distance(p) > tolerance).copied().collect();
         let mut support = first;
         if let Some(second) = ransac(&rest, tolerance, 2, &upright) {
             let parallel = second.normal.dot(&first.normal).abs() >= PARALLEL_DEG.to_radians().cos();
             let held = rest.iter().filter(|(_, p)| second.distance(p) <= tolerance).count();
-            if parallel && held as f64 >= MIN_SECOND_FRACTION * points.len() as f64 && second.offset < first.offset - MIN_LEVEL_GAP_M {
+            if parallel
+                && held as f64 >= MIN_SECOND_FRACTION * points.len() as f64
+                && second.offset < first.offset - MIN_LEVEL_GAP_M
+            {
                 support = second;
             }
         }
         let on: Vec<bool> = grid.iter().map(|p| p.is_some_and(|p| support.distance(&p) <= tolerance)).collect();
         let patch = largest_component(&on, gw, gh);
-        let corners: Vec<[f64; 2]> = patch.iter().map(|&i| [((i % gw) * STRIDE) as f64, ((i / gw) * STRIDE) as f64]).collect();
-        Some(SupportPlane { normal: support.normal, offset: support.offset, hull: convex_hull(corners), points: (points.len(), on.iter().filter(|&&v| v).count()) })
+        let corners: Vec<[f64; 2]> =
+            patch.iter().map(|&i| [((i % gw) * STRIDE) as f64, ((i / gw) * STRIDE) as f64]).collect();
+        Some(SupportPlane {
+            normal: support.normal,
+            offset: support.offset,
+            hull: convex_hull(corners),
+            points: (points.len(), on.iter().filter(|&&v| v).count()),
+        })
     }
 }
 
@@ -179,7 +206,12 @@ impl Plane {
 
 /// The plane with the most points within `tolerance` (deterministic hypotheses from `seed`),
 /// refined by least squares on its inliers; only `upright` normals count.
-fn ransac(points: &[(usize, Point3<f64>)], tolerance: f64, seed: u64, upright: &dyn Fn(&Vector3<f64>) -> bool) -> Option<Plane> {
+fn ransac(
+    points: &[(usize, Point3<f64>)],
+    tolerance: f64,
+    seed: u64,
+    upright: &dyn Fn(&Vector3<f64>) -> bool,
+) -> Option<Plane> {
     if points.len() < 3 {
         return None;
     }
@@ -200,7 +232,8 @@ fn ransac(points: &[(usize, Point3<f64>)], tolerance: f64, seed: u64, upright: &
     }
     let (_, mut plane) = best?;
     for _ in 0..2 {
-        let inliers: Vec<Point3<f64>> = points.iter().filter(|(_, p)| plane.distance(p) <= tolerance).map(|(_, p)| *p).collect();
+        let inliers: Vec<Point3<f64>> =
+            points.iter().filter(|(_, p)| plane.distance(p) <= tolerance).map(|(_, p)| *p).collect();
         match Plane::least_squares(&inliers) {
             Some(refined) if inliers.len() >= 3 && upright(&refined.normal) => plane = refined,
             _ => break,
@@ -211,7 +244,11 @@ fn ransac(points: &[(usize, Point3<f64>)], tolerance: f64, seed: u64, upright: &
 
 /// The connected patches of the `n` cells that `member` holds, each as its cells, found by
 /// flood fill from the lowest unvisited cell; `links(i)` gives the cells joined to cell `i`.
-fn components<L: IntoIterator<Item = usize>>(n: usize, member: impl Fn(usize) -> bool, links: impl Fn(usize) -> L) -> Vec<Vec<usize>> {
+fn components<L: IntoIterator<Item = usize>>(
+    n: usize,
+    member: impl Fn(usize) -> bool,
+    links: impl Fn(usize) -> L,
+) -> Vec<Vec<usize>> {
     let mut seen = vec![false; n];
     let mut out = Vec::new();
     for start in 0..n {
@@ -244,7 +281,9 @@ fn largest_component(on: &[bool], w: usize, h: usize) -> Vec<usize> {
             .filter(|&(nx, ny)| nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h)
             .map(|(nx, ny)| ny as usize * w + nx as usize)
     };
-    components(on.len(), |i| on[i], eight).into_iter().fold(Vec::new(), |best, p| if p.len() > best.len() { p } else { best })
+    components(on.len(), |i| on[i], eight)
+        .into_iter()
+        .fold(Vec::new(), |best, p| if p.len() > best.len() { p } else { best })
 }
 
 /// The box `[x1, y1, x2, y2]` (inclusive) of the pixels `px` of a `width`-wide image.
@@ -264,7 +303,8 @@ fn convex_hull(mut pts: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
     let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * pts.len());
     for pass in 0..2 {
         let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> =
+            if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
         for &p in iter {
             while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) >= 0.0 {
                 hull.pop();
@@ -292,7 +332,14 @@ pub enum Verdict {
 impl WorkspacePrior {
     /// Judges one detection's mask (`width * height`, true = object) against the support plane
     /// (None: no plane was found, only the user mask applies) on the raw depth (holes kept).
-    pub fn judge(&self, mask: &[bool], depth: &[f32], width: usize, intr: &Intrinsics, plane: Option<&SupportPlane>) -> Verdict {
+    pub fn judge(
+        &self,
+        mask: &[bool],
+        depth: &[f32],
+        width: usize,
+        intr: &Intrinsics,
+        plane: Option<&SupportPlane>,
+    ) -> Verdict {
         let area = mask.iter().filter(|&&m| m).count();
         if let Some(ws) = &self.mask {
             let inside = mask.iter().zip(ws).filter(|&(&m, &w)| m && w).count();
@@ -355,7 +402,10 @@ impl DepthObject {
         let mut out = vec![0f32; m * m];
         for (i, v) in out.iter_mut().enumerate() {
             let (cx0, cy0) = (x1 + (i % m) as f32 * cw, y1 + (i / m) as f32 * ch);
-            let (xs, ys) = (cx0.floor() as usize..((cx0 + cw).ceil() as usize).max(cx0.floor() as usize + 1), cy0.floor() as usize..((cy0 + ch).ceil() as usize).max(cy0.floor() as usize + 1));
+            let (xs, ys) = (
+                cx0.floor() as usize..((cx0 + cw).ceil() as usize).max(cx0.floor() as usize + 1),
+                cy0.floor() as usize..((cy0 + ch).ceil() as usize).max(cy0.floor() as usize + 1),
+            );
             let (mut on, mut all) = (0usize, 0usize);
             for y in ys {
                 for x in xs.clone() {
@@ -384,13 +434,27 @@ impl WorkspacePrior {
     /// of the frame that the prior would keep ([`WorkspacePrior::judge`]) are returned, but for
     /// the rest of a detected object whose mask covers it only in part (a detection lying 80 %
     /// within the patch's box while half of the patch lies within the detection's box).
-    pub fn uncovered_objects(&self, depth: &[f32], width: usize, intr: &Intrinsics, plane: &SupportPlane, detections: &[Vec<bool>], min_area: usize) -> Vec<DepthObject> {
+    pub fn uncovered_objects(
+        &self,
+        depth: &[f32],
+        width: usize,
+        intr: &Intrinsics,
+        plane: &SupportPlane,
+        detections: &[Vec<bool>],
+        min_area: usize,
+    ) -> Vec<DepthObject> {
         let n = depth.len();
         let height = n / width.max(1);
         let up: Vec<f64> = depth
             .iter()
             .enumerate()
-            .map(|(i, &d)| if d.is_finite() && d > 0.0 { plane.height(&intr.deproject((i % width) as f64, (i / width) as f64, d as f64)) } else { f64::NAN })
+            .map(|(i, &d)| {
+                if d.is_finite() && d > 0.0 {
+                    plane.height(&intr.deproject((i % width) as f64, (i / width) as f64, d as f64))
+                } else {
+                    f64::NAN
+                }
+            })
             .collect();
         let raised: Vec<bool> = up.iter().map(|&h| h > self.min_height_m).collect();
         let mut covered = vec![false; n];
@@ -399,11 +463,18 @@ impl WorkspacePrior {
         }
         let neighbours = |i: usize| {
             let (x, y) = (i % width, i / width);
-            [(x > 0).then(|| i - 1), (x + 1 < width).then(|| i + 1), (y > 0).then(|| i - width), (y + 1 < height).then(|| i + width)]
+            [
+                (x > 0).then(|| i - 1),
+                (x + 1 < width).then(|| i + 1),
+                (y > 0).then(|| i - width),
+                (y + 1 < height).then(|| i + width),
+            ]
         };
         let joined = |i: usize, j: usize| (depth[j] - depth[i]).abs() < DEPTH_STEP_M;
         // Connected patches of `member` pixels, neighbours joined by depth.
-        let patches = |member: &dyn Fn(usize) -> bool| components(n, member, |i| neighbours(i).into_iter().flatten().filter(move |&j| joined(i, j)));
+        let patches = |member: &dyn Fn(usize) -> bool| {
+            components(n, member, |i| neighbours(i).into_iter().flatten().filter(move |&j| joined(i, j)))
+        };
         let is_covered = |p: &[usize]| p.iter().filter(|&&i| covered[i]).count() as f64 >= COVERED * p.len() as f64;
         // Each detection's pixels and box (x1, y1, x2, y2 inclusive). A patch is the rest of a
         // detected object, which that object's mask reaches only in part, when the detection
@@ -416,10 +487,14 @@ impl WorkspacePrior {
                 Some((px, b))
             })
             .collect();
-        let inside = |px: &[usize], b: &[usize; 4]| px.iter().filter(|&&i| (b[0]..=b[2]).contains(&(i % width)) && (b[1]..=b[3]).contains(&(i / width))).count();
+        let inside = |px: &[usize], b: &[usize; 4]| {
+            px.iter().filter(|&&i| (b[0]..=b[2]).contains(&(i % width)) && (b[1]..=b[3]).contains(&(i / width))).count()
+        };
         let rest_of_a_detection = |p: &[usize]| {
             let pb = bounds(p, width).unwrap_or([0; 4]);
-            fragments.iter().any(|(px, b)| inside(px, &pb) as f64 >= FRAGMENT_INSIDE * px.len() as f64 && inside(p, b) * 2 >= p.len())
+            fragments.iter().any(|(px, b)| {
+                inside(px, &pb) as f64 >= FRAGMENT_INSIDE * px.len() as f64 && inside(p, b) * 2 >= p.len()
+            })
         };
         // Label 0: free; usize::MAX: taken by a detected object's core.
         let mut label = vec![0usize; n];
@@ -444,7 +519,12 @@ impl WorkspacePrior {
                 }
             }
         }
-        regions.extend(patches(&|i| raised[i] && label[i] == 0).into_iter().filter(|p| !is_covered(p)).map(|p| p.into_iter().filter(|&i| !covered[i]).collect()));
+        regions.extend(
+            patches(&|i| raised[i] && label[i] == 0)
+                .into_iter()
+                .filter(|p| !is_covered(p))
+                .map(|p| p.into_iter().filter(|&i| !covered[i]).collect()),
+        );
         regions
             .into_iter()
             .filter(|p| p.len() >= min_area && p.len() <= n / 4 && !rest_of_a_detection(p))
@@ -454,7 +534,11 @@ impl WorkspacePrior {
                 let [x1, y1, x2, y2] = bounds(&patch, width)?;
                 // Pixel edges, as the segmentation's boxes: the last row and column end one further.
                 let bbox = [x1 as f32, y1 as f32, (x2 + 1) as f32, (y2 + 1) as f32];
-                (self.judge(&mask, depth, width, intr, Some(plane)) == Verdict::Object).then_some(DepthObject { area: patch.len(), mask, bbox })
+                (self.judge(&mask, depth, width, intr, Some(plane)) == Verdict::Object).then_some(DepthObject {
+                    area: patch.len(),
+                    mask,
+                    bbox,
+                })
             })
             .collect()
     }
@@ -498,7 +582,9 @@ mod tests {
         // The floor holds more points than the table: the nearer parallel plane still wins.
         let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
         assert!((plane.offset - 1.0).abs() < 1e-6 && (plane.normal.z + 1.0).abs() < 1e-6, "{plane:?}");
-        assert!(plane.in_region(80.0, 60.0, 0.0) && !plane.in_region(10.0, 60.0, 0.0) && !plane.in_region(150.0, 60.0, 0.0));
+        assert!(
+            plane.in_region(80.0, 60.0, 0.0) && !plane.in_region(10.0, 60.0, 0.0) && !plane.in_region(150.0, 60.0, 0.0)
+        );
         let prior = WorkspacePrior::default();
         let judge = |m: &[bool]| prior.judge(m, &d, w, &intr, Some(&plane));
         assert_eq!(judge(&rect_mask(w, h, 70..90, 50..70)), Verdict::Object, "the box");
@@ -508,9 +594,17 @@ mod tests {
         assert_eq!(judge(&rect_mask(w, h, 70..90, 60..80)), Verdict::Object);
         assert_eq!(judge(&rect_mask(w, h, 70..90, 55..90)), Verdict::Flat, "75 of 300 raised");
         let no_depth = vec![0f32; w * h];
-        assert_eq!(prior.judge(&rect_mask(w, h, 70..90, 50..70), &no_depth, w, &intr, Some(&plane)), Verdict::Object, "nothing to judge by");
+        assert_eq!(
+            prior.judge(&rect_mask(w, h, 70..90, 50..70), &no_depth, w, &intr, Some(&plane)),
+            Verdict::Object,
+            "nothing to judge by"
+        );
         let user = WorkspacePrior { mask: Some(rect_mask(w, h, 0..75, 0..h)), ..WorkspacePrior::default() };
-        assert_eq!(user.judge(&rect_mask(w, h, 70..90, 50..70), &d, w, &intr, Some(&plane)), Verdict::OutsideMask, "a quarter inside the user's mask");
+        assert_eq!(
+            user.judge(&rect_mask(w, h, 70..90, 50..70), &d, w, &intr, Some(&plane)),
+            Verdict::OutsideMask,
+            "a quarter inside the user's mask"
+        );
     }
 
     #[test]
@@ -530,7 +624,12 @@ mod tests {
         let hull = convex_hull(pts);
         assert_eq!(hull.len(), 4, "{hull:?}");
         let sp = SupportPlane { normal: Vector3::z(), offset: 1.0, hull, points: (0, 0) };
-        assert!(sp.in_region(1.0, 1.0, 0.0) && sp.in_region(2.0, 1.0, 0.0) && !sp.in_region(2.5, 1.0, 0.0) && sp.in_region(2.5, 1.0, 0.6));
+        assert!(
+            sp.in_region(1.0, 1.0, 0.0)
+                && sp.in_region(2.0, 1.0, 0.0)
+                && !sp.in_region(2.5, 1.0, 0.0)
+                && sp.in_region(2.5, 1.0, 0.6)
+        );
     }
 
     #[test]
@@ -544,15 +643,26 @@ mod tests {
         let found = prior.uncovered_objects(&d, w, &intr, &plane, std::slice::from_ref(&first), 50);
         assert_eq!(found.len(), 1, "the second box only");
         assert_eq!((found[0].bbox, found[0].area), ([95.0, 20.0, 110.0, 35.0], 225));
-        assert!(found[0].box_mask(w, 28).iter().all(|&v| (v - 1.0).abs() < 1e-6), "a box-filling mask is 1 in every cell");
+        assert!(
+            found[0].box_mask(w, 28).iter().all(|&v| (v - 1.0).abs() < 1e-6),
+            "a box-filling mask is 1 in every cell"
+        );
         assert_eq!(prior.uncovered_objects(&d, w, &intr, &plane, &[], 50).len(), 2, "nothing detected: both boxes");
         // A detection over a third of the second box's pixels makes it a detected object.
         let part = rect_mask(w, h, 95..100, 20..35);
         assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first.clone(), part], 50).is_empty());
         // A sparse detection (two 3 x 3 corners of the second box, 8 % of it) whose box spans the
         // box: the rest of a detected object, not a new one.
-        let corners: Vec<bool> = (0..w * h).map(|i| ((95..98).contains(&(i % w)) && (20..23).contains(&(i / w))) || ((107..110).contains(&(i % w)) && (32..35).contains(&(i / w)))).collect();
-        assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first.clone(), corners], 50).is_empty(), "a fragment's object");
+        let corners: Vec<bool> = (0..w * h)
+            .map(|i| {
+                ((95..98).contains(&(i % w)) && (20..23).contains(&(i / w)))
+                    || ((107..110).contains(&(i % w)) && (32..35).contains(&(i / w)))
+            })
+            .collect();
+        assert!(
+            prior.uncovered_objects(&d, w, &intr, &plane, &[first.clone(), corners], 50).is_empty(),
+            "a fragment's object"
+        );
         assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first], 300).is_empty(), "under the smallest area");
     }
 }

@@ -31,10 +31,28 @@ fn tmp() -> PathBuf {
 /// The arguments of a detect run on the scene, with `extra` appended.
 fn args(extra: &[&str]) -> Vec<String> {
     let mut a: Vec<String> = [
-        "detect", "--rgb", &scene("rgb.png"), "--depth", &scene("depth.png"), "--camera", &scene("camera.json"),
-        "--extrinsic", &scene("extrinsic.json"), "--seg-weights", &model("seg_small.safetensors"),
-        "--grasp-weights", &model("grasp_net_trained.safetensors"), "--min-size", "128", "--max-size", "160",
-        "--score-thresh", "0.3", "--crop-size", "64", "--no-workspace-prior",
+        "detect",
+        "--rgb",
+        &scene("rgb.png"),
+        "--depth",
+        &scene("depth.png"),
+        "--camera",
+        &scene("camera.json"),
+        "--extrinsic",
+        &scene("extrinsic.json"),
+        "--seg-weights",
+        &model("seg_small.safetensors"),
+        "--grasp-weights",
+        &model("grasp_net_trained.safetensors"),
+        "--min-size",
+        "128",
+        "--max-size",
+        "160",
+        "--score-thresh",
+        "0.3",
+        "--crop-size",
+        "64",
+        "--no-workspace-prior",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -90,10 +108,18 @@ fn grasps_are_equal_on_both_backends_and_in_the_robot_frame() {
         assert!((f(&c[0]) - (u - f(&cam["cx"])) * z / f(&cam["fx"])).abs() < 1e-9);
         assert!((f(&c[1]) - (v - f(&cam["cy"])) * z / f(&cam["fy"])).abs() < 1e-9);
         let r = &g["robot_xyz_m"];
-        assert!((f(&r[0]) - (0.40 - f(&c[1]))).abs() < 1e-9 && (f(&r[1]) - (0.10 - f(&c[0]))).abs() < 1e-9 && (f(&r[2]) - (0.90 - z)).abs() < 1e-9, "{g}");
+        assert!(
+            (f(&r[0]) - (0.40 - f(&c[1]))).abs() < 1e-9
+                && (f(&r[1]) - (0.10 - f(&c[0]))).abs() < 1e-9
+                && (f(&r[2]) - (0.90 - z)).abs() < 1e-9,
+            "{g}"
+        );
         assert!((f(&g["width_close_m"]) - 0.4 * f(&g["width_open_m"])).abs() < 1e-9);
         let bbox = &g["bbox"];
-        assert!(u >= f(&bbox[0]) - 1.0 && u <= f(&bbox[2]) + 1.0 && v >= f(&bbox[1]) - 1.0 && v <= f(&bbox[3]) + 1.0, "grasp off its object: {g}");
+        assert!(
+            u >= f(&bbox[0]) - 1.0 && u <= f(&bbox[2]) + 1.0 && v >= f(&bbox[1]) - 1.0 && v <= f(&bbox[3]) + 1.0,
+            "grasp off its object: {g}"
+        );
     }
     if common::gpu("ssgd detect CLI").is_none() {
         return;
@@ -123,7 +149,14 @@ fn fails(extra: &[&str], expect: &str) {
             None => a.extend([pair[0].to_string(), pair[1].to_string()]),
         }
     }
-    a.extend(["--backend".into(), "cpu".into(), "--json".into(), out.to_str().unwrap().into(), "--overlay".into(), ov.to_str().unwrap().into()]);
+    a.extend([
+        "--backend".into(),
+        "cpu".into(),
+        "--json".into(),
+        out.to_str().unwrap().into(),
+        "--overlay".into(),
+        ov.to_str().unwrap().into(),
+    ]);
     let o = ssgd(&a);
     let err = String::from_utf8_lossy(&o.stderr);
     let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
@@ -140,14 +173,24 @@ fn bad_input_is_a_clear_error() {
     let p = |n: &str| d.join(n).to_str().unwrap().to_string();
     let (w, h) = (152u32, 120u32);
     image::GrayImage::from_pixel(w, h, image::Luma([90])).save(p("depth8.png")).unwrap();
-    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w + 8, h, image::Luma([600])).save(p("depth_wide.png")).unwrap();
-    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w, h, image::Luma([0])).save(p("depth_zero.png")).unwrap();
-    ssgd::io::write_npy(Path::new(&p("depth_nan.npy")), &ssgd::Tensor::full(&[h as usize, w as usize], f32::NAN)).unwrap();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w + 8, h, image::Luma([600]))
+        .save(p("depth_wide.png"))
+        .unwrap();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w, h, image::Luma([0]))
+        .save(p("depth_zero.png"))
+        .unwrap();
+    ssgd::io::npy::write_npy(Path::new(&p("depth_nan.npy")), &ssgd::Tensor::full(&[h as usize, w as usize], f32::NAN))
+        .unwrap();
     let seg = std::fs::read(model("seg_small.safetensors")).unwrap();
     std::fs::write(p("truncated.safetensors"), &seg[..seg.len() / 3]).unwrap();
     std::fs::write(p("camera_bad.json"), r#"{"fx": 146.0, "fy": "wide"}"#).unwrap();
-    std::fs::write(p("camera_other.json"), r#"{"fx": 146.0, "fy": 146.0, "cx": 10, "cy": 10, "width": 640, "height": 480}"#).unwrap();
-    std::fs::write(p("extrinsic_scaled.json"), r#"{"T_robot_camera": [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}"#).unwrap();
+    std::fs::write(
+        p("camera_other.json"),
+        r#"{"fx": 146.0, "fy": 146.0, "cx": 10, "cy": 10, "width": 640, "height": 480}"#,
+    )
+    .unwrap();
+    std::fs::write(p("extrinsic_scaled.json"), r#"{"T_robot_camera": [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}"#)
+        .unwrap();
     // A segmentation file with one tensor of the wrong shape.
     let w = ssgd::weights::Weights::open(model("seg_small.safetensors")).unwrap();
     let tensors: Vec<(String, ssgd::Tensor)> = w
@@ -155,7 +198,11 @@ fn bad_input_is_a_clear_error() {
         .into_iter()
         .map(|n| {
             let t = w.get(&n).unwrap();
-            let t = if n == "roi_heads.box_head.fc7.weight" { ssgd::Tensor::zeros(&[t.shape()[0], t.shape()[1] + 1]) } else { t };
+            let t = if n == "roi_heads.box_head.fc7.weight" {
+                ssgd::Tensor::zeros(&[t.shape()[0], t.shape()[1] + 1])
+            } else {
+                t
+            };
             (n, t)
         })
         .collect();
@@ -169,7 +216,10 @@ fn bad_input_is_a_clear_error() {
     fails(&["--depth", &p("depth_nan.npy")], "no valid pixel");
     fails(&["--seg-weights", &p("truncated.safetensors")], "truncated.safetensors");
     fails(&["--seg-weights", &scene("rgb.png")], "not a valid safetensors file");
-    fails(&["--seg-weights", &model("grasp_net_trained.safetensors")], "missing tensor backbone.body.features.0.0.weight");
+    fails(
+        &["--seg-weights", &model("grasp_net_trained.safetensors")],
+        "missing tensor backbone.body.features.0.0.weight",
+    );
     fails(&["--grasp-weights", &model("seg_small.safetensors")], "neither an SS-GD grasp net nor a GR-ConvNet");
     fails(&["--seg-weights", &p("wrong_shape.safetensors")], "roi_heads.box_head.fc7");
     fails(&["--camera", &p("camera_bad.json")], "camera_bad.json");
@@ -196,12 +246,24 @@ fn oversized_image_is_an_error_on_the_gpu() {
     let d = tmp();
     let (w, h) = (4200u32, 4200u32);
     image::RgbImage::from_pixel(w, h, image::Rgb([100, 120, 140])).save(d.join("huge.png")).unwrap();
-    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w, h, image::Luma([600])).save(d.join("huge_depth.png")).unwrap();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w, h, image::Luma([600]))
+        .save(d.join("huge_depth.png"))
+        .unwrap();
     let out = d.join("huge.json");
     let a: Vec<String> = [
-        "detect", "--rgb", d.join("huge.png").to_str().unwrap(), "--depth", d.join("huge_depth.png").to_str().unwrap(),
-        "--seg-weights", &model("seg_small.safetensors"), "--grasp-weights", &model("grasp_net_trained.safetensors"),
-        "--backend", "gpu", "--json", out.to_str().unwrap(),
+        "detect",
+        "--rgb",
+        d.join("huge.png").to_str().unwrap(),
+        "--depth",
+        d.join("huge_depth.png").to_str().unwrap(),
+        "--seg-weights",
+        &model("seg_small.safetensors"),
+        "--grasp-weights",
+        &model("grasp_net_trained.safetensors"),
+        "--backend",
+        "gpu",
+        "--json",
+        out.to_str().unwrap(),
     ]
     .iter()
     .map(|s| s.to_string())
@@ -220,7 +282,8 @@ fn auto_backend_takes_a_hardware_gpu_or_the_cpu_with_a_notice() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    let software_only = ssgd::backend::gpu::GpuBackend::new().map_or(true, |g| g.context().info.device_type == wgpu::DeviceType::Cpu);
+    let software_only =
+        ssgd::backend::gpu::GpuBackend::new().map_or(true, |g| g.context().info.device_type == wgpu::DeviceType::Cpu);
     println!("auto chose {} ({}); stderr: {}", v["backend"], v["adapter"], err.trim());
     if software_only {
         assert_eq!(v["backend"], "cpu", "no hardware GPU: auto must run on the CPU");
@@ -239,7 +302,10 @@ fn the_workspace_prior_runs_the_same_on_both_backends() {
     assert!(ws["dropped_flat"].as_u64().unwrap() >= 1, "{ws}");
     assert!((f(&ws["support_plane"]["camera_height_m"]) - 0.6).abs() < 0.01, "{ws}");
     let off = detect("cpu");
-    assert!(cpu["grasps"].as_array().unwrap().len() < off["grasps"].as_array().unwrap().len(), "the prior drops grasps");
+    assert!(
+        cpu["grasps"].as_array().unwrap().len() < off["grasps"].as_array().unwrap().len(),
+        "the prior drops grasps"
+    );
     if common::gpu("ssgd detect CLI, workspace prior").is_none() {
         return;
     }
@@ -249,6 +315,21 @@ fn the_workspace_prior_runs_the_same_on_both_backends() {
     assert_eq!(gc.len(), gg.len());
     for (c, g) in gc.iter().zip(gg) {
         assert_eq!(c["object"], g["object"]);
-        assert!((f(&c["pixel"]["x"]) - f(&g["pixel"]["x"])).abs() <= 1.0 && (f(&c["pixel"]["y"]) - f(&g["pixel"]["y"])).abs() <= 1.0, "{c} vs {g}");
+        assert!(
+            (f(&c["pixel"]["x"]) - f(&g["pixel"]["x"])).abs() <= 1.0
+                && (f(&c["pixel"]["y"]) - f(&g["pixel"]["y"])).abs() <= 1.0,
+            "{c} vs {g}"
+        );
     }
+}
+
+/// Mesa's "XDG_RUNTIME_DIR is invalid or not set" lines (its device-select layer, on a machine
+/// without a login session) do not reach a user of the CLI.
+#[test]
+fn no_mesa_session_noise_without_xdg_runtime_dir() {
+    let o = Command::new(env!("CARGO_BIN_EXE_ssgd")).arg("info").env_remove("XDG_RUNTIME_DIR").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "stderr: {err}");
+    println!("ssgd info without XDG_RUNTIME_DIR: {} bytes of stderr", err.len());
 }

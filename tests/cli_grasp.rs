@@ -33,10 +33,14 @@ fn scene() -> PathBuf {
     });
     depth.save(dir.join("depth.png")).unwrap();
     for (i, b) in boxes.iter().enumerate() {
-        image::GrayImage::from_fn(W, H, |x, y| image::Luma([if inside(b, x, y) { 255 } else { 0 }])).save(dir.join(format!("m{i}.png"))).unwrap();
+        image::GrayImage::from_fn(W, H, |x, y| image::Luma([if inside(b, x, y) { 255 } else { 0 }]))
+            .save(dir.join(format!("m{i}.png")))
+            .unwrap();
     }
     image::GrayImage::from_pixel(W, H, image::Luma([60])).save(dir.join("depth8.png")).unwrap();
-    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(W + 2, H, image::Luma([600])).save(dir.join("depth_big.png")).unwrap();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(W + 2, H, image::Luma([600]))
+        .save(dir.join("depth_big.png"))
+        .unwrap();
     dir
 }
 
@@ -51,9 +55,24 @@ fn ssgd(args: &[&str]) -> std::process::Output {
 fn grasp(dir: &Path, backend: &str) -> serde_json::Value {
     let out = dir.join(format!("out-{backend}.json"));
     let o = ssgd(&[
-        "grasp", "--rgb", dir.join("rgb.png").to_str().unwrap(), "--depth", dir.join("depth.png").to_str().unwrap(),
-        "--grasp-weights", &weights(), "--mask", dir.join("m0.png").to_str().unwrap(), dir.join("m1.png").to_str().unwrap(),
-        "--crop-size", "64", "--backend", backend, "--json", out.to_str().unwrap(), "--overlay", dir.join(format!("ov-{backend}.png")).to_str().unwrap(),
+        "grasp",
+        "--rgb",
+        dir.join("rgb.png").to_str().unwrap(),
+        "--depth",
+        dir.join("depth.png").to_str().unwrap(),
+        "--grasp-weights",
+        &weights(),
+        "--mask",
+        dir.join("m0.png").to_str().unwrap(),
+        dir.join("m1.png").to_str().unwrap(),
+        "--crop-size",
+        "64",
+        "--backend",
+        backend,
+        "--json",
+        out.to_str().unwrap(),
+        "--overlay",
+        dir.join(format!("ov-{backend}.png")).to_str().unwrap(),
     ]);
     assert!(o.status.success(), "ssgd grasp --backend {backend} failed: {}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap()
@@ -78,7 +97,10 @@ fn one_grasp_per_object_on_both_backends() {
         assert_eq!(gpu["backend"], "gpu");
         for (c, g) in gs.iter().zip(gpu["grasps"].as_array().unwrap()) {
             for k in ["x", "y"] {
-                assert!((c["pixel"][k].as_f64().unwrap() - g["pixel"][k].as_f64().unwrap()).abs() <= 1.0, "pixel {k}: {c} vs {g}");
+                assert!(
+                    (c["pixel"][k].as_f64().unwrap() - g["pixel"][k].as_f64().unwrap()).abs() <= 1.0,
+                    "pixel {k}: {c} vs {g}"
+                );
             }
             assert!((c["angle_rad"].as_f64().unwrap() - g["angle_rad"].as_f64().unwrap()).abs() < 1f64.to_radians());
             assert!((c["quality"].as_f64().unwrap() - g["quality"].as_f64().unwrap()).abs() < 1e-3);
@@ -105,8 +127,23 @@ fn bad_input_is_a_clear_error() {
     let out = dir.join("never.json");
     let o = out.to_str().unwrap();
     let w = weights();
-    let base = |rgb: &str, depth: &str, w: &str| vec!["grasp".to_string(), "--rgb".into(), rgb.into(), "--depth".into(), depth.into(), "--grasp-weights".into(), w.into(), "--backend".into(), "cpu".into(), "--json".into(), o.into()];
-    let run = |args: Vec<String>, expect: &str| fails(&args.iter().map(String::as_str).collect::<Vec<_>>(), &out, expect);
+    let base = |rgb: &str, depth: &str, w: &str| {
+        vec![
+            "grasp".to_string(),
+            "--rgb".into(),
+            rgb.into(),
+            "--depth".into(),
+            depth.into(),
+            "--grasp-weights".into(),
+            w.into(),
+            "--backend".into(),
+            "cpu".into(),
+            "--json".into(),
+            o.into(),
+        ]
+    };
+    let run =
+        |args: Vec<String>, expect: &str| fails(&args.iter().map(String::as_str).collect::<Vec<_>>(), &out, expect);
     run(base(&p("missing.png"), &p("depth.png"), &w), "missing.png");
     run(base(&p("rgb.png"), &p("depth8.png"), &w), "16-bit");
     run(base(&p("rgb.png"), &p("depth_big.png"), &w), "130 x 96");

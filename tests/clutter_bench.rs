@@ -15,18 +15,35 @@ fn clutter_bench_clears_a_small_scene() {
     let out = std::env::temp_dir().join(format!("ssgd-clutter-{}", std::process::id()));
     let status = Command::new(&python)
         .current_dir(root)
-        .args(["tools/clutter_bench.py", "--methods", "ssgd", "grconvnet", "--light", "1", "--heavy", "0", "--light-objects", "4", "--ssgd"])
+        .args([
+            "tools/clutter_bench.py",
+            "--methods",
+            "ssgd",
+            "grconvnet",
+            "--light",
+            "1",
+            "--heavy",
+            "0",
+            "--light-objects",
+            "4",
+            "--ssgd",
+        ])
         .arg(env!("CARGO_BIN_EXE_ssgd"))
         .arg("--out")
         .arg(&out)
         .status()
         .unwrap();
     assert!(status.success(), "tools/clutter_bench.py failed");
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     for method in ["ssgd", "grconvnet"] {
         let t = &r[method]["light"]["total"];
         let attempts = t["successes"].as_u64().unwrap() + t["failures"].as_u64().unwrap();
-        println!("{method}: {} / {attempts} grasps held, {:.0} % cleared", t["successes"], 100.0 * t["cleared"].as_f64().unwrap());
+        println!(
+            "{method}: {} / {attempts} grasps held, {:.0} % cleared",
+            t["successes"],
+            100.0 * t["cleared"].as_f64().unwrap()
+        );
         assert!(attempts >= 1, "{method} attempted no grasp");
         assert!(t["sr"].as_f64().unwrap() >= 0.0 && t["sr"].as_f64().unwrap() <= 1.0);
     }

@@ -12,7 +12,12 @@ fn root() -> &'static Path {
 }
 
 fn ssgd(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ssgd")).current_dir(root()).args(args).env("XDG_RUNTIME_DIR", std::env::temp_dir()).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_ssgd"))
+        .current_dir(root())
+        .args(args)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap()
 }
 
 fn folder(name: &str) -> PathBuf {
@@ -30,11 +35,12 @@ fn folder(name: &str) -> PathBuf {
 /// least 800 pixels in view, and one on bare table (the top-left corner, which no object reaches).
 fn labels() -> (Value, usize) {
     let (w, h) = (640, 480);
-    let ids = ssgd::image_io::read_ids(&root().join("examples/scene_pile/mask.png"), w, h).unwrap();
+    let ids = ssgd::io::image::read_ids(&root().join("examples/scene_pile/mask.png"), w, h).unwrap();
     let n = *ids.iter().max().unwrap() as usize;
     let mut objects = Vec::new();
     for k in 1..=n as u32 {
-        let px: Vec<(f64, f64)> = ids.iter().enumerate().filter(|(_, &v)| v == k).map(|(i, _)| ((i % w) as f64, (i / w) as f64)).collect();
+        let px: Vec<(f64, f64)> =
+            ids.iter().enumerate().filter(|(_, &v)| v == k).map(|(i, _)| ((i % w) as f64, (i / w) as f64)).collect();
         if px.len() >= 800 {
             let (u, v) = px.iter().fold((0.0, 0.0), |s, p| (s.0 + p.0 / px.len() as f64, s.1 + p.1 / px.len() as f64));
             objects.push(json!([u, v, (px.len() as f64 / std::f64::consts::PI).sqrt() * 1.2, format!("object {k}")]));
@@ -52,7 +58,8 @@ fn the_example_as_a_labelled_frame_scores_as_expected() {
     let (objects, real) = labels();
     std::fs::write(d.join("objects.json"), objects.to_string()).unwrap();
     let overlays = d.join("overlays");
-    let o = ssgd(&["eval", "real", d.to_str().unwrap(), "--backend", "cpu", "--overlay-dir", overlays.to_str().unwrap()]);
+    let o =
+        ssgd(&["eval", "real", d.to_str().unwrap(), "--backend", "cpu", "--overlay-dir", overlays.to_str().unwrap()]);
     let table = String::from_utf8_lossy(&o.stderr);
     println!("{table}");
     assert!(o.status.success(), "{table}");

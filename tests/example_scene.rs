@@ -9,7 +9,7 @@
 //! nothing a parallel-jaw gripper can close on, and a detector is not expected to find it.
 
 use serde_json::Value;
-use ssgd::metrics::SceneGrasps;
+use ssgd::eval::metrics::SceneGrasps;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -24,7 +24,12 @@ fn example(name: &str) -> PathBuf {
 }
 
 fn ssgd(args: &[&str]) -> Value {
-    let o = Command::new(env!("CARGO_BIN_EXE_ssgd")).current_dir(root()).args(args).env("XDG_RUNTIME_DIR", std::env::temp_dir()).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_ssgd"))
+        .current_dir(root())
+        .args(args)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap();
     assert!(o.status.success(), "ssgd {args:?}: {}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap()
 }
@@ -34,13 +39,21 @@ fn the_example_pile_gets_one_grasp_per_visible_object_each_on_its_object() {
     let s = |p: PathBuf| p.to_str().unwrap().to_string();
     let (rgb, depth, camera) = (s(example("rgb.png")), s(example("depth.png")), s(example("camera.json")));
     let result = ssgd(&["detect", "--backend", "cpu", "--rgb", &rgb, "--depth", &depth, "--camera", &camera]);
-    let (w, h) = (result["image"]["width"].as_u64().unwrap() as usize, result["image"]["height"].as_u64().unwrap() as usize);
-    let ids = ssgd::image_io::read_ids(&example("mask.png"), w, h).unwrap();
+    let (w, h) =
+        (result["image"]["width"].as_u64().unwrap() as usize, result["image"]["height"].as_u64().unwrap() as usize);
+    let ids = ssgd::io::image::read_ids(&example("mask.png"), w, h).unwrap();
     let grasps = result["grasps"].as_array().unwrap();
-    let centres: Vec<(f32, f32)> = grasps.iter().map(|g| (g["pixel"]["x"].as_f64().unwrap() as f32, g["pixel"]["y"].as_f64().unwrap() as f32)).collect();
+    let centres: Vec<(f32, f32)> = grasps
+        .iter()
+        .map(|g| (g["pixel"]["x"].as_f64().unwrap() as f32, g["pixel"]["y"].as_f64().unwrap() as f32))
+        .collect();
     let tally = SceneGrasps::new(&ids, w, &centres);
     for ((g, &(x, y)), on) in grasps.iter().zip(&centres).zip(&tally.on) {
-        println!("grasp at ({x}, {y}) score {:.3} quality {:.3}: on object {on}", g["score"].as_f64().unwrap(), g["quality"].as_f64().unwrap());
+        println!(
+            "grasp at ({x}, {y}) score {:.3} quality {:.3}: on object {on}",
+            g["score"].as_f64().unwrap(),
+            g["quality"].as_f64().unwrap()
+        );
     }
     for k in 1..tally.area.len() {
         println!("object {k}: {} px in view, {} grasp(s)", tally.area[k], tally.hits[k]);

@@ -12,7 +12,7 @@ use common::{assert_close, gpu, random, scaled, ErrorTable};
 use ssgd::backend::cpu::CpuBackend;
 use ssgd::backend::gpu::GpuBackend;
 use ssgd::backend::Backend;
-use ssgd::ops::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis};
+use ssgd::core::shapes::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, SliceAxis};
 use ssgd::Tensor;
 
 const TOL: f32 = 1e-4;
@@ -31,7 +31,21 @@ fn conv2d_matches_cpu() {
     let cpu = CpuBackend;
     let mut table = ErrorTable::default();
     // (n, cin, h, w, cout, (kh, kw), stride, padding, dilation, groups, bias, residual, act)
-    type Case = (usize, usize, usize, usize, usize, (usize, usize), (usize, usize), (usize, usize), (usize, usize), usize, bool, bool, Activation);
+    type Case = (
+        usize,
+        usize,
+        usize,
+        usize,
+        usize,
+        (usize, usize),
+        (usize, usize),
+        (usize, usize),
+        (usize, usize),
+        usize,
+        bool,
+        bool,
+        Activation,
+    );
     let cases: Vec<Case> = vec![
         (1, 3, 17, 19, 8, (3, 3), (1, 1), (1, 1), (1, 1), 1, true, false, Activation::None),
         (2, 4, 13, 11, 6, (3, 3), (2, 2), (1, 1), (1, 1), 2, true, false, Activation::Relu),
@@ -45,12 +59,14 @@ fn conv2d_matches_cpu() {
         (1, 256, 9, 7, 129, (3, 3), (1, 1), (1, 1), (1, 1), 1, true, true, Activation::None),
         (1, 6, 5, 5, 9, (5, 5), (3, 3), (2, 2), (1, 1), 3, true, false, Activation::None),
     ];
-    for (i, &(n, cin, h, w, cout, k, stride, padding, dilation, groups, bias, residual, act)) in cases.iter().enumerate() {
+    for (i, &(n, cin, h, w, cout, k, stride, padding, dilation, groups, bias, residual, act)) in
+        cases.iter().enumerate()
+    {
         let p = Conv2d { stride, padding, dilation, groups, activation: act };
         let x = random(&[n, cin, h, w], 10 + i as u64);
         let wt = scaled(&random(&[cout, cin / groups, k.0, k.1], 20 + i as u64), 0.3);
         let b = random(&[cout], 30 + i as u64);
-        let out_shape = ssgd::ops::conv2d_shape(x.shape(), wt.shape(), None, &p).unwrap();
+        let out_shape = ssgd::core::shapes::conv2d_shape(x.shape(), wt.shape(), None, &p).unwrap();
         let r = random(&out_shape, 40 + i as u64);
         let expect = cpu.conv2d(&x, &wt, bias.then_some(&b), residual.then_some(&r), &p).unwrap();
         let (gx, gw, gb, gr) = (up(&g, &x), up(&g, &wt), up(&g, &b), up(&g, &r));
@@ -66,7 +82,8 @@ fn conv_transpose2d_matches_cpu() {
     let cpu = CpuBackend;
     let mut table = ErrorTable::default();
     // (n, cin, h, w, cout, (kh, kw), stride, padding, output_padding, dilation, groups, bias, act)
-    type Case = (usize, usize, usize, usize, usize, (usize, usize), usize, usize, usize, usize, usize, bool, Activation);
+    type Case =
+        (usize, usize, usize, usize, usize, (usize, usize), usize, usize, usize, usize, usize, bool, Activation);
     let cases: Vec<Case> = vec![
         (1, 8, 7, 9, 4, (4, 4), 2, 1, 0, 1, 1, true, Activation::Relu),
         (2, 6, 5, 5, 6, (3, 3), 2, 1, 1, 1, 2, true, Activation::None),
@@ -76,7 +93,14 @@ fn conv_transpose2d_matches_cpu() {
         (1, 16, 28, 28, 8, (4, 4), 2, 1, 0, 1, 1, true, Activation::Relu),
     ];
     for (i, &(n, cin, h, w, cout, k, s, pad, op, dil, groups, bias, act)) in cases.iter().enumerate() {
-        let p = ConvTranspose2d { stride: (s, s), padding: (pad, pad), output_padding: (op, op), dilation: (dil, dil), groups, activation: act };
+        let p = ConvTranspose2d {
+            stride: (s, s),
+            padding: (pad, pad),
+            output_padding: (op, op),
+            dilation: (dil, dil),
+            groups,
+            activation: act,
+        };
         let x = random(&[n, cin, h, w], 100 + i as u64);
         let wt = scaled(&random(&[cin, cout / groups, k.0, k.1], 110 + i as u64), 0.3);
         let b = random(&[cout], 120 + i as u64);
@@ -150,7 +174,10 @@ fn norms_softmax_activations_match_cpu() {
             let x = scaled(&random(&[*n], 350 + i as u64), 6.0);
             let expect = cpu.activation(&x, act).unwrap();
             let got = down(&g, &g.activation(&up(&g, &x), act).unwrap());
-            table.record(&format!("{act:?}").to_lowercase(), assert_close(&format!("{act:?} n={n}"), &got, &expect, TOL));
+            table.record(
+                &format!("{act:?}").to_lowercase(),
+                assert_close(&format!("{act:?} n={n}"), &got, &expect, TOL),
+            );
         }
     }
     table.print("GPU vs CPU");
@@ -175,7 +202,10 @@ fn elementwise_pool_resize_match_cpu() {
             let (x, y) = (random(a, 400 + i as u64), random(b, 410 + i as u64));
             let expect = cpu.binary(&x, &y, op).unwrap();
             let got = down(&g, &g.binary(&up(&g, &x), &up(&g, &y), op).unwrap());
-            table.record(&format!("{op:?}").to_lowercase(), assert_close(&format!("{op:?} {a:?} {b:?}"), &got, &expect, TOL));
+            table.record(
+                &format!("{op:?}").to_lowercase(),
+                assert_close(&format!("{op:?} {a:?} {b:?}"), &got, &expect, TOL),
+            );
         }
     }
     for (i, shape) in [vec![2, 3, 7, 9], vec![1, 64, 1, 1], vec![1, 2, 33, 65]].iter().enumerate() {
@@ -211,7 +241,10 @@ fn elementwise_pool_resize_match_cpu() {
             let x = random(shape, 440 + i as u64);
             let expect = cpu.resize(&x, *size, mode).unwrap();
             let got = down(&g, &g.resize(&up(&g, &x), *size, mode).unwrap());
-            table.record(&format!("resize {mode:?}").to_lowercase(), assert_close(&format!("{mode:?} {shape:?}->{size:?}"), &got, &expect, TOL));
+            table.record(
+                &format!("resize {mode:?}").to_lowercase(),
+                assert_close(&format!("{mode:?} {shape:?}->{size:?}"), &got, &expect, TOL),
+            );
         }
     }
     table.print("GPU vs CPU");
@@ -327,7 +360,7 @@ fn shape_errors_are_reported() {
 /// not, maps padded to whole windows, a map smaller than the window (shift switched off).
 #[test]
 fn window_attention_matches_cpu() {
-    use ssgd::ops::WindowAttention;
+    use ssgd::core::shapes::WindowAttention;
     let Some(g) = gpu("window attention") else { return };
     let cpu = CpuBackend;
     let mut table = ErrorTable::default();
@@ -348,7 +381,10 @@ fn window_attention_matches_cpu() {
         let rel = random(&[heads, ws * ws, ws * ws], 820 + i as u64);
         let expect = cpu.window_attention(&qkv, &bias, &rel, &p).unwrap();
         let got = down(&g, &g.window_attention(&up(&g, &qkv), &up(&g, &bias), &up(&g, &rel), &p).unwrap());
-        table.record(&format!("window_attention ws{ws}"), assert_close(&format!("window attention case {i}"), &got, &expect, TOL));
+        table.record(
+            &format!("window_attention ws{ws}"),
+            assert_close(&format!("window attention case {i}"), &got, &expect, TOL),
+        );
     }
     table.print("GPU vs CPU");
 }
@@ -357,7 +393,7 @@ fn window_attention_matches_cpu() {
 /// crops at scale 1 and 2 and partly outside the frame, both normalisations.
 #[test]
 fn mask_d_matches_cpu() {
-    use ssgd::ops::{InputLayout, MaskD};
+    use ssgd::core::shapes::{InputLayout, MaskD};
     let Some(g) = gpu("mask_d") else { return };
     let cpu = CpuBackend;
     let mut table = ErrorTable::default();
@@ -366,13 +402,16 @@ fn mask_d_matches_cpu() {
     let depth = Tensor::from_fn(&[h * w], |i| 0.5 + ((i * 13) % 100) as f32 / 200.0);
     let frame = Tensor::new(&[1, 4, h, w], [rgb.data(), depth.data()].concat()).unwrap();
     let masks = Tensor::from_fn(&[3, 28, 28], |i| ((i * 7919) % 1000) as f32 / 1000.0);
-    let boxes = Tensor::new(&[3, 4], vec![5.0, 4.0, 30.5, 40.2, 40.0, 10.0, 69.0, 49.0, -3.0, 20.0, 20.0, 60.0]).unwrap();
+    let boxes =
+        Tensor::new(&[3, 4], vec![5.0, 4.0, 30.5, 40.2, 40.0, 10.0, 69.0, 49.0, -3.0, 20.0, 20.0, 60.0]).unwrap();
     let crops = Tensor::new(&[3, 3], vec![0.0, 0.0, 1.0, 30.0, 10.0, 1.0, -10.0, -5.0, 2.0]).unwrap();
     for layout in [InputLayout::MaskD, InputLayout::RgbD, InputLayout::DepthRgb] {
         let p = MaskD { size: 32, layout, mask_thresh: 0.5 };
         let expect = cpu.mask_d(&frame, &masks, &boxes, &crops, &p).unwrap();
         let got = down(&g, &g.mask_d(&up(&g, &frame), &up(&g, &masks), &up(&g, &boxes), &up(&g, &crops), &p).unwrap());
-        let mask_of = |t: &Tensor| -> Vec<f32> { (0..3).flat_map(|k| t.data()[(k * 5 + 4) * 1024..(k * 5 + 5) * 1024].to_vec()).collect() };
+        let mask_of = |t: &Tensor| -> Vec<f32> {
+            (0..3).flat_map(|k| t.data()[(k * 5 + 4) * 1024..(k * 5 + 5) * 1024].to_vec()).collect()
+        };
         assert_eq!(mask_of(&got), mask_of(&expect), "crop masks");
         assert!(mask_of(&got).contains(&1.0) && mask_of(&got).contains(&0.0), "masks are not trivial");
         table.record("mask_d", assert_close(&format!("mask_d {layout:?}"), &got, &expect, TOL));

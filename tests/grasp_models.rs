@@ -73,8 +73,11 @@ fn shared_grconvnet() -> Option<(Weights, Tensor, Vec<Tensor>)> {
         return None;
     }
     let w = Weights::open(dir.join("grconvnet3-cornell-rgbd-ch16.safetensors")).unwrap();
-    let x = ssgd::io::read_npy(&dir.join("golden_input.npy")).unwrap();
-    let outs = ["pos", "cos", "sin", "width"].iter().map(|k| ssgd::io::read_npy(&dir.join(format!("golden_{k}.npy"))).unwrap()).collect();
+    let x = ssgd::io::npy::read_npy(&dir.join("golden_input.npy")).unwrap();
+    let outs = ["pos", "cos", "sin", "width"]
+        .iter()
+        .map(|k| ssgd::io::npy::read_npy(&dir.join(format!("golden_{k}.npy"))).unwrap())
+        .collect();
     Some((w, x, outs))
 }
 
@@ -103,7 +106,8 @@ fn batch_equals_single_runs() {
             }
         }
     };
-    let item = |i: usize| Tensor::new(&[1, 4, 64, 64], input.data()[i * 4 * 64 * 64..(i + 1) * 4 * 64 * 64].to_vec()).unwrap();
+    let item =
+        |i: usize| Tensor::new(&[1, 4, 64, 64], input.data()[i * 4 * 64 * 64..(i + 1) * 4 * 64 * 64].to_vec()).unwrap();
     check("CPU", run(&CpuBackend, &w, &input), (0..3).map(|i| run(&CpuBackend, &w, &item(i))).collect());
     if let Some(g) = gpu("batch = singles") {
         check("GPU", run(&g, &w, &input), (0..3).map(|i| run(&g, &w, &item(i))).collect());

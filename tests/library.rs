@@ -18,8 +18,8 @@ fn fixtures() -> &'static Path {
 
 fn frame() -> RgbdFrame {
     let dir = fixtures().join("scene_small");
-    let (w, h, rgb) = ssgd::image_io::read_rgb(&dir.join("rgb.png")).unwrap();
-    let (_, _, depth) = ssgd::image_io::read_depth(&dir.join("depth.png"), 0.001).unwrap();
+    let (w, h, rgb) = ssgd::io::image::read_rgb(&dir.join("rgb.png")).unwrap();
+    let (_, _, depth) = ssgd::io::image::read_depth(&dir.join("depth.png"), 0.001).unwrap();
     RgbdFrame::new(w, h, rgb, depth).unwrap()
 }
 
@@ -33,7 +33,10 @@ fn options() -> DetectorOptions {
 }
 
 fn weights() -> (Weights, Weights) {
-    (Weights::open(fixtures().join("seg_small.safetensors")).unwrap(), Weights::open(fixtures().join("grasp_net_trained.safetensors")).unwrap())
+    (
+        Weights::open(fixtures().join("seg_small.safetensors")).unwrap(),
+        Weights::open(fixtures().join("grasp_net_trained.safetensors")).unwrap(),
+    )
 }
 
 #[test]
@@ -51,7 +54,15 @@ fn repeated_detection_does_not_grow_gpu_memory() {
     let Some(g) = common::gpu("200 detections") else { return };
     let (seg, grasp) = weights();
     let mut opts = options();
-    opts.seg = SegConfig { min_size: 64, max_size: 80, rpn_pre_nms_top_n: 200, rpn_post_nms_top_n: 100, detections_per_img: 3, box_score_thresh: 0.1, ..SegConfig::default() };
+    opts.seg = SegConfig {
+        min_size: 64,
+        max_size: 80,
+        rpn_pre_nms_top_n: 200,
+        rpn_post_nms_top_n: 100,
+        detections_per_img: 3,
+        box_score_thresh: 0.1,
+        ..SegConfig::default()
+    };
     opts.crop_size = 32;
     let detector = Detector::new(g, &seg, &grasp, opts).unwrap();
     let f = frame();
@@ -69,7 +80,10 @@ fn repeated_detection_does_not_grow_gpu_memory() {
         sizes.push(detector.backend().pool_bytes());
     }
     println!("GPU pool after the first detection: {after_first} bytes; after 200: {} bytes", sizes.last().unwrap());
-    assert!(sizes.iter().all(|&s| s == after_first), "the pool grew after the first detection: {after_first} then {sizes:?}");
+    assert!(
+        sizes.iter().all(|&s| s == after_first),
+        "the pool grew after the first detection: {after_first} then {sizes:?}"
+    );
 }
 
 #[test]
@@ -78,8 +92,10 @@ fn detector_on_the_callers_device() {
         return;
     }
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).expect("an adapter");
-    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default())).expect("a device");
+    let adapter =
+        pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).expect("an adapter");
+    let (device, queue) =
+        pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default())).expect("a device");
     let (seg, grasp) = weights();
     let on_callers = Detector::with_device(device, queue, adapter.get_info(), &seg, &grasp, options()).unwrap();
     println!("caller's device: {}", on_callers.backend().name());

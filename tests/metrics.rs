@@ -4,8 +4,9 @@
 //! they must agree to rounding (1e-12), and every verdict must be the same.
 
 use serde_json::Value;
-use ssgd::datasets;
-use ssgd::metrics::{grasp_correct, max_iou, GraspPolygon, Rect};
+use ssgd::eval::datasets;
+use ssgd::eval::metrics::{grasp_correct, max_iou};
+use ssgd::grasp::rectangle::{GraspPolygon, Rect};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -22,7 +23,8 @@ fn polygons(v: &Value) -> Vec<GraspPolygon> {
         .unwrap()
         .iter()
         .map(|p| {
-            let pts: Vec<[f64; 2]> = p.as_array().unwrap().iter().map(|q| [q[0].as_f64().unwrap(), q[1].as_f64().unwrap()]).collect();
+            let pts: Vec<[f64; 2]> =
+                p.as_array().unwrap().iter().map(|q| [q[0].as_f64().unwrap(), q[1].as_f64().unwrap()]).collect();
             GraspPolygon { points: [pts[0], pts[1], pts[2], pts[3]] }
         })
         .collect()
@@ -68,7 +70,10 @@ fn cornell_and_jacquard_readers_match_grconvnet() {
     assert_same_polygons(&rects, &polygons(&r["cornell"]), "Cornell (NaN and truncated rectangles skipped)");
     let (w, h) = (r["cornell_size"][0].as_u64().unwrap() as usize, r["cornell_size"][1].as_u64().unwrap() as usize);
     let crop = datasets::cornell_crop(&rects, w, h, 224);
-    assert_eq!([crop.0 as u64, crop.1 as u64], [r["cornell_crop"][0].as_u64().unwrap(), r["cornell_crop"][1].as_u64().unwrap()]);
+    assert_eq!(
+        [crop.0 as u64, crop.1 as u64],
+        [r["cornell_crop"][0].as_u64().unwrap(), r["cornell_crop"][1].as_u64().unwrap()]
+    );
 
     let jac = datasets::jacquard_samples(&fixture_dir().join("jacquard")).unwrap();
     assert_eq!(jac.len(), 1);
@@ -111,7 +116,9 @@ fn eval(layout: &str, weights: &str) -> Value {
 
 #[test]
 fn eval_grasp_runs_on_cornell_and_jacquard_layouts() {
-    for (layout, weights, rects) in [("cornell", "grasp_net_trained.safetensors", 2), ("jacquard", "grconvnet_small.safetensors", 3)] {
+    for (layout, weights, rects) in
+        [("cornell", "grasp_net_trained.safetensors", 2), ("jacquard", "grconvnet_small.safetensors", 3)]
+    {
         let v = eval(layout, weights);
         println!("eval {layout} with {weights}: {v}");
         assert_eq!(v["dataset"], layout);
@@ -177,6 +184,10 @@ fn eval_seg_reads_graspnet_layout_like_coco() {
     let c = run(&["--coco", dir.join("ann.json").to_str().unwrap(), "--images", cam.to_str().unwrap()]);
     println!("graspnet layout: {g}\ncoco: {c}");
     assert_eq!((g["images"].clone(), g["objects"].clone()), (serde_json::json!(1), serde_json::json!(2)));
-    assert_eq!((&g["mask_ap50"], &g["mean_iou"]), (&c["mask_ap50"], &c["mean_iou"]), "the two layouts hold the same ground truth");
+    assert_eq!(
+        (&g["mask_ap50"], &g["mean_iou"]),
+        (&c["mask_ap50"], &c["mean_iou"]),
+        "the two layouts hold the same ground truth"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -4,8 +4,9 @@
 //! reference functions; the grasp rectangle against a hand computation.
 
 use serde_json::Value;
+use ssgd::backend::cpu::mask_d::{grconvnet_input, mask_d_input};
+use ssgd::core::sampling::Crop;
 use ssgd::grasp::decode::{decode, peak_local_max, DecodeParams, Map};
-use ssgd::grasp::input::{grconvnet_input, mask_d_input, Crop};
 use ssgd::grasp::ImageGrasp;
 use ssgd::weights::Weights;
 
@@ -31,19 +32,38 @@ fn decoding_equals_published_pipeline() {
     let p = DecodeParams::default();
     for c in &cases {
         let n = c["name"].as_str().unwrap();
-        let d = decode(&map(&w, &format!("{n}.pos")), &map(&w, &format!("{n}.cos")), &map(&w, &format!("{n}.sin")), &map(&w, &format!("{n}.width")), &p);
-        let (eq, ea, ew) = (max_diff(&d.q.data, &map(&w, &format!("{n}.q")).data), max_diff(&d.angle.data, &map(&w, &format!("{n}.angle")).data), max_diff(&d.width.data, &map(&w, &format!("{n}.width_px")).data));
+        let d = decode(
+            &map(&w, &format!("{n}.pos")),
+            &map(&w, &format!("{n}.cos")),
+            &map(&w, &format!("{n}.sin")),
+            &map(&w, &format!("{n}.width")),
+            &p,
+        );
+        let (eq, ea, ew) = (
+            max_diff(&d.q.data, &map(&w, &format!("{n}.q")).data),
+            max_diff(&d.angle.data, &map(&w, &format!("{n}.angle")).data),
+            max_diff(&d.width.data, &map(&w, &format!("{n}.width_px")).data),
+        );
         println!("{n}: max |diff| quality {eq:.2e}, angle {ea:.2e} rad, width {ew:.2e} px");
         assert!(eq <= 1e-5 && ea <= 1e-5 && ew <= 1e-5 * 150.0, "{n}: smoothed maps differ ({eq}, {ea}, {ew})");
         let peaks = peak_local_max(&d.q, p.min_distance, p.threshold_abs, 10);
-        let expect: Vec<(usize, usize)> = c["peaks"].as_array().unwrap().iter().map(|rc| (rc[0].as_u64().unwrap() as usize, rc[1].as_u64().unwrap() as usize)).collect();
+        let expect: Vec<(usize, usize)> = c["peaks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|rc| (rc[0].as_u64().unwrap() as usize, rc[1].as_u64().unwrap() as usize))
+            .collect();
         assert!(!expect.is_empty(), "{n}: fixture has peaks");
         assert_eq!(peaks, expect, "{n}: peaks");
         for (i, &(r, col)) in peaks.iter().enumerate() {
             let ang = c["peak_angle"][i].as_f64().unwrap() as f32;
             let wid = c["peak_width"][i].as_f64().unwrap() as f32;
             assert!((d.angle.at(r, col) - ang).abs() <= 1e-5, "{n} peak {i}: angle {} vs {ang}", d.angle.at(r, col));
-            assert!((d.width.at(r, col) - wid).abs() / wid.max(1.0) <= 1e-5, "{n} peak {i}: width {} vs {wid}", d.width.at(r, col));
+            assert!(
+                (d.width.at(r, col) - wid).abs() / wid.max(1.0) <= 1e-5,
+                "{n} peak {i}: width {} vs {wid}",
+                d.width.at(r, col)
+            );
         }
     }
 }

@@ -9,8 +9,8 @@ mod common;
 use common::{gpu, rel_err};
 use ssgd::backend::cpu::CpuBackend;
 use ssgd::backend::Backend;
-use ssgd::detection::iou;
 use ssgd::models::segmentation::{SegConfig, SegmentationModel};
+use ssgd::segmentation::boxes::iou;
 use ssgd::weights::Weights;
 use ssgd::Tensor;
 
@@ -20,7 +20,11 @@ fn fixture() -> Weights {
 
 fn config(w: &Weights) -> SegConfig {
     let c: serde_json::Value = serde_json::from_str(w.meta("ssgd.config").unwrap()).unwrap();
-    SegConfig { min_size: c["min_size"].as_u64().unwrap() as usize, max_size: c["max_size"].as_u64().unwrap() as usize, ..SegConfig::default() }
+    SegConfig {
+        min_size: c["min_size"].as_u64().unwrap() as usize,
+        max_size: c["max_size"].as_u64().unwrap() as usize,
+        ..SegConfig::default()
+    }
 }
 
 fn boxes(t: &Tensor) -> Vec<[f32; 4]> {

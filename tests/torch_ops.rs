@@ -11,8 +11,8 @@ use common::{gpu, rel_err, ErrorTable};
 use serde_json::Value;
 use ssgd::backend::cpu::CpuBackend;
 use ssgd::backend::Backend;
+use ssgd::core::shapes::{Activation, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis};
 use ssgd::nn::{fold_batch_norm, BatchNorm};
-use ssgd::ops::{Activation, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis};
 use ssgd::weights::Weights;
 use ssgd::Tensor;
 
@@ -52,7 +52,13 @@ fn run_case<B: Backend>(b: &B, w: &Weights, name: &str, op: &str, p: &Value) -> 
     };
     let out = match op {
         "conv2d" => {
-            let c = Conv2d { stride: pair(&p["stride"]), padding: pair(&p["padding"]), dilation: pair(&p["dilation"]), groups: p["groups"].as_u64().unwrap() as usize, activation: act(&p["act"]) };
+            let c = Conv2d {
+                stride: pair(&p["stride"]),
+                padding: pair(&p["padding"]),
+                dilation: pair(&p["dilation"]),
+                groups: p["groups"].as_u64().unwrap() as usize,
+                activation: act(&p["act"]),
+            };
             b.conv2d(&x, &up("w").unwrap(), up("b").as_ref(), None, &c)
         }
         "conv_transpose2d" => {
@@ -74,7 +80,9 @@ fn run_case<B: Backend>(b: &B, w: &Weights, name: &str, op: &str, p: &Value) -> 
             let (s, t) = bn().scale_shift();
             b.batch_norm(&x, &b.upload(&s).unwrap(), &b.upload(&t).unwrap())
         }
-        "matmul" => b.matmul(&x, &up("y").unwrap(), up("b").as_ref(), p["transpose_b"].as_bool().unwrap(), Activation::None),
+        "matmul" => {
+            b.matmul(&x, &up("y").unwrap(), up("b").as_ref(), p["transpose_b"].as_bool().unwrap(), Activation::None)
+        }
         "layer_norm" => b.layer_norm(&x, &up("w").unwrap(), &up("b").unwrap(), p["eps"].as_f64().unwrap() as f32),
         "softmax" => b.softmax(&x),
         "activation" => b.activation(&x, act(&p["act"])),

@@ -10,7 +10,7 @@ score): training scenes, or a validation set generated from the test split with 
 With `--f1-tolerance T` it takes the highest threshold whose F1 is within T of the best instead
 (more precision for a negligible loss of F1).
 
-Usage: .venv/bin/python tools/set_score_thresh.py --weights weights/ssgd_seg.safetensors --scenes data/train [--count 40] [--f1-tolerance 0.005]
+Usage: .venv/bin/python tools/set_score_thresh.py --weights weights/ssgd_seg.safetensors --scenes data/train [data/more ...] [--count 40] [--f1-tolerance 0.005]
 """
 import argparse
 import json
@@ -30,8 +30,8 @@ from seg_reference import build  # noqa: E402
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--weights", required=True)
-    ap.add_argument("--scenes", required=True)
-    ap.add_argument("--count", type=int, default=40)
+    ap.add_argument("--scenes", required=True, nargs="+", help="one or more scene folders, pooled")
+    ap.add_argument("--count", type=int, default=40, help="scenes taken from each folder")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--f1-tolerance", type=float, default=0.0,
                     help="take the highest threshold whose F1 is within this of the best (precision first: a spurious grasp costs a robot more than a missed object)")
@@ -45,7 +45,7 @@ def main():
     tensors = load_file(args.weights)
     model.load_state_dict(tensors, strict=False)
     model.eval()
-    dirs = sorted(os.path.join(args.scenes, d) for d in os.listdir(args.scenes) if d.startswith("scene_"))[:args.count]
+    dirs = [d for root in args.scenes for d in sorted(os.path.join(root, d) for d in os.listdir(root) if d.startswith("scene_"))[:args.count]]
     records, truth_total = [], 0
     with torch.inference_mode():
         for i, d in enumerate(dirs):
@@ -78,7 +78,7 @@ def main():
     cfg["score_thresh"] = best[1]
     meta["ssgd.config"] = json.dumps(cfg)
     save_file(tensors, args.weights, metadata=meta)
-    print(f"score_thresh {best[1]} (F1 {best[0]:.3f} on {len(dirs)} scenes of {args.scenes}) written to {args.weights}")
+    print(f"score_thresh {best[1]} (F1 {best[0]:.3f} on {len(dirs)} scenes of {' '.join(args.scenes)}) written to {args.weights}")
 
 
 if __name__ == "__main__":

@@ -5,9 +5,12 @@
 //! fraction of these models' work and are memory-bound).
 
 use super::Backend;
-use crate::error::Result;
-use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
-use crate::tensor::Tensor;
+use crate::core::error::Result;
+use crate::core::shapes::{
+    self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis,
+    WindowAttention,
+};
+use crate::core::tensor::Tensor;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Counts the FLOPs of the ops run through it on `inner`.
@@ -47,13 +50,26 @@ impl<B: Backend> Backend for FlopCounter<B> {
     fn shape<'a>(&self, t: &'a Self::Tensor) -> &'a [usize] {
         self.inner.shape(t)
     }
-    fn conv2d(&self, x: &Self::Tensor, w: &Self::Tensor, bias: Option<&Self::Tensor>, residual: Option<&Self::Tensor>, p: &Conv2d) -> Result<Self::Tensor> {
+    fn conv2d(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        residual: Option<&Self::Tensor>,
+        p: &Conv2d,
+    ) -> Result<Self::Tensor> {
         let y = self.inner.conv2d(x, w, bias, residual, p)?;
         let per_output: usize = self.inner.shape(w)[1..].iter().product();
         self.count(2 * self.inner.shape(&y).iter().product::<usize>() * per_output);
         Ok(y)
     }
-    fn conv_transpose2d(&self, x: &Self::Tensor, w: &Self::Tensor, bias: Option<&Self::Tensor>, p: &ConvTranspose2d) -> Result<Self::Tensor> {
+    fn conv_transpose2d(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        p: &ConvTranspose2d,
+    ) -> Result<Self::Tensor> {
         let y = self.inner.conv_transpose2d(x, w, bias, p)?;
         // Every input value meets (Cout / groups) * kh * kw weights.
         let per_input: usize = self.inner.shape(w)[1..].iter().product();
@@ -63,22 +79,46 @@ impl<B: Backend> Backend for FlopCounter<B> {
     fn batch_norm(&self, x: &Self::Tensor, scale: &Self::Tensor, shift: &Self::Tensor) -> Result<Self::Tensor> {
         self.inner.batch_norm(x, scale, shift)
     }
-    fn matmul(&self, a: &Self::Tensor, b: &Self::Tensor, bias: Option<&Self::Tensor>, transpose_b: bool, act: Activation) -> Result<Self::Tensor> {
-        let s = ops::matmul_shape(self.inner.shape(a), self.inner.shape(b), transpose_b, bias.map(|t| self.inner.shape(t)))?;
+    fn matmul(
+        &self,
+        a: &Self::Tensor,
+        b: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        transpose_b: bool,
+        act: Activation,
+    ) -> Result<Self::Tensor> {
+        let s = shapes::matmul_shape(
+            self.inner.shape(a),
+            self.inner.shape(b),
+            transpose_b,
+            bias.map(|t| self.inner.shape(t)),
+        )?;
         self.count(2 * s.batch * s.m * s.k * s.n);
         self.inner.matmul(a, b, bias, transpose_b, act)
     }
     fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor> {
         self.inner.upload_linear_weight(w)
     }
-    fn linear(&self, x: &Self::Tensor, weight: &Self::Tensor, bias: Option<&Self::Tensor>, act: Activation) -> Result<Self::Tensor> {
+    fn linear(
+        &self,
+        x: &Self::Tensor,
+        weight: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        act: Activation,
+    ) -> Result<Self::Tensor> {
         // Whatever the backend's weight layout, it holds in * out values, and x's last axis is in.
         let y = self.inner.linear(x, weight, bias, act)?;
         let rows: usize = self.inner.shape(x).iter().rev().skip(1).product();
         self.count(2 * rows * self.inner.shape(weight).iter().product::<usize>());
         Ok(y)
     }
-    fn layer_norm(&self, x: &Self::Tensor, gamma: &Self::Tensor, beta: &Self::Tensor, eps: f32) -> Result<Self::Tensor> {
+    fn layer_norm(
+        &self,
+        x: &Self::Tensor,
+        gamma: &Self::Tensor,
+        beta: &Self::Tensor,
+        eps: f32,
+    ) -> Result<Self::Tensor> {
         self.inner.layer_norm(x, gamma, beta, eps)
     }
     fn softmax(&self, x: &Self::Tensor) -> Result<Self::Tensor> {
@@ -117,8 +157,19 @@ impl<B: Backend> Backend for FlopCounter<B> {
     fn gather_rows(&self, x: &Self::Tensor, rows: &Self::Tensor) -> Result<Self::Tensor> {
         self.inner.gather_rows(x, rows)
     }
-    fn window_attention(&self, qkv: &Self::Tensor, qkv_bias: &Self::Tensor, rel_bias: &Self::Tensor, p: &WindowAttention) -> Result<Self::Tensor> {
-        let g = ops::window_attention_shape(self.inner.shape(qkv), self.inner.shape(qkv_bias), self.inner.shape(rel_bias), p)?;
+    fn window_attention(
+        &self,
+        qkv: &Self::Tensor,
+        qkv_bias: &Self::Tensor,
+        rel_bias: &Self::Tensor,
+        p: &WindowAttention,
+    ) -> Result<Self::Tensor> {
+        let g = shapes::window_attention_shape(
+            self.inner.shape(qkv),
+            self.inner.shape(qkv_bias),
+            self.inner.shape(rel_bias),
+            p,
+        )?;
         let n = p.window.0 * p.window.1;
         let windows = g.batch * (g.pad_h / p.window.0) * (g.pad_w / p.window.1);
         // q·kᵀ and p·v: 2 x (n x n x C) multiply-adds per window over all heads.
@@ -128,7 +179,14 @@ impl<B: Backend> Backend for FlopCounter<B> {
     fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign) -> Result<Self::Tensor> {
         self.inner.roi_align(x, rois, p)
     }
-    fn mask_d(&self, frame: &Self::Tensor, masks: &Self::Tensor, boxes: &Self::Tensor, crops: &Self::Tensor, p: &MaskD) -> Result<Self::Tensor> {
+    fn mask_d(
+        &self,
+        frame: &Self::Tensor,
+        masks: &Self::Tensor,
+        boxes: &Self::Tensor,
+        crops: &Self::Tensor,
+        p: &MaskD,
+    ) -> Result<Self::Tensor> {
         self.inner.mask_d(frame, masks, boxes, crops, p)
     }
 }

@@ -8,9 +8,11 @@ pub mod counting;
 pub mod cpu;
 pub mod gpu;
 
-use crate::error::Result;
-use crate::ops::{Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
-use crate::tensor::Tensor;
+use crate::core::error::Result;
+use crate::core::shapes::{
+    Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention,
+};
+use crate::core::tensor::Tensor;
 
 /// The operations the models need, each taking and returning backend tensors.
 ///
@@ -34,10 +36,23 @@ pub trait Backend {
 
     /// 2-D convolution with optional bias, a fused residual add (same shape as the output,
     /// added before the activation) and the fused activation of `p`.
-    fn conv2d(&self, x: &Self::Tensor, w: &Self::Tensor, bias: Option<&Self::Tensor>, residual: Option<&Self::Tensor>, p: &Conv2d) -> Result<Self::Tensor>;
+    fn conv2d(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        residual: Option<&Self::Tensor>,
+        p: &Conv2d,
+    ) -> Result<Self::Tensor>;
 
     /// Transposed 2-D convolution with optional bias and the fused activation of `p`.
-    fn conv_transpose2d(&self, x: &Self::Tensor, w: &Self::Tensor, bias: Option<&Self::Tensor>, p: &ConvTranspose2d) -> Result<Self::Tensor>;
+    fn conv_transpose2d(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        p: &ConvTranspose2d,
+    ) -> Result<Self::Tensor>;
 
     /// `x * scale[c] + shift[c]` over axis 1: an inference-mode batch norm whose statistics
     /// have been folded into `scale` and `shift` (see [`crate::nn::fold_batch_norm`]).
@@ -45,7 +60,14 @@ pub trait Backend {
 
     /// Batched `a @ b` (or `a @ bᵀ` with `transpose_b`) with optional bias over the last axis
     /// and a fused activation; batch dimensions broadcast as in `torch.matmul`.
-    fn matmul(&self, a: &Self::Tensor, b: &Self::Tensor, bias: Option<&Self::Tensor>, transpose_b: bool, act: Activation) -> Result<Self::Tensor>;
+    fn matmul(
+        &self,
+        a: &Self::Tensor,
+        b: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        transpose_b: bool,
+        act: Activation,
+    ) -> Result<Self::Tensor>;
 
     /// A linear layer's `[out, in]` weight in the layout this backend's [`Backend::linear`] takes
     /// (by default as it is).
@@ -55,12 +77,19 @@ pub trait Backend {
 
     /// `nn.Linear`: `x @ weightᵀ + bias` over the last axis of `x`, `weight` from
     /// [`Backend::upload_linear_weight`].
-    fn linear(&self, x: &Self::Tensor, weight: &Self::Tensor, bias: Option<&Self::Tensor>, act: Activation) -> Result<Self::Tensor> {
+    fn linear(
+        &self,
+        x: &Self::Tensor,
+        weight: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        act: Activation,
+    ) -> Result<Self::Tensor> {
         self.matmul(x, weight, bias, true, act)
     }
 
     /// Layer norm over the last axis with affine `gamma`, `beta`.
-    fn layer_norm(&self, x: &Self::Tensor, gamma: &Self::Tensor, beta: &Self::Tensor, eps: f32) -> Result<Self::Tensor>;
+    fn layer_norm(&self, x: &Self::Tensor, gamma: &Self::Tensor, beta: &Self::Tensor, eps: f32)
+        -> Result<Self::Tensor>;
 
     /// Softmax over the last axis.
     fn softmax(&self, x: &Self::Tensor) -> Result<Self::Tensor>;
@@ -113,7 +142,13 @@ pub trait Backend {
     /// outputs `[B, H, W, C]` before the output projection, exactly as torchvision's
     /// `shifted_window_attention` (zero padding to whole windows, cyclic shift, mask of -100
     /// between shifted regions, softmax, reverse shift, crop).
-    fn window_attention(&self, qkv: &Self::Tensor, qkv_bias: &Self::Tensor, rel_bias: &Self::Tensor, p: &WindowAttention) -> Result<Self::Tensor>;
+    fn window_attention(
+        &self,
+        qkv: &Self::Tensor,
+        qkv_bias: &Self::Tensor,
+        rel_bias: &Self::Tensor,
+        p: &WindowAttention,
+    ) -> Result<Self::Tensor>;
 
     /// torchvision `roi_align` of `rois` `[K, 5]` (batch index, x1, y1, x2, y2 in image pixels)
     /// over features `[B, C, H, W]`: `[K, C, oh, ow]`.
@@ -123,5 +158,12 @@ pub trait Backend {
     /// `frame` `[1, 4, H, W]` (RGB 0-255, depth m), mask probabilities `[K, M, M]`, boxes
     /// `[K, 4]`, crops `[K, 3]` (x0, y0, scale); returns `[K, 5, S, S]` (four input channels,
     /// then the crop mask). See [`crate::grasp::input::mask_d_reference`].
-    fn mask_d(&self, frame: &Self::Tensor, masks: &Self::Tensor, boxes: &Self::Tensor, crops: &Self::Tensor, p: &MaskD) -> Result<Self::Tensor>;
+    fn mask_d(
+        &self,
+        frame: &Self::Tensor,
+        masks: &Self::Tensor,
+        boxes: &Self::Tensor,
+        crops: &Self::Tensor,
+        p: &MaskD,
+    ) -> Result<Self::Tensor>;
 }

@@ -1,9 +1,10 @@
 //! `ssgd backbone`: the Swin backbone alone on a `.npy` image tensor, every stage dumped (a
 //! parity tool: `tools/compare_swin.py` compares the dumps with torchvision).
 
-use super::{backend_labels, emit_json, AnyBackend, BackendChoice};
+use super::args::BackendArgs;
+use super::{backend_labels, emit_json, AnyBackend};
 use crate::backend::Backend;
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 use crate::models::swin::SwinBackbone;
 use crate::weights::Weights;
 use crate::with_backend;
@@ -24,8 +25,8 @@ pub struct BackboneArgs {
     #[arg(long, default_value = "backbone.body.")]
     pub prefix: String,
     /// Where to run.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
+    #[command(flatten)]
+    pub backend: BackendArgs,
     /// Folder for `{prefix}features.{i}.npy` (NHWC) and `{prefix}norms.{i}.npy` (NCHW).
     #[arg(long)]
     pub dump_dir: PathBuf,
@@ -40,18 +41,24 @@ fn run_on<B: Backend>(b: &B, a: &BackboneArgs, w: &Weights, x: &crate::Tensor) -
     let ms = t.elapsed().as_secs_f64() * 1e3;
     std::fs::create_dir_all(&a.dump_dir).map_err(|e| Error::io(&a.dump_dir, e))?;
     for (i, t) in host.iter().enumerate() {
-        let name = if i < out.features.len() { format!("{}features.{i}", a.prefix) } else { format!("{}norms.{}", a.prefix, i - out.features.len()) };
-        crate::io::write_npy(&a.dump_dir.join(format!("{name}.npy")), t)?;
+        let name = if i < out.features.len() {
+            format!("{}features.{i}", a.prefix)
+        } else {
+            format!("{}norms.{}", a.prefix, i - out.features.len())
+        };
+        crate::io::npy::write_npy(&a.dump_dir.join(format!("{name}.npy")), t)?;
     }
     let (backend, adapter) = backend_labels(b);
-    Ok(json!({ "backend": backend, "adapter": adapter, "config": net.config(), "input_shape": x.shape(), "forward_ms": ms }))
+    Ok(
+        json!({ "backend": backend, "adapter": adapter, "config": net.config(), "input_shape": x.shape(), "forward_ms": ms }),
+    )
 }
 
 /// Runs `ssgd backbone`.
 pub fn run(a: &BackboneArgs) -> Result<()> {
-    let x = crate::io::read_npy(&a.input)?;
-    let w = Weights::open(crate::weights::existing(&a.weights)?)?;
-    let any = AnyBackend::select(a.backend)?;
+    let x = crate::io::npy::read_npy(&a.input)?;
+    let w = Weights::open(&a.weights)?;
+    let any = AnyBackend::select(a.backend.backend)?;
     let v = with_backend!(&any, b => run_on(b, a, &w, &x)?);
     emit_json(&v, None)
 }

@@ -2,17 +2,18 @@
 //! throughput, FLOPs and GFLOP/s, memory (host RSS, GPU buffers) and, on adapters with
 //! `TIMESTAMP_QUERY`, GPU time per kernel, on either backend.
 
+use super::args::{BackendArgs, JsonArgs, SegOptions, DEFAULT_GRASP_WEIGHTS, DEFAULT_SEG_WEIGHTS};
 use super::grasp::ModelChoice;
-use super::{backend_labels, emit_json, AnyBackend, BackendChoice};
+use super::{backend_labels, emit_json, AnyBackend};
 use crate::backend::counting::FlopCounter;
 use crate::backend::cpu::CpuBackend;
 use crate::backend::gpu::GpuBackend;
 use crate::backend::Backend;
-use crate::pipeline::{Detector, DetectorOptions};
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 use crate::models::segmentation::SegmentationModel;
 use crate::models::swin::{self, SwinBackbone};
 use crate::models::{grasp_net, GraspArch, GraspNetwork};
+use crate::pipeline::{Detector, DetectorOptions};
 use crate::weights::Weights;
 use crate::{with_backend, Tensor};
 use clap::ValueEnum;
@@ -39,8 +40,8 @@ pub enum Stage {
 #[derive(clap::Args)]
 pub struct BenchArgs {
     /// Where to run.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
+    #[command(flatten)]
+    pub backend: BackendArgs,
     /// The stage to time.
     #[arg(long, value_enum, default_value_t = Stage::Grasp)]
     pub stage: Stage,
@@ -79,9 +80,9 @@ pub struct BenchArgs {
     /// CPU threads of the CPU backend (rayon's pool; also `RAYON_NUM_THREADS`); default: all cores.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Write the JSON result here instead of stdout.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    /// Where the JSON goes.
+    #[command(flatten)]
+    pub out: JsonArgs,
 }
 
 /// What only one backend can report: GPU timestamps per pass and GPU buffer memory.
@@ -141,7 +142,16 @@ fn pass_times<B: DeviceStats>(b: &B, f: &mut impl FnMut() -> Result<()>) -> Resu
 
 /// The common fields of every stage's report.
 #[allow(clippy::too_many_arguments)]
-fn report<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, stage: &str, (median, p90, min): (f64, f64, f64), flops: u64, gpu: serde_json::Value, items: (&str, f64), extra: serde_json::Value) -> serde_json::Value {
+fn report<B: Backend + DeviceStats>(
+    b: &B,
+    a: &BenchArgs,
+    stage: &str,
+    (median, p90, min): (f64, f64, f64),
+    flops: u64,
+    gpu: serde_json::Value,
+    items: (&str, f64),
+    extra: serde_json::Value,
+) -> serde_json::Value {
     let (backend, adapter) = backend_labels(b);
     let mut v = json!({
         "stage": stage,
@@ -166,7 +176,8 @@ fn report<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, stage: &str, (median, 
 
 /// Parses `WIDTHxHEIGHT` (or one number for a square).
 pub fn parse_size(s: &str) -> std::result::Result<(usize, usize), String> {
-    let parse = |v: &str| v.trim().parse::<usize>().map_err(|_| format!("bad size {s:?}: expected WIDTHxHEIGHT, e.g. 640x480"));
+    let parse =
+        |v: &str| v.trim().parse::<usize>().map_err(|_| format!("bad size {s:?}: expected WIDTHxHEIGHT, e.g. 640x480"));
     let (w, h) = match s.split_once(['x', 'X']) {
         Some((w, h)) => (parse(w)?, parse(h)?),
         None => (parse(s)?, parse(s)?),
@@ -179,7 +190,12 @@ pub fn parse_size(s: &str) -> std::result::Result<(usize, usize), String> {
 
 /// Times `iters` runs of `f` after `warmup` untimed ones, printing progress; returns the
 /// (median, p90, min) in milliseconds.
-fn time_iterations(label: &str, warmup: usize, iters: usize, f: &mut impl FnMut() -> Result<()>) -> Result<(f64, f64, f64)> {
+fn time_iterations(
+    label: &str,
+    warmup: usize,
+    iters: usize,
+    f: &mut impl FnMut() -> Result<()>,
+) -> Result<(f64, f64, f64)> {
     let mut times = Vec::with_capacity(iters);
     for i in 0..warmup + iters {
         let t = Instant::now();
@@ -188,7 +204,13 @@ fn time_iterations(label: &str, warmup: usize, iters: usize, f: &mut impl FnMut(
         if i >= warmup {
             times.push(ms);
         }
-        eprintln!("bench {label}: iteration {}/{} {:.1} ms{}", i + 1, warmup + iters, ms, if i < warmup { " (warm-up)" } else { "" });
+        eprintln!(
+            "bench {label}: iteration {}/{} {:.1} ms{}",
+            i + 1,
+            warmup + iters,
+            ms,
+            if i < warmup { " (warm-up)" } else { "" }
+        );
     }
     Ok(summarise(&mut times))
 }
@@ -246,7 +268,7 @@ fn time_swin<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights, prefix
 }
 
 fn time_segment<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights) -> Result<serde_json::Value> {
-    let opts = super::segment::SegOptions::evaluation(PathBuf::new());
+    let opts = SegOptions::evaluation();
     let model = SegmentationModel::load(b, w, opts.config(w)?)?;
     let (width, height) = a.size;
     let image = Tensor::from_fn(&[1, 3, height, width], |i| ((i * 7919) % 1000) as f32 / 1000.0);
@@ -276,11 +298,17 @@ fn median_steps(runs: &[Vec<(String, f64)>]) -> serde_json::Value {
     serde_json::Value::Object(steps)
 }
 
-fn time_all<B: Backend + DeviceStats>(b: B, a: &BenchArgs, seg: &Weights, grasp: &Weights) -> Result<serde_json::Value> {
-    let frame = super::grasp::load_frame(&a.rgb, &a.depth, 0.001)?;
+fn time_all<B: Backend + DeviceStats>(
+    b: B,
+    a: &BenchArgs,
+    seg: &Weights,
+    grasp: &Weights,
+) -> Result<serde_json::Value> {
+    let frame = crate::io::image::read_frame(&a.rgb, &a.depth, 0.001)?;
     // `ssgd detect`'s defaults: the score threshold the weights declare.
-    let seg_opts = super::segment::SegOptions { score_thresh: None, ..super::segment::SegOptions::evaluation(PathBuf::new()) };
-    let opts = || -> Result<DetectorOptions> { Ok(DetectorOptions { seg: seg_opts.config(seg)?, ..Default::default() }) };
+    let seg_opts = SegOptions::detection();
+    let opts =
+        || -> Result<DetectorOptions> { Ok(DetectorOptions { seg: seg_opts.config(seg)?, ..Default::default() }) };
     let det = Detector::new(b, seg, grasp, opts()?)?;
     let mut steps = Vec::new();
     let (mut objects, mut grasps) = (0, 0);
@@ -310,42 +338,54 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             return Err(Error::Input("--threads must be at least 1".into()));
         }
         // The CPU backend's one thread pool (its SGEMM calls are single-threaded).
-        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| Error::Input(format!("--threads {n}: {e}")))?;
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| Error::Input(format!("--threads {n}: {e}")))?;
     }
-    let any = AnyBackend::select(a.backend)?;
+    let any = AnyBackend::select(a.backend.backend)?;
     let v = match a.stage {
         Stage::Grasp => {
             let weights = match &a.grasp_weights {
-                Some(p) => Weights::open(crate::weights::existing(p)?)?,
-                None => Weights::from_bytes(crate::weights::to_bytes(&grasp_net::random_weights(32, 5, 0), None)?, "seeded random SS-GD weights (C = 32)")?,
+                Some(p) => Weights::open(p)?,
+                None => Weights::from_bytes(
+                    crate::weights::to_bytes(&grasp_net::random_weights(32, 5, 0), None)?,
+                    "seeded random SS-GD weights (C = 32)",
+                )?,
             };
             with_backend!(&any, b => time_grasp(b, a, &weights)?)
         }
         Stage::Swin => {
             let (weights, prefix) = match &a.seg_weights {
-                Some(p) => (Weights::open(crate::weights::existing(p)?)?, "backbone.body."),
+                Some(p) => (Weights::open(p)?, "backbone.body."),
                 None => (
-                    Weights::from_bytes(crate::weights::to_bytes(&swin::random_weights("", 96, &[2, 2, 6, 2], &[3, 6, 12, 24], 7, 0), None)?, "seeded random swin_t")?,
+                    Weights::from_bytes(
+                        crate::weights::to_bytes(
+                            &swin::random_weights("", 96, &[2, 2, 6, 2], &[3, 6, 12, 24], 7, 0),
+                            None,
+                        )?,
+                        "seeded random swin_t",
+                    )?,
                     "",
                 ),
             };
             with_backend!(&any, b => time_swin(b, a, &weights, prefix)?)
         }
         Stage::Segment => {
-            let path = a.seg_weights.clone().unwrap_or_else(|| PathBuf::from("weights/ssgd_seg.safetensors"));
-            let weights = Weights::open(crate::weights::existing(&path)?)?;
+            let path = a.seg_weights.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_SEG_WEIGHTS));
+            let weights = Weights::open(&path)?;
             with_backend!(&any, b => time_segment(b, a, &weights)?)
         }
         Stage::All => {
-            let seg_path = a.seg_weights.clone().unwrap_or_else(|| PathBuf::from("weights/ssgd_seg.safetensors"));
-            let seg = Weights::open(crate::weights::existing(&seg_path)?)?;
-            let grasp_path = a.grasp_weights.clone().unwrap_or_else(|| PathBuf::from("weights/ssgd_grasp.safetensors"));
-            let grasp = Weights::open(crate::weights::existing(&grasp_path)?)?;
+            let seg_path = a.seg_weights.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_SEG_WEIGHTS));
+            let seg = Weights::open(&seg_path)?;
+            let grasp_path = a.grasp_weights.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_GRASP_WEIGHTS));
+            let grasp = Weights::open(&grasp_path)?;
             match any {
                 AnyBackend::Cpu(b) => time_all(b, a, &seg, &grasp)?,
                 AnyBackend::Gpu(b) => time_all(*b, a, &seg, &grasp)?,
             }
         }
     };
-    emit_json(&v, a.json.as_deref())
+    emit_json(&v, a.out.json.as_deref())
 }

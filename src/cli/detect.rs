@@ -1,15 +1,15 @@
 //! `ssgd detect`: the full cascade on an RGB-D frame.
 
-use super::grasp::{check_lambda, dump, FrameArgs};
-use super::segment::SegOptions;
-use super::{backend_labels, emit_json, AnyBackend, BackendChoice};
+use super::args::{CascadeArgs, FrameArgs, JsonArgs};
+use super::{backend_labels, dump, emit_json, timings_json, AnyBackend};
 use crate::backend::Backend;
 use crate::camera::{Extrinsic, Intrinsics};
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
+use crate::frame::RgbdFrame;
+use crate::io::image;
+use crate::overlay;
 use crate::pipeline::{Detections, Detector, DetectorOptions};
 use crate::weights::Weights;
-use crate::workspace::WorkspacePrior;
-use crate::{image_io, overlay};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -26,27 +26,12 @@ pub struct DetectArgs {
     /// Hand-eye JSON {"T_robot_camera": 4x4 row-major}; default: identity.
     #[arg(long)]
     pub extrinsic: Option<PathBuf>,
-    /// Segmentation model and thresholds.
+    /// Models, thresholds, the workspace prior and the backend.
     #[command(flatten)]
-    pub seg: SegOptions,
-    /// Grasp network weights (SS-GD or GR-ConvNet).
-    #[arg(long, default_value = "weights/ssgd_grasp.safetensors")]
-    pub grasp_weights: PathBuf,
-    /// The support-plane workspace prior.
+    pub cascade: CascadeArgs,
+    /// Where the JSON goes.
     #[command(flatten)]
-    pub workspace: WorkspaceArgs,
-    /// Where to run.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
-    /// Side of the per-object grasp crops (a multiple of 8).
-    #[arg(long, default_value_t = 224)]
-    pub crop_size: usize,
-    /// Closing width as a fraction of the opening width.
-    #[arg(long, default_value_t = crate::grasp::DEFAULT_LAMBDA)]
-    pub lambda: f32,
-    /// Write the JSON result here instead of stdout.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    pub out: JsonArgs,
     /// Write a PNG with the masks, each grasp's pre-grasp box, closing-width line and rank.
     #[arg(long)]
     pub overlay: Option<PathBuf>,
@@ -55,46 +40,62 @@ pub struct DetectArgs {
     pub dump_dir: Option<PathBuf>,
 }
 
-/// The workspace prior's options, shared by `detect` and `eval real`.
-#[derive(clap::Args, Clone)]
-pub struct WorkspaceArgs {
-    /// Keep every detection: no support-plane fit, no dropping of flat detections (table texture,
-    /// shadows, the floor) or of those whose foot lies past the table's edge (furniture, people).
-    #[arg(long)]
-    pub no_workspace_prior: bool,
-    /// Do not add, as objects, the raised patches of the depth on the support surface that no
-    /// detection covers (objects the segmentation missed; their grasps have "source": "depth").
-    #[arg(long)]
-    pub no_depth_objects: bool,
-    /// Workspace mask image of the frame's size (non-zero = workspace, as GraspNet's
-    /// workspace_mask.png): detections with less than half of their pixels inside are dropped.
-    #[arg(long)]
-    pub workspace: Option<PathBuf>,
-    /// RANSAC inlier distance of the support-plane fit, metres.
-    #[arg(long, default_value_t = 0.008)]
-    pub plane_tolerance: f64,
-    /// Height above the support plane from which a pixel belongs to an object, metres; a
-    /// detection needs half of its pixels with depth above it.
-    #[arg(long, default_value_t = 0.012)]
-    pub min_height: f64,
+impl CascadeArgs {
+    /// The detector options for `width x height` frames seen through `camera` (default
+    /// intrinsics when None), with the weights' declared sizes and score threshold.
+    pub fn options(
+        &self,
+        seg: &Weights,
+        width: usize,
+        height: usize,
+        camera: Option<Intrinsics>,
+    ) -> Result<DetectorOptions> {
+        Ok(DetectorOptions {
+            seg: self.seg.config(seg)?,
+            workspace: self.workspace.prior(width, height)?,
+            crop_size: self.grasp.crop_size,
+            lambda: self.grasp.lambda,
+            camera,
+            ..Default::default()
+        })
+    }
+
+    /// Opens both weight files, then the backend, and hands them to `f` with a detector built
+    /// on that backend from `opts(seg weights)`.
+    pub fn with_detector<T>(
+        &self,
+        opts: impl FnOnce(&Weights) -> Result<DetectorOptions>,
+        f: impl FnOnce(&dyn Cascade) -> Result<T>,
+    ) -> Result<T> {
+        let seg = self.seg_weights.open()?;
+        let grasp = self.grasp.open()?;
+        let opts = opts(&seg)?;
+        match AnyBackend::select(self.backend.backend)? {
+            AnyBackend::Cpu(b) => f(&Detector::new(b, &seg, &grasp, opts)?),
+            AnyBackend::Gpu(b) => f(&Detector::new(*b, &seg, &grasp, opts)?),
+        }
+    }
 }
 
-impl WorkspaceArgs {
-    /// The prior these options describe, the workspace mask read at `width x height`.
-    pub fn prior(&self, width: usize, height: usize) -> Result<WorkspacePrior> {
-        for (name, v) in [("--plane-tolerance", self.plane_tolerance), ("--min-height", self.min_height)] {
-            if !(v.is_finite() && v > 0.0 && v < 1.0) {
-                return Err(Error::Input(format!("{name} {v} must be in (0, 1) metres")));
-            }
-        }
-        let mask = self.workspace.as_deref().map(|p| image_io::read_mask(p, width, height).map(|m| m.data)).transpose()?;
-        Ok(WorkspacePrior { enabled: !self.no_workspace_prior, plane_tolerance_m: self.plane_tolerance, min_height_m: self.min_height, mask, depth_objects: !self.no_depth_objects, ..WorkspacePrior::default() })
+/// A detector on whichever backend was chosen.
+pub trait Cascade {
+    /// Runs the cascade on one frame.
+    fn detect(&self, frame: &RgbdFrame) -> Result<Detections>;
+    /// `"cpu"` or `"gpu"`, and the adapter name.
+    fn labels(&self) -> (&'static str, String);
+}
+
+impl<B: Backend> Cascade for Detector<B> {
+    fn detect(&self, frame: &RgbdFrame) -> Result<Detections> {
+        Detector::detect(self, frame)
+    }
+    fn labels(&self) -> (&'static str, String) {
+        backend_labels(self.backend())
     }
 }
 
 /// The JSON of a detection result (DESIGN.md's contract).
 pub fn detections_json(d: &Detections, backend: &str, adapter: &str, w: usize, h: usize) -> serde_json::Value {
-    let timings: serde_json::Map<String, serde_json::Value> = d.timings_ms.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
     let grasps: Vec<serde_json::Value> = d
         .grasps
         .iter()
@@ -131,43 +132,35 @@ pub fn detections_json(d: &Detections, backend: &str, adapter: &str, w: usize, h
             "support_plane": d.support.as_ref().map(|s| json!({ "normal": [s.normal.x, s.normal.y, s.normal.z], "camera_height_m": s.offset })),
         },
         "depth_holes_filled": d.depth_holes_filled,
-        "timings_ms": timings,
+        "timings_ms": timings_json(&d.timings_ms),
         "grasps": grasps,
     })
 }
 
-fn run_on<B: Backend>(b: B, seg: &Weights, grasp: &Weights, opts: DetectorOptions, frame: &crate::frame::RgbdFrame) -> Result<(Detections, (&'static str, String))> {
-    let labels = backend_labels(&b);
-    let detector = Detector::new(b, seg, grasp, opts)?;
-    Ok((detector.detect(frame)?, labels))
-}
-
 /// Runs `ssgd detect`.
 pub fn run(a: &DetectArgs) -> Result<()> {
-    check_lambda(a.lambda)?;
     let frame = a.frame.load()?;
     let camera = a.camera.as_deref().map(Intrinsics::load).transpose()?;
     if let Some(c) = &camera {
         if (c.width, c.height) != (frame.width, frame.height) {
-            return Err(Error::Input(format!("camera intrinsics are for {} x {}, the image is {} x {}", c.width, c.height, frame.width, frame.height)));
+            return Err(Error::Input(format!(
+                "camera intrinsics are for {} x {}, the image is {} x {}",
+                c.width, c.height, frame.width, frame.height
+            )));
         }
     }
     let extrinsic = a.extrinsic.as_deref().map(Extrinsic::load).transpose()?.unwrap_or_default();
-    let seg = Weights::open(crate::weights::existing(&a.seg.seg_weights)?)?;
-    let grasp = Weights::open(crate::weights::existing(&a.grasp_weights)?)?;
-    let workspace = a.workspace.prior(frame.width, frame.height)?;
-    let opts = DetectorOptions { seg: a.seg.config(&seg)?, workspace, crop_size: a.crop_size, lambda: a.lambda, camera, extrinsic, keep_tensors: a.dump_dir.is_some(), ..Default::default() };
-    let any = AnyBackend::select(a.backend)?;
-    let (d, (backend, adapter)) = match any {
-        AnyBackend::Cpu(b) => run_on(b, &seg, &grasp, opts, &frame)?,
-        AnyBackend::Gpu(b) => run_on(*b, &seg, &grasp, opts, &frame)?,
+    let options = |seg: &Weights| {
+        let opts = a.cascade.options(seg, frame.width, frame.height, camera)?;
+        Ok(DetectorOptions { extrinsic, keep_tensors: a.dump_dir.is_some(), ..opts })
     };
+    let (d, (backend, adapter)) = a.cascade.with_detector(options, |det| Ok((det.detect(&frame)?, det.labels())))?;
     if let Some(dir) = &a.dump_dir {
         let refs: Vec<(&str, &crate::Tensor)> = d.tensors.iter().map(|(n, t)| (n.as_str(), t)).collect();
         dump(dir, &refs)?;
     }
     if let Some(path) = &a.overlay {
-        image_io::write_png(path, &overlay::detections(&frame, &d, a.seg.mask_thresh))?;
+        image::write_png(path, &overlay::detections(&frame, &d, a.cascade.seg.mask_thresh))?;
     }
-    emit_json(&detections_json(&d, backend, &adapter, frame.width, frame.height), a.json.as_deref())
+    emit_json(&detections_json(&d, backend, &adapter, frame.width, frame.height), a.out.json.as_deref())
 }

@@ -1,7 +1,7 @@
 //! `ssgd info`: adapters, the chosen backend, limits and features.
 
 use crate::backend::gpu;
-use crate::error::Result;
+use crate::core::error::Result;
 
 /// Arguments of `ssgd info`.
 #[derive(clap::Args)]

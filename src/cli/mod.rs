@@ -1,11 +1,11 @@
-//! The `ssgd` command line: argument definitions and backend selection.
+//! The `ssgd` command line: the commands, backend selection and output. The argument groups
+//! several commands take are declared once, in [`args`].
 
+pub mod args;
 pub mod backbone;
 pub mod bench;
 pub mod detect;
 pub mod eval;
-pub mod eval_detect;
-pub mod eval_real;
 pub mod grasp;
 pub mod info;
 pub mod segment;
@@ -13,7 +13,7 @@ pub mod segment;
 use crate::backend::cpu::CpuBackend;
 use crate::backend::gpu::GpuBackend;
 use crate::backend::Backend;
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::Path;
 
@@ -118,12 +118,35 @@ pub fn backend_labels<B: Backend>(b: &B) -> (&'static str, String) {
 pub fn emit_json(v: &serde_json::Value, path: Option<&Path>) -> Result<()> {
     let text = serde_json::to_string_pretty(v).map_err(|e| Error::Input(e.to_string()))?;
     match path {
-        Some(p) => crate::io::write_atomic(p, format!("{text}\n").as_bytes()),
+        Some(p) => crate::io::files::write_atomic(p, format!("{text}\n").as_bytes()),
         None => {
             println!("{text}");
             Ok(())
         }
     }
+}
+
+/// Writes `(name, tensor)` pairs as `DIR/name.npy` (`--dump-dir`).
+pub fn dump(dir: &Path, tensors: &[(&str, &crate::Tensor)]) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    for (name, t) in tensors {
+        crate::io::npy::write_npy(&dir.join(format!("{name}.npy")), t)?;
+    }
+    Ok(())
+}
+
+/// A progress bar on stderr: `i` of `n` done.
+pub fn progress(label: &str, i: usize, n: usize) {
+    let filled = (i * 30) / n.max(1);
+    eprint!("\r{label} [{}{}] {i}/{n}", "#".repeat(filled), ".".repeat(30 - filled));
+    if i == n {
+        eprintln!();
+    }
+}
+
+/// The JSON object of `(step, ms)` timings.
+pub fn timings_json<K: ToString>(timings: &[(K, f64)]) -> serde_json::Value {
+    serde_json::Value::Object(timings.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect())
 }
 
 /// Parses the arguments and runs the command.

@@ -3,7 +3,7 @@
 //! Each backend validates its operands through these functions, so that the CPU and GPU paths
 //! accept and reject exactly the same inputs with the same messages.
 
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 
 /// Activation fused into the epilogue of conv, conv-transpose and matmul, or applied alone.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -170,7 +170,11 @@ pub enum ResizeMode {
 }
 
 fn check(op: &'static str, ok: bool, msg: impl FnOnce() -> String) -> Result<()> {
-    if ok { Ok(()) } else { Err(Error::shape(op, msg())) }
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::shape(op, msg()))
+    }
 }
 
 fn rank(op: &'static str, what: &str, shape: &[usize], r: usize) -> Result<()> {
@@ -178,11 +182,17 @@ fn rank(op: &'static str, what: &str, shape: &[usize], r: usize) -> Result<()> {
 }
 
 /// One spatial output size of a convolution or pooling window.
-fn window_out(op: &'static str, input: usize, pad: usize, dil: usize, k: usize, stride: usize, ceil: bool) -> Result<usize> {
+fn window_out(
+    op: &'static str,
+    input: usize,
+    pad: usize,
+    dil: usize,
+    k: usize,
+    stride: usize,
+    ceil: bool,
+) -> Result<usize> {
     let span = dil * (k - 1) + 1;
-    check(op, input + 2 * pad >= span, || {
-        format!("window {span} larger than the padded input {}", input + 2 * pad)
-    })?;
+    check(op, input + 2 * pad >= span, || format!("window {span} larger than the padded input {}", input + 2 * pad))?;
     let num = input + 2 * pad - span;
     let mut out = if ceil { num.div_ceil(stride) } else { num / stride } + 1;
     // PyTorch: in ceil mode the last window must start inside the input or left padding.
@@ -215,7 +225,12 @@ pub fn conv2d_shape(x: &[usize], w: &[usize], bias: Option<&[usize]>, p: &Conv2d
 }
 
 /// Output shape of a transposed convolution of `x` `[N, Cin, H, W]` with `w` `[Cin, Cout/g, kh, kw]`.
-pub fn conv_transpose2d_shape(x: &[usize], w: &[usize], bias: Option<&[usize]>, p: &ConvTranspose2d) -> Result<[usize; 4]> {
+pub fn conv_transpose2d_shape(
+    x: &[usize],
+    w: &[usize],
+    bias: Option<&[usize]>,
+    p: &ConvTranspose2d,
+) -> Result<[usize; 4]> {
     const OP: &str = "conv_transpose2d";
     rank(OP, "input", x, 4)?;
     rank(OP, "weight", w, 4)?;
@@ -225,9 +240,11 @@ pub fn conv_transpose2d_shape(x: &[usize], w: &[usize], bias: Option<&[usize]>, 
     check(OP, w[0] == x[1] && x[1].is_multiple_of(p.groups), || {
         format!("weight {w:?} expects {} input channels in {} groups, input {x:?}", w[0], p.groups)
     })?;
-    check(OP, p.output_padding.0 < p.stride.0.max(p.dilation.0) && p.output_padding.1 < p.stride.1.max(p.dilation.1), || {
-        "output_padding must be smaller than stride or dilation".into()
-    })?;
+    check(
+        OP,
+        p.output_padding.0 < p.stride.0.max(p.dilation.0) && p.output_padding.1 < p.stride.1.max(p.dilation.1),
+        || "output_padding must be smaller than stride or dilation".into(),
+    )?;
     let cout = w[1] * p.groups;
     if let Some(b) = bias {
         check(OP, b == [cout], || format!("bias {b:?} must be [{cout}]"))?;
@@ -247,9 +264,16 @@ pub fn conv_transpose2d_shape(x: &[usize], w: &[usize], bias: Option<&[usize]>, 
 pub fn max_pool2d_shape(x: &[usize], p: &MaxPool2d) -> Result<[usize; 4]> {
     const OP: &str = "max_pool2d";
     rank(OP, "input", x, 4)?;
-    check(OP, p.kernel.0 >= 1 && p.kernel.1 >= 1 && p.stride.0 >= 1 && p.stride.1 >= 1 && p.dilation.0 >= 1 && p.dilation.1 >= 1, || {
-        "kernel, stride and dilation must be at least 1".into()
-    })?;
+    check(
+        OP,
+        p.kernel.0 >= 1
+            && p.kernel.1 >= 1
+            && p.stride.0 >= 1
+            && p.stride.1 >= 1
+            && p.dilation.0 >= 1
+            && p.dilation.1 >= 1,
+        || "kernel, stride and dilation must be at least 1".into(),
+    )?;
     check(OP, 2 * p.padding.0 <= p.kernel.0 && 2 * p.padding.1 <= p.kernel.1, || {
         "padding must be at most half the kernel".into()
     })?;
@@ -316,7 +340,16 @@ pub fn matmul_shape(a: &[usize], b: &[usize], transpose_b: bool, bias: Option<&[
     if b.len() == 2 {
         // One weight for every batch (a linear layer): the contiguous batch of `a` is one tall
         // matrix, so the product is one GEMM of batch * m rows instead of many short ones.
-        return Ok(MatmulShape { out, m: batch * m, k, n, batch: 1, a_strides: Vec::new(), b_strides: Vec::new(), batch_shape: Vec::new() });
+        return Ok(MatmulShape {
+            out,
+            m: batch * m,
+            k,
+            n,
+            batch: 1,
+            a_strides: Vec::new(),
+            b_strides: Vec::new(),
+            batch_shape: Vec::new(),
+        });
     }
     Ok(MatmulShape {
         out,
@@ -366,7 +399,9 @@ pub fn layer_norm_check(x: &[usize], gamma: &[usize], beta: &[usize]) -> Result<
     const OP: &str = "layer_norm";
     check(OP, !x.is_empty(), || "input must have rank >= 1".into())?;
     let c = x[x.len() - 1];
-    check(OP, gamma == [c] && beta == [c], || format!("weight {gamma:?} and bias {beta:?} must be [{c}] for input {x:?}"))?;
+    check(OP, gamma == [c] && beta == [c], || {
+        format!("weight {gamma:?} and bias {beta:?} must be [{c}] for input {x:?}")
+    })?;
     Ok(c)
 }
 
@@ -374,7 +409,9 @@ pub fn layer_norm_check(x: &[usize], gamma: &[usize], beta: &[usize]) -> Result<
 pub fn channel_affine_check(x: &[usize], scale: &[usize], shift: &[usize]) -> Result<usize> {
     const OP: &str = "batch_norm";
     check(OP, x.len() >= 2, || format!("input must be [N, C, ...], got {x:?}"))?;
-    check(OP, scale == [x[1]] && shift == [x[1]], || format!("scale {scale:?} and shift {shift:?} must be [{}]", x[1]))?;
+    check(OP, scale == [x[1]] && shift == [x[1]], || {
+        format!("scale {scale:?} and shift {shift:?} must be [{}]", x[1])
+    })?;
     Ok(x[1])
 }
 
@@ -398,9 +435,11 @@ pub fn concat_shape(shapes: &[&[usize]], dim: usize) -> Result<Vec<usize>> {
 /// Checks a permutation of `rank` axes and returns the permuted shape.
 pub fn permute_shape(x: &[usize], dims: &[usize]) -> Result<Vec<usize>> {
     let mut seen = vec![false; x.len()];
-    check("permute", dims.len() == x.len() && dims.iter().all(|&d| d < x.len() && !std::mem::replace(&mut seen[d], true)), || {
-        format!("{dims:?} is not a permutation of the {} axes of {x:?}", x.len())
-    })?;
+    check(
+        "permute",
+        dims.len() == x.len() && dims.iter().all(|&d| d < x.len() && !std::mem::replace(&mut seen[d], true)),
+        || format!("{dims:?} is not a permutation of the {} axes of {x:?}", x.len()),
+    )?;
     Ok(dims.iter().map(|&d| x[d]).collect())
 }
 
@@ -515,7 +554,12 @@ pub struct WindowGeometry {
 
 /// Checks `qkv` `[B, H, W, 3C]`, the qkv bias `[3C]` (the projection of a zero padding token)
 /// and the dense relative-position bias `[heads, N, N]` (N = window area); returns the geometry.
-pub fn window_attention_shape(qkv: &[usize], qkv_bias: &[usize], rel_bias: &[usize], p: &WindowAttention) -> Result<WindowGeometry> {
+pub fn window_attention_shape(
+    qkv: &[usize],
+    qkv_bias: &[usize],
+    rel_bias: &[usize],
+    p: &WindowAttention,
+) -> Result<WindowGeometry> {
     const OP: &str = "window_attention";
     rank(OP, "qkv", qkv, 4)?;
     let c3 = qkv[3];
@@ -525,7 +569,9 @@ pub fn window_attention_shape(qkv: &[usize], qkv_bias: &[usize], rel_bias: &[usi
     check(OP, p.window.0 > 0 && p.window.1 > 0, || "window must be at least 1 x 1".into())?;
     check(OP, qkv_bias == [c3], || format!("qkv bias {qkv_bias:?} must be [{c3}]"))?;
     let n = p.window.0 * p.window.1;
-    check(OP, rel_bias == [p.heads, n, n], || format!("relative position bias {rel_bias:?} must be [{}, {n}, {n}]", p.heads))?;
+    check(OP, rel_bias == [p.heads, n, n], || {
+        format!("relative position bias {rel_bias:?} must be [{}, {n}, {n}]", p.heads)
+    })?;
     let (h, w) = (qkv[1], qkv[2]);
     let pad_h = h.div_ceil(p.window.0) * p.window.0;
     let pad_w = w.div_ceil(p.window.1) * p.window.1;
@@ -616,12 +662,23 @@ pub struct MaskD {
 
 /// Checks frame `[1, 4, H, W]` (RGB 0-255, depth m), masks `[K, M, M]`, boxes `[K, 4]`, crops
 /// `[K, 3]`; returns (K, H, W, M).
-pub fn mask_d_shape(frame: &[usize], masks: &[usize], boxes: &[usize], crops: &[usize]) -> Result<(usize, usize, usize, usize)> {
+pub fn mask_d_shape(
+    frame: &[usize],
+    masks: &[usize],
+    boxes: &[usize],
+    crops: &[usize],
+) -> Result<(usize, usize, usize, usize)> {
     const OP: &str = "mask_d";
-    check(OP, frame.len() == 4 && frame[0] == 1 && frame[1] == 4, || format!("frame must be [1, 4, H, W], got {frame:?}"))?;
-    check(OP, masks.len() == 3 && masks[1] == masks[2] && masks[1] > 0, || format!("masks must be [K, M, M], got {masks:?}"))?;
+    check(OP, frame.len() == 4 && frame[0] == 1 && frame[1] == 4, || {
+        format!("frame must be [1, 4, H, W], got {frame:?}")
+    })?;
+    check(OP, masks.len() == 3 && masks[1] == masks[2] && masks[1] > 0, || {
+        format!("masks must be [K, M, M], got {masks:?}")
+    })?;
     let k = masks[0];
-    check(OP, boxes == [k, 4] && crops == [k, 3], || format!("boxes {boxes:?} and crops {crops:?} must be [{k}, 4] and [{k}, 3]"))?;
+    check(OP, boxes == [k, 4] && crops == [k, 3], || {
+        format!("boxes {boxes:?} and crops {crops:?} must be [{k}, 4] and [{k}, 3]")
+    })?;
     Ok((k, frame[2], frame[3], masks[1]))
 }
 

@@ -1,6 +1,6 @@
 //! The host tensor: a shape and contiguous row-major f32 data.
 
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 use std::sync::Arc;
 
 /// A dense, contiguous, row-major f32 tensor on the host. Cloning is cheap (shared data).
@@ -15,10 +15,7 @@ impl Tensor {
     pub fn new(shape: &[usize], data: Vec<f32>) -> Result<Self> {
         let n: usize = shape.iter().product();
         if n != data.len() {
-            return Err(Error::shape(
-                "Tensor::new",
-                format!("shape {shape:?} needs {n} elements, got {}", data.len()),
-            ));
+            return Err(Error::shape("Tensor::new", format!("shape {shape:?} needs {n} elements, got {}", data.len())));
         }
         Ok(Tensor { shape: shape.to_vec(), data: Arc::new(data) })
     }
@@ -101,10 +98,7 @@ pub fn contiguous_strides(shape: &[usize]) -> Vec<usize> {
 /// value of `expected` (so that callers can state errors relative to the output range).
 pub fn max_abs_diff(actual: &Tensor, expected: &Tensor) -> Result<(f32, f32)> {
     if actual.shape() != expected.shape() {
-        return Err(Error::shape(
-            "max_abs_diff",
-            format!("{:?} vs {:?}", actual.shape(), expected.shape()),
-        ));
+        return Err(Error::shape("max_abs_diff", format!("{:?} vs {:?}", actual.shape(), expected.shape())));
     }
     let mut diff = 0.0f32;
     let mut range = 0.0f32;

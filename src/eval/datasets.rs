@@ -1,9 +1,12 @@
-//! Grasp and segmentation dataset layouts read by `ssgd eval`: the Cornell grasp dataset, the
-//! Jacquard dataset, and GraspNet-1Billion's scenes. Rectangles are read exactly as GR-ConvNet's
+//! Grasp and segmentation dataset layouts read by `ssgd eval`: `tools/gen_scenes.py` scenes,
+//! the Cornell grasp dataset, the Jacquard dataset, COCO annotations, GraspNet-1Billion's scenes
+//! and real frames with hand-labelled objects. Rectangles are read exactly as GR-ConvNet's
 //! `GraspRectangles.load_from_cornell_file` / `load_from_jacquard_file` read them.
 
-use crate::error::{Error, Result};
-use crate::metrics::GraspPolygon;
+use crate::core::error::{Error, Result};
+use crate::eval::metrics::LabelledObject;
+use crate::grasp::rectangle::{GraspPolygon, Rect};
+use crate::io::image::{read_ids, read_rgb};
 use std::path::{Path, PathBuf};
 
 /// One grasp-dataset sample: its files.
@@ -44,7 +47,12 @@ fn samples(root: &Path, suffix: &str, rgb: &str, depth: &str, layout: &str) -> R
     for p in walk(root)? {
         let Some(name) = p.file_name().and_then(|n| n.to_str()) else { continue };
         let Some(prefix) = name.strip_suffix(suffix) else { continue };
-        let s = GraspSample { name: prefix.to_string(), rgb: p.with_file_name(format!("{prefix}{rgb}")), depth: p.with_file_name(format!("{prefix}{depth}")), rects: p.clone() };
+        let s = GraspSample {
+            name: prefix.to_string(),
+            rgb: p.with_file_name(format!("{prefix}{rgb}")),
+            depth: p.with_file_name(format!("{prefix}{depth}")),
+            rects: p.clone(),
+        };
         for f in [&s.rgb, &s.depth] {
             if !f.is_file() {
                 return Err(Error::Input(format!("{layout} sample {}: missing {}", p.display(), f.display())));
@@ -109,9 +117,17 @@ pub fn read_jacquard_rects(path: &Path, scale: f64) -> Result<Vec<GraspPolygon>>
     let text = read_text(path)?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let v: Vec<f64> = line.split(';').map(|s| s.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| Error::Input(format!("{} line {}: expected x;y;theta;w;h, got {line:?}", path.display(), i + 1)))?;
+        let v: Vec<f64> =
+            line.split(';').map(|s| s.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| {
+                Error::Input(format!("{} line {}: expected x;y;theta;w;h, got {line:?}", path.display(), i + 1))
+            })?;
         let [x, y, theta, w, h] = v[..] else {
-            return Err(Error::Input(format!("{} line {}: expected 5 values x;y;theta;w;h, got {}", path.display(), i + 1, v.len())));
+            return Err(Error::Input(format!(
+                "{} line {}: expected 5 values x;y;theta;w;h, got {}",
+                path.display(),
+                i + 1,
+                v.len()
+            )));
         };
         let mut p = GraspPolygon::from_f64(x, y, -theta.to_radians(), w, h);
         p.points.iter_mut().for_each(|q| q.iter_mut().for_each(|c| *c *= scale));
@@ -151,13 +167,21 @@ pub fn graspnet_samples(scenes: &Path, camera: &str) -> Result<Vec<SegSample>> {
         }
     }
     if dirs.is_empty() {
-        let mut subs: Vec<PathBuf> = std::fs::read_dir(scenes).map_err(|e| Error::io(scenes, e))?.filter_map(|e| e.ok().map(|e| e.path().join(camera))).filter(|p| p.join("rgb").is_dir()).collect();
+        let mut subs: Vec<PathBuf> = std::fs::read_dir(scenes)
+            .map_err(|e| Error::io(scenes, e))?
+            .filter_map(|e| e.ok().map(|e| e.path().join(camera)))
+            .filter(|p| p.join("rgb").is_dir())
+            .collect();
         subs.sort();
         dirs = subs;
     }
     let mut out = Vec::new();
     for d in dirs {
-        let mut rgbs: Vec<PathBuf> = std::fs::read_dir(d.join("rgb")).map_err(|e| Error::io(d.join("rgb"), e))?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|e| e == "png")).collect();
+        let mut rgbs: Vec<PathBuf> = std::fs::read_dir(d.join("rgb"))
+            .map_err(|e| Error::io(d.join("rgb"), e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "png"))
+            .collect();
         rgbs.sort();
         for rgb in rgbs {
             let label = d.join("label").join(rgb.file_name().expect("a file"));
@@ -168,7 +192,10 @@ pub fn graspnet_samples(scenes: &Path, camera: &str) -> Result<Vec<SegSample>> {
         }
     }
     if out.is_empty() {
-        return Err(Error::Input(format!("{} holds no GraspNet images (scene_*/{camera}/rgb/*.png with label/)", scenes.display())));
+        return Err(Error::Input(format!(
+            "{} holds no GraspNet images (scene_*/{camera}/rgb/*.png with label/)",
+            scenes.display()
+        )));
     }
     Ok(out)
 }
@@ -183,7 +210,7 @@ pub struct RealFrame {
     /// Aligned 16-bit depth in millimetres (`frameN-depth.png`).
     pub depth: PathBuf,
     /// The hand-labelled objects on it.
-    pub objects: Vec<crate::metrics::LabelledObject>,
+    pub objects: Vec<LabelledObject>,
 }
 
 /// The frames of `dir` (`frameN-rgb.png` beside `frameN-depth.png`, `objects.json` with
@@ -192,23 +219,34 @@ pub struct RealFrame {
 pub fn real_frames(dir: &Path) -> Result<Vec<RealFrame>> {
     let labels_path = dir.join("objects.json");
     let text = std::fs::read_to_string(&labels_path).map_err(|e| Error::io(&labels_path, e))?;
-    let labels: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", labels_path.display())))?;
+    let labels: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", labels_path.display())))?;
     let bad = |key: &str, what: &str| Error::Input(format!("{}: {key}: {what}", labels_path.display()));
     let mut frames = Vec::new();
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?.map(|e| e.map(|e| e.path()).map_err(|e| Error::io(dir, e))).collect::<Result<_>>()?;
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .map(|e| e.map(|e| e.path()).map_err(|e| Error::io(dir, e)))
+        .collect::<Result<_>>()?;
     entries.sort();
     for rgb in entries {
-        let Some(name) = rgb.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix("-rgb.png")) else { continue };
+        let Some(name) = rgb.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix("-rgb.png")) else {
+            continue;
+        };
         let depth = dir.join(format!("{name}-depth.png"));
         if !depth.is_file() {
             return Err(Error::Input(format!("{}: no depth {} beside it", rgb.display(), depth.display())));
         }
-        let list = labels.get(name).and_then(|v| v.as_array()).ok_or_else(|| bad(name, "no list of objects for this frame"))?;
+        let list = labels
+            .get(name)
+            .and_then(|v| v.as_array())
+            .ok_or_else(|| bad(name, "no list of objects for this frame"))?;
         let mut objects = Vec::new();
         for (k, o) in list.iter().enumerate() {
             let f = |i: usize| o.get(i).and_then(|v| v.as_f64()).filter(|v| v.is_finite());
             match (f(0), f(1), f(2), o.get(3).and_then(|v| v.as_str()), o.as_array().map(|a| a.len())) {
-                (Some(u), Some(v), Some(r), Some(n), Some(4)) if r > 0.0 => objects.push(crate::metrics::LabelledObject { u, v, r, name: n.to_string() }),
+                (Some(u), Some(v), Some(r), Some(n), Some(4)) if r > 0.0 => {
+                    objects.push(LabelledObject { u, v, r, name: n.to_string() })
+                }
                 _ => return Err(bad(name, &format!("object {k} is not [u, v, r > 0, name]"))),
             }
         }
@@ -221,4 +259,139 @@ pub fn real_frames(dir: &Path) -> Result<Vec<RealFrame>> {
         return Err(Error::Input(format!("{} holds no frameN-rgb.png frames", dir.display())));
     }
     Ok(frames)
+}
+
+/// The scene folders (with grasps.json) of a `tools/gen_scenes.py` dataset, sorted.
+pub fn scene_dirs(root: &Path) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(root)
+        .map_err(|e| Error::io(root, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("grasps.json").is_file())
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        return Err(Error::Input(format!("{} holds no scene folders with grasps.json", root.display())));
+    }
+    Ok(v)
+}
+
+/// A generated scene's grasp labels (grasps.json): (object id in mask.png, rectangle).
+pub fn read_scene_labels(dir: &Path) -> Result<Vec<(u32, Rect)>> {
+    let path = dir.join("grasps.json");
+    let truth: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?)
+            .map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
+    truth
+        .iter()
+        .map(|t| {
+            let f = |k: &str| {
+                t[k].as_f64()
+                    .map(|v| v as f32)
+                    .ok_or_else(|| Error::Input(format!("{}: a label without a numeric {k:?}", path.display())))
+            };
+            let id = t["object"]
+                .as_u64()
+                .ok_or_else(|| Error::Input(format!("{}: a label without an object id", path.display())))?;
+            Ok((
+                id as u32,
+                Rect {
+                    x: f("x")?,
+                    y: f("y")?,
+                    angle: f("angle_rad")?,
+                    length: f("width_open_px")?,
+                    width: f("jaw_px")?,
+                },
+            ))
+        })
+        .collect()
+}
+
+/// Decodes a COCO uncompressed RLE (column-major counts starting with zeros) to a row-major mask.
+pub fn decode_rle(counts: &[u64], h: usize, w: usize) -> Result<Vec<bool>> {
+    let mut col_major = Vec::with_capacity(h * w);
+    for (i, &c) in counts.iter().enumerate() {
+        col_major.extend(std::iter::repeat_n(i % 2 == 1, c as usize));
+    }
+    if col_major.len() != h * w {
+        return Err(Error::Input(format!("RLE covers {} pixels, the image {h} x {w}", col_major.len())));
+    }
+    Ok((0..h * w).map(|i| col_major[(i % w) * h + i / w]).collect())
+}
+
+/// One image to segment: width, height, RGB and its ground-truth masks.
+pub type SegImage = (usize, usize, Vec<u8>, Vec<Vec<bool>>);
+
+/// The images of a segmentation evaluation, each with its ground-truth masks (read when needed).
+pub enum SegImages {
+    /// COCO annotations (uncompressed RLE masks) and the folder their file names are relative to.
+    Coco {
+        /// The folder the file names are relative to.
+        root: PathBuf,
+        /// The `images` records.
+        images: Vec<serde_json::Value>,
+        /// The `annotations` records.
+        anns: Vec<serde_json::Value>,
+    },
+    /// GraspNet-1Billion images with their instance labels.
+    GraspNet(Vec<SegSample>),
+}
+
+impl SegImages {
+    /// The images of COCO annotations `path`, file names relative to `root`.
+    pub fn coco(path: &Path, root: &Path) -> Result<Self> {
+        let coco: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?)
+                .map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
+        let images = coco["images"]
+            .as_array()
+            .cloned()
+            .ok_or_else(|| Error::Input(format!("{}: no images list", path.display())))?;
+        Ok(SegImages::Coco {
+            root: root.to_path_buf(),
+            images,
+            anns: coco["annotations"].as_array().cloned().unwrap_or_default(),
+        })
+    }
+
+    /// The number of images.
+    #[allow(clippy::len_without_is_empty)]
+    pub fn len(&self) -> usize {
+        match self {
+            SegImages::Coco { images, .. } => images.len(),
+            SegImages::GraspNet(v) => v.len(),
+        }
+    }
+
+    /// Image `i`: width, height, RGB and ground-truth masks.
+    pub fn get(&self, i: usize) -> Result<SegImage> {
+        match self {
+            SegImages::Coco { root, images, anns } => {
+                let img = &images[i];
+                let (wd, h, rgb) = read_rgb(&root.join(img["file_name"].as_str().unwrap_or("")))?;
+                let truth = anns
+                    .iter()
+                    .filter(|x| x["image_id"] == img["id"])
+                    .map(|x| {
+                        decode_rle(
+                            &x["segmentation"]["counts"]
+                                .as_array()
+                                .map(|c| c.iter().filter_map(|v| v.as_u64()).collect::<Vec<_>>())
+                                .unwrap_or_default(),
+                            h,
+                            wd,
+                        )
+                    })
+                    .collect::<Result<_>>()?;
+                Ok((wd, h, rgb, truth))
+            }
+            SegImages::GraspNet(v) => {
+                let (wd, h, rgb) = read_rgb(&v[i].rgb)?;
+                let ids = read_ids(&v[i].label, wd, h)?;
+                let mut present: Vec<u32> = ids.iter().cloned().filter(|&k| k > 0).collect();
+                present.sort_unstable();
+                present.dedup();
+                Ok((wd, h, rgb, present.iter().map(|&k| ids.iter().map(|&v| v == k).collect()).collect()))
+            }
+        }
+    }
 }

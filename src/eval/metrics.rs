@@ -2,130 +2,7 @@
 //! within 30 degrees and rasterised-polygon IoU above 0.25, in f64 as there), mask AP50 / mean IoU
 //! for instance segmentation, and where a cascade's grasps land on a scene's objects.
 
-/// A grasp rectangle: centre (x, y), angle (GR-ConvNet's convention), length (opening width)
-/// and width (jaw size), pixels.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Rect {
-    /// Centre column.
-    pub x: f32,
-    /// Centre row.
-    pub y: f32,
-    /// Angle, radians.
-    pub angle: f32,
-    /// Opening width.
-    pub length: f32,
-    /// Jaw size.
-    pub width: f32,
-}
-
-impl From<&crate::grasp::ImageGrasp> for Rect {
-    /// The rectangle of an image grasp (opening width as length, jaw size as width).
-    fn from(g: &crate::grasp::ImageGrasp) -> Self {
-        Rect { x: g.x, y: g.y, angle: g.angle, length: g.width_open, width: g.jaw }
-    }
-}
-
-/// A grasp rectangle as its four corners (x = column, y = row), in f64 like GR-ConvNet's
-/// `GraspRectangle` (whose points are (row, col)); the first edge runs along the opening.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GraspPolygon {
-    /// Corners (x, y) in order.
-    pub points: [[f64; 2]; 4],
-}
-
-impl GraspPolygon {
-    /// GR-ConvNet's `Grasp(center=(y, x), angle, length, width).as_gr` in f64.
-    pub fn from_f64(x: f64, y: f64, angle: f64, length: f64, width: f64) -> Self {
-        let (xo, yo) = (angle.cos(), angle.sin());
-        let (l, w) = (length / 2.0, width / 2.0);
-        let (y1, x1) = (y + l * yo, x - l * xo);
-        let (y2, x2) = (y - l * yo, x + l * xo);
-        GraspPolygon { points: [[x1 - w * yo, y1 - w * xo], [x2 - w * yo, y2 - w * xo], [x2 + w * yo, y2 + w * xo], [x1 + w * yo, y1 + w * xo]] }
-    }
-
-    /// The polygon moved by (dx, dy).
-    pub fn offset(&self, dx: f64, dy: f64) -> Self {
-        GraspPolygon { points: self.points.map(|p| [p[0] + dx, p[1] + dy]) }
-    }
-}
-
-impl From<&Rect> for GraspPolygon {
-    /// GR-ConvNet's `Grasp.as_gr`, in f64.
-    fn from(r: &Rect) -> Self {
-        GraspPolygon::from_f64(r.x as f64, r.y as f64, r.angle as f64, r.length as f64, r.width as f64)
-    }
-}
-
-impl GraspPolygon {
-    /// GR-ConvNet's `GraspRectangle.angle`: the first edge's direction, image y up, wrapped to
-    /// [-π/2, π/2).
-    pub fn angle(&self) -> f64 {
-        let [p0, p1, ..] = self.points;
-        let (dx, dy) = (p1[0] - p0[0], p1[1] - p0[1]);
-        wrap_half_turn((-dy).atan2(dx))
-    }
-
-    /// Pixels (row, col) inside or on the polygon, as skimage's `draw.polygon` (without a
-    /// shape): rows and columns from max(0, min) to ceil(max), each pixel centre kept unless
-    /// O'Rourke's crossing test (skimage's `point_in_polygon`: vertices within 1e-12, edges where
-    /// left and right crossing parities differ) puts it outside.
-    fn raster(&self) -> Vec<(i64, i64)> {
-        let (xs, ys) = (self.points.map(|p| p[0]), self.points.map(|p| p[1]));
-        let lo = |v: &[f64; 4]| v.iter().cloned().fold(f64::INFINITY, f64::min).max(0.0) as i64;
-        let hi = |v: &[f64; 4]| v.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil() as i64;
-        let covered = |x: f64, y: f64| {
-            const EPS: f64 = 1e-12;
-            let (mut right, mut left) = (0u32, 0u32);
-            let (mut x1, mut y1) = (xs[3] - x, ys[3] - y);
-            for i in 0..4 {
-                let (x0, y0) = (xs[i] - x, ys[i] - y);
-                if x0.abs() < EPS && y0.abs() < EPS {
-                    return true;
-                }
-                if (y0 > 0.0) != (y1 > 0.0) && (x0 * y1 - x1 * y0) / (y1 - y0) > 0.0 {
-                    right += 1;
-                }
-                if (y0 < 0.0) != (y1 < 0.0) && (x0 * y1 - x1 * y0) / (y1 - y0) < 0.0 {
-                    left += 1;
-                }
-                (x1, y1) = (x0, y0);
-            }
-            right % 2 == 1 || left % 2 == 1
-        };
-        let mut out = Vec::new();
-        for r in lo(&ys)..=hi(&ys) {
-            for c in lo(&xs)..=hi(&xs) {
-                if covered(c as f64, r as f64) {
-                    out.push((r, c));
-                }
-            }
-        }
-        out
-    }
-
-    /// GR-ConvNet's `GraspRectangle.iou`: 0 when the angles differ by more than `max_angle`
-    /// (wrapped to π), else the IoU of the two rasterised polygons.
-    pub fn iou(&self, other: &GraspPolygon, max_angle: f64) -> f64 {
-        if wrap_half_turn(self.angle() - other.angle()).abs() > max_angle {
-            return 0.0;
-        }
-        let a: std::collections::HashSet<(i64, i64)> = self.raster().into_iter().collect();
-        let b: std::collections::HashSet<(i64, i64)> = other.raster().into_iter().collect();
-        let inter = a.intersection(&b).count();
-        let union = a.len() + b.len() - inter;
-        if union == 0 {
-            0.0
-        } else {
-            inter as f64 / union as f64
-        }
-    }
-}
-
-/// `(a + π/2) mod π - π/2` with Python's modulo (the result in [-π/2, π/2)).
-fn wrap_half_turn(a: f64) -> f64 {
-    use std::f64::consts::PI;
-    (a + PI / 2.0).rem_euclid(PI) - PI / 2.0
-}
+use crate::grasp::rectangle::{GraspPolygon, Rect};
 
 /// GR-ConvNet's `Grasp.max_iou`: the best IoU of `pred` against the ground truth (0 for those
 /// more than 30 degrees off).
@@ -154,7 +31,11 @@ fn iou_masks(a: &[bool], b: &[bool]) -> f32 {
         i += (*x && *y) as usize;
         u += (*x || *y) as usize;
     }
-    if u == 0 { 0.0 } else { i as f32 / u as f32 }
+    if u == 0 {
+        0.0
+    } else {
+        i as f32 / u as f32
+    }
 }
 
 impl MaskMetrics {
@@ -185,7 +66,11 @@ impl MaskMetrics {
         let (mut tp, mut fp) = (0usize, 0usize);
         let mut points = Vec::new();
         for (_, ok) in &r {
-            if *ok { tp += 1 } else { fp += 1 }
+            if *ok {
+                tp += 1
+            } else {
+                fp += 1
+            }
             points.push((tp as f32 / self.ground_truth.max(1) as f32, tp as f32 / (tp + fp) as f32));
         }
         let mut ap = 0.0;
@@ -200,7 +85,11 @@ impl MaskMetrics {
 
     /// Mean over ground-truth objects of the best IoU with any prediction.
     pub fn mean_iou(&self) -> f32 {
-        if self.best_ious.is_empty() { 0.0 } else { self.best_ious.iter().sum::<f32>() / self.best_ious.len() as f32 }
+        if self.best_ious.is_empty() {
+            0.0
+        } else {
+            self.best_ious.iter().sum::<f32>() / self.best_ious.len() as f32
+        }
     }
 
     /// Ground-truth objects seen.
@@ -357,7 +246,8 @@ pub struct CircleMatch {
 impl CircleMatch {
     /// Matches the grasp centres `(x, y)` to `objects`.
     pub fn new(objects: &[LabelledObject], centres: &[(f64, f64)]) -> Self {
-        let edges: Vec<Vec<usize>> = centres.iter().map(|&(x, y)| (0..objects.len()).filter(|&j| objects[j].contains(x, y)).collect()).collect();
+        let edges: Vec<Vec<usize>> =
+            centres.iter().map(|&(x, y)| (0..objects.len()).filter(|&j| objects[j].contains(x, y)).collect()).collect();
         let mut object_grasp: Vec<Option<usize>> = vec![None; objects.len()];
         fn augment(g: usize, edges: &[Vec<usize>], seen: &mut [bool], object_grasp: &mut [Option<usize>]) -> bool {
             for &j in &edges[g] {
@@ -439,7 +329,18 @@ mod tests {
         let mut m = CascadeMetrics::default();
         m.add(&s, 2);
         m.add(&clean, 2);
-        assert_eq!((m.scenes, m.one_per_object_scenes, m.visible_objects, m.visible_grasped, m.grasps, m.off_object, m.duplicates), (2, 1, 4, 4, 6, 1, 1));
+        assert_eq!(
+            (
+                m.scenes,
+                m.one_per_object_scenes,
+                m.visible_objects,
+                m.visible_grasped,
+                m.grasps,
+                m.off_object,
+                m.duplicates
+            ),
+            (2, 1, 4, 4, 6, 1, 1)
+        );
         assert!((m.recall() - 1.0).abs() < 1e-12 && (m.on_object() - 5.0 / 6.0).abs() < 1e-12);
     }
 
@@ -452,7 +353,8 @@ mod tests {
         // in the can only: the matching must move grasp 0 to the bowl so that the can keeps
         // grasp 1. Grasp 2 is a second grasp on the bowl, grasp 3 lies on nothing, grasp 4 sits
         // exactly on the box's radius.
-        let m = CircleMatch::new(&objects, &[(102.0, 100.0), (107.0, 101.0), (80.0, 100.0), (200.0, 200.0), (300.0, 70.0)]);
+        let m =
+            CircleMatch::new(&objects, &[(102.0, 100.0), (107.0, 101.0), (80.0, 100.0), (200.0, 200.0), (300.0, 70.0)]);
         assert_eq!(m.grasp_object, vec![Some(1), Some(0), None, None, Some(2)]);
         assert_eq!(m.object_grasp, vec![Some(1), Some(0), Some(4)]);
         assert_eq!((m.grasped(), m.strays, m.seconds), (3, 1, 1));

@@ -106,9 +106,14 @@ pub fn gaussian(m: &Map, sigma: f64) -> Map {
 
 /// `post_process_output`: raw pos/cos/sin/width maps to smoothed quality, angle and width (px).
 pub fn decode(pos: &Map, cos: &Map, sin: &Map, width: &Map, p: &DecodeParams) -> Decoded {
-    let angle = Map { h: pos.h, w: pos.w, data: sin.data.iter().zip(&cos.data).map(|(s, c)| s.atan2(*c) / 2.0).collect() };
+    let angle =
+        Map { h: pos.h, w: pos.w, data: sin.data.iter().zip(&cos.data).map(|(s, c)| s.atan2(*c) / 2.0).collect() };
     let wpx = Map { h: pos.h, w: pos.w, data: width.data.iter().map(|v| v * WIDTH_SCALE_PX).collect() };
-    Decoded { q: gaussian(pos, p.sigma_q), angle: gaussian(&angle, p.sigma_angle), width: gaussian(&wpx, p.sigma_width) }
+    Decoded {
+        q: gaussian(pos, p.sigma_q),
+        angle: gaussian(&angle, p.sigma_angle),
+        width: gaussian(&wpx, p.sigma_width),
+    }
 }
 
 /// Separable max filter over a `(2r+1)²` square (mode 'nearest' is the same as ignoring
@@ -173,4 +178,26 @@ pub fn best_in_mask(q: &Map, mask: &[bool]) -> Option<(usize, usize)> {
         }
     }
     best.map(|(i, _)| (i / q.w, i % q.w))
+}
+
+/// Object `i` of a batch: its four raw maps (`[K, 1, s, s]` tensors: pos, cos, sin, width)
+/// decoded, and its grasp, the best quality inside `crop_mask` taken to frame pixels through its
+/// crop (None when the mask is empty).
+pub fn object_grasp(
+    maps: [&crate::core::tensor::Tensor; 4],
+    i: usize,
+    crop: &crate::core::sampling::Crop,
+    crop_mask: &[bool],
+    params: &DecodeParams,
+    lambda: f32,
+) -> (Decoded, Option<super::ImageGrasp>) {
+    let s = crop.size;
+    let plane =
+        |t: &crate::core::tensor::Tensor| Map { h: s, w: s, data: t.data()[i * s * s..(i + 1) * s * s].to_vec() };
+    let d = decode(&plane(maps[0]), &plane(maps[1]), &plane(maps[2]), &plane(maps[3]), params);
+    let grasp = best_in_mask(&d.q, crop_mask).map(|(r, c)| {
+        let (x, y) = crop.to_frame(c as f32, r as f32);
+        super::ImageGrasp::new(y, x, d.angle.at(r, c), d.width.at(r, c) * crop.scale, d.q.at(r, c), lambda)
+    });
+    (d, grasp)
 }

@@ -1,82 +1,11 @@
-//! Network inputs: GR-ConvNet's RGB-D normalisation, SS-GD's Mask-D, and the square per-object
-//! crops (centred on the mask's box, clamped to the image, scaled down for large objects).
+//! The grasp networks' per-object inputs on the host: each object's crop of the frame (the
+//! window of [`Crop::around`]) sampled as the Mask-D kernel samples it
+//! ([`crate::backend::cpu::mask_d`], which also normalises the channels).
 
+use crate::backend::cpu::mask_d::sample_crop;
+use crate::core::sampling::Crop;
+use crate::core::tensor::Tensor;
 use crate::frame::{Mask, RgbdFrame};
-use crate::Tensor;
-
-/// Mean of f32 values, accumulated in f64.
-fn mean(v: impl Iterator<Item = f32>) -> f32 {
-    let (s, n) = v.fold((0.0f64, 0usize), |(s, n), x| (s + x as f64, n + 1));
-    if n == 0 { 0.0 } else { (s / n as f64) as f32 }
-}
-
-/// A square window of the frame resampled to `size x size`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Crop {
-    /// Left column of the window in the frame.
-    pub x0: f32,
-    /// Top row of the window in the frame.
-    pub y0: f32,
-    /// Frame pixels per crop pixel (1 unless the object is larger than the crop).
-    pub scale: f32,
-    /// Crop side, pixels.
-    pub size: usize,
-}
-
-impl Crop {
-    /// The crop of side `size` centred on `bbox` (`[x0, y0, x1, y1]` inclusive), its window
-    /// enlarged to the box's longer side when that exceeds `size`, and shifted to stay inside
-    /// the frame where the frame is large enough.
-    pub fn around(bbox: [usize; 4], frame_w: usize, frame_h: usize, size: usize) -> Self {
-        let (bw, bh) = (bbox[2] + 1 - bbox[0], bbox[3] + 1 - bbox[1]);
-        let side = size.max(bw).max(bh);
-        let place = |lo: usize, hi: usize, extent: usize| -> f32 {
-            let centre = (lo + hi + 1) as f32 / 2.0;
-            let start = (centre - side as f32 / 2.0).round();
-            if side <= extent { start.clamp(0.0, (extent - side) as f32) } else { (extent as f32 - side as f32) / 2.0 }
-        };
-        Crop { x0: place(bbox[0], bbox[2], frame_w), y0: place(bbox[1], bbox[3], frame_h), scale: side as f32 / size as f32, size }
-    }
-
-    /// The frame position (x, y) of crop pixel (u, v), pixel centres aligned.
-    pub fn to_frame(&self, u: f32, v: f32) -> (f32, f32) {
-        (self.x0 + (u + 0.5) * self.scale - 0.5, self.y0 + (v + 0.5) * self.scale - 0.5)
-    }
-}
-
-/// Bilinear sample of channel `c` of an interleaved `w x h x ch` image at (x, y), clamped at
-/// the borders.
-fn sample(data: &[f32], w: usize, h: usize, ch: usize, c: usize, x: f32, y: f32) -> f32 {
-    let x = x.clamp(0.0, (w - 1) as f32);
-    let y = y.clamp(0.0, (h - 1) as f32);
-    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-    let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-    let at = |xx: usize, yy: usize| data[(yy * w + xx) * ch + c];
-    (1.0 - fy) * ((1.0 - fx) * at(x0, y0) + fx * at(x1, y0)) + fy * ((1.0 - fx) * at(x0, y1) + fx * at(x1, y1))
-}
-
-/// RGB (interleaved, 0-255) and depth (m) of a `w x h` frame resampled over `crop` (bilinear),
-/// and the mask `mask_at(x, y)` at the nearest frame pixel.
-fn sample_crop(rgb: &[f32], depth: &[f32], w: usize, h: usize, crop: &Crop, mask_at: impl Fn(usize, usize) -> bool) -> (Vec<f32>, Vec<f32>, Vec<bool>) {
-    let s = crop.size;
-    let mut out_rgb = vec![0.0f32; s * s * 3];
-    let mut out_d = vec![0.0f32; s * s];
-    let mut out_m = vec![false; s * s];
-    for v in 0..s {
-        for u in 0..s {
-            let (x, y) = crop.to_frame(u as f32, v as f32);
-            let i = v * s + u;
-            for c in 0..3 {
-                out_rgb[i * 3 + c] = sample(rgb, w, h, 3, c, x, y);
-            }
-            out_d[i] = sample(depth, w, h, 1, 0, x, y);
-            let (xi, yi) = ((x + 0.5).floor().clamp(0.0, (w - 1) as f32) as usize, (y + 0.5).floor().clamp(0.0, (h - 1) as f32) as usize);
-            out_m[i] = mask_at(xi, yi);
-        }
-    }
-    (out_rgb, out_d, out_m)
-}
 
 /// The frame's RGB (0-255) and depth (m) resampled over `crop` (bilinear), and `mask` at the
 /// nearest pixel.
@@ -85,76 +14,8 @@ pub fn crop_frame(frame: &RgbdFrame, mask: &Mask, crop: &Crop) -> (Vec<f32>, Vec
     sample_crop(&rgb, &frame.depth, frame.width, frame.height, crop, |x, y| mask.data[y * frame.width + x])
 }
 
-/// GR-ConvNet's input `[1, 4, h, w]`: channel 0 = clip(d - mean(d), -1, 1), channels 1-3 =
-/// rgb/255 - mean(rgb/255) (one scalar mean over all three channels).
-pub fn grconvnet_input(rgb: &[f32], depth: &[f32], h: usize, w: usize) -> Tensor {
-    let dm = mean(depth.iter().cloned());
-    let cm = mean(rgb.iter().map(|v| v / 255.0));
-    let n = h * w;
-    Tensor::from_fn(&[1, 4, h, w], |i| {
-        let (c, p) = (i / n, i % n);
-        if c == 0 { (depth[p] - dm).clamp(-1.0, 1.0) } else { rgb[p * 3 + c - 1] / 255.0 - cm }
-    })
-}
-
-/// SS-GD's Mask-D input `[1, 4, h, w]`: channels 0-2 = (rgb/255 - mean(rgb/255)) · mask,
-/// channel 3 = clip(d - mean(d), -1, 1); means over the whole crop.
-pub fn mask_d_input(rgb: &[f32], depth: &[f32], mask: &[bool], h: usize, w: usize) -> Tensor {
-    let dm = mean(depth.iter().cloned());
-    let cm = mean(rgb.iter().map(|v| v / 255.0));
-    let n = h * w;
-    Tensor::from_fn(&[1, 4, h, w], |i| {
-        let (c, p) = (i / n, i % n);
-        if c == 3 {
-            (depth[p] - dm).clamp(-1.0, 1.0)
-        } else if mask[p] {
-            rgb[p * 3 + c] / 255.0 - cm
-        } else {
-            0.0
-        }
-    })
-}
-
-/// The `[1, 4, h, w]` input of `layout` for one crop.
-pub fn network_input(layout: crate::ops::InputLayout, rgb: &[f32], depth: &[f32], mask: &[bool], h: usize, w: usize) -> Tensor {
-    match layout {
-        crate::ops::InputLayout::MaskD => mask_d_input(rgb, depth, mask, h, w),
-        crate::ops::InputLayout::RgbD => mask_d_input(rgb, depth, &vec![true; h * w], h, w),
-        crate::ops::InputLayout::DepthRgb => grconvnet_input(rgb, depth, h, w),
-    }
-}
-
 /// The crops as a `[K, 3]` tensor of (x0, y0, scale).
 pub fn crops_tensor(crops: &[Crop]) -> Tensor {
-    Tensor::new(&[crops.len(), 3], crops.iter().flat_map(|c| [c.x0, c.y0, c.scale]).collect()).expect("three values per crop")
-}
-
-/// The reference of [`crate::backend::Backend::mask_d`]: for each object, its mask pasted at
-/// its box (torchvision's paste, thresholded), the frame's RGB-D resampled over its crop
-/// (bilinear; the mask at the nearest pixel) and normalised as the network expects. Output
-/// `[K, 5, S, S]`: the four input channels, then the crop mask (0 or 1).
-pub fn mask_d_reference(frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &Tensor, p: &crate::ops::MaskD) -> crate::Result<Tensor> {
-    let (k, h, w, m) = crate::ops::mask_d_shape(frame.shape(), masks.shape(), boxes.shape(), crops.shape())?;
-    let s = p.size;
-    let n = h * w;
-    let rgb: Vec<f32> = (0..n * 3).map(|i| frame.data()[(i % 3) * n + i / 3]).collect();
-    let depth = &frame.data()[3 * n..4 * n];
-    // Objects in parallel.
-    use rayon::prelude::*;
-    let per_object: Vec<Vec<f32>> = (0..k)
-        .into_par_iter()
-        .map(|o| {
-            let b = &boxes.data()[o * 4..o * 4 + 4];
-            let pasted = crate::detection::PastedMask::new(&masks.data()[o * m * m..(o + 1) * m * m], m, &[b[0], b[1], b[2], b[3]], h, w);
-            let c = &crops.data()[o * 3..o * 3 + 3];
-            let crop = Crop { x0: c[0], y0: c[1], scale: c[2], size: s };
-            let (crgb, cd, cm) = sample_crop(&rgb, depth, w, h, &crop, |x, y| pasted.at(x, y) > p.mask_thresh);
-            let input = network_input(p.layout, &crgb, &cd, &cm, s, s);
-            let mut one = input.data().to_vec();
-            one.extend(cm.iter().map(|&v| v as u8 as f32));
-            one
-        })
-        .collect();
-    let out = per_object.concat();
-    Tensor::new(&[k, 5, s, s], out)
+    Tensor::new(&[crops.len(), 3], crops.iter().flat_map(|c| [c.x0, c.y0, c.scale]).collect())
+        .expect("three values per crop")
 }

@@ -1,8 +1,24 @@
 //! Grasps: the image grasp `G_i = (x, y, θ, w_open, w_close, Q)` of SS-GD, GR-ConvNet's grasp
 //! rectangle, the decoding of network maps into grasps, and the network inputs.
+//!
+//! The grasp types, from the network's maps to the robot:
+//! 1. [`decode::decode`] turns the four maps of one crop into smoothed quality, angle and width
+//!    maps; the best quality inside the object's mask is the grasp's pixel.
+//! 2. [`ImageGrasp`]: that grasp in frame pixels (`G_i`: centre, angle, opening and closing
+//!    widths, jaw, quality).
+//! 3. [`stage::ObjectGrasp`]: an `ImageGrasp` with the object it belongs to (index, box, mask
+//!    area), what the grasp stage returns.
+//! 4. [`crate::pipeline::RobotGrasp`]: an `ImageGrasp` deprojected through the intrinsics and the
+//!    hand-eye transform (`G_r`: position in camera and robot frames, yaw, widths in metres),
+//!    what the cascade returns.
+//!
+//! Beside them, for evaluation: [`rectangle::Rect`] is GR-ConvNet's `Grasp` (centre, angle,
+//! length, width; `From<&ImageGrasp>`), and [`rectangle::GraspPolygon`] its four corners with the
+//! rectangle metric's angle and IoU.
 
 pub mod decode;
 pub mod input;
+pub mod rectangle;
 pub mod stage;
 
 use serde::Serialize;
@@ -33,13 +49,27 @@ pub struct ImageGrasp {
 impl ImageGrasp {
     /// A grasp at (row, col) with the published convention `jaw = length / 2`.
     pub fn new(row: f32, col: f32, angle: f32, width_open: f32, quality: f32, lambda: f32) -> Self {
-        ImageGrasp { x: col, y: row, angle, width_open, width_close: lambda * width_open, jaw: width_open / 2.0, quality }
+        ImageGrasp {
+            x: col,
+            y: row,
+            angle,
+            width_open,
+            width_close: lambda * width_open,
+            jaw: width_open / 2.0,
+            quality,
+        }
     }
 
     /// The grasp rectangle's four corners as (x, y), exactly as GR-ConvNet's `Grasp.as_gr`
     /// (computed in f64, as there).
     pub fn rectangle(&self) -> [[f32; 2]; 4] {
-        let p = crate::metrics::GraspPolygon::from_f64(self.x as f64, self.y as f64, self.angle as f64, self.width_open as f64, self.jaw as f64);
+        let p = rectangle::GraspPolygon::from_f64(
+            self.x as f64,
+            self.y as f64,
+            self.angle as f64,
+            self.width_open as f64,
+            self.jaw as f64,
+        );
         p.points.map(|c| [c[0] as f32, c[1] as f32])
     }
 

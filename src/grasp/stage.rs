@@ -2,11 +2,13 @@
 //! pass, decoded into one grasp per object in frame coordinates; or, with no masks, the whole
 //! image with GR-ConvNet's peak detection.
 
-use super::decode::{best_in_mask, decode, peak_local_max, DecodeParams, Map};
-use super::input::{crop_frame, network_input, Crop};
+use super::decode::{decode, object_grasp, peak_local_max, DecodeParams, Map};
+use super::input::crop_frame;
 use super::{ImageGrasp, DEFAULT_LAMBDA};
+use crate::backend::cpu::mask_d::network_input;
 use crate::backend::Backend;
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
+use crate::core::sampling::Crop;
 use crate::frame::{Mask, RgbdFrame};
 use crate::models::GraspNetwork;
 use crate::Tensor;
@@ -55,10 +57,6 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-fn plane(t: &Tensor, i: usize, h: usize, w: usize) -> Map {
-    Map { h, w, data: t.data()[i * h * w..(i + 1) * h * w].to_vec() }
-}
-
 fn stack(maps: &[Map]) -> Result<Tensor> {
     let (h, w) = (maps.first().map_or(0, |m| m.h), maps.first().map_or(0, |m| m.w));
     Tensor::new(&[maps.len(), 1, h, w], maps.iter().flat_map(|m| m.data.iter().cloned()).collect())
@@ -84,7 +82,11 @@ impl<B: Backend> GraspStage<B> {
     /// pixel are skipped. The frame's depth must have no holes.
     pub fn per_object(&self, b: &B, frame: &RgbdFrame, masks: &[Mask]) -> Result<GraspRun> {
         if self.crop_size == 0 || !self.crop_size.is_multiple_of(self.net.size_multiple()) {
-            return Err(Error::Input(format!("crop size {} must be a positive multiple of {}", self.crop_size, self.net.size_multiple())));
+            return Err(Error::Input(format!(
+                "crop size {} must be a positive multiple of {}",
+                self.crop_size,
+                self.net.size_multiple()
+            )));
         }
         let t0 = Instant::now();
         let s = self.crop_size;
@@ -92,7 +94,10 @@ impl<B: Backend> GraspStage<B> {
         let mut inputs = Vec::new();
         for (i, m) in masks.iter().enumerate() {
             if (m.width, m.height) != (frame.width, frame.height) {
-                return Err(Error::Input(format!("mask {i} is {} x {}, the frame {} x {}", m.width, m.height, frame.width, frame.height)));
+                return Err(Error::Input(format!(
+                    "mask {i} is {} x {}, the frame {} x {}",
+                    m.width, m.height, frame.width, frame.height
+                )));
             }
             let Some(bbox) = m.bbox() else { continue };
             let crop = Crop::around(bbox, frame.width, frame.height, s);
@@ -104,7 +109,11 @@ impl<B: Backend> GraspStage<B> {
             items.push((i, bbox, m.area(), crop, cm));
         }
         let refs: Vec<&Tensor> = inputs.iter().collect();
-        let input = if refs.is_empty() { Tensor::zeros(&[0, 4, s, s]) } else { crate::backend::cpu::CpuBackend.concat(&refs, 0)? };
+        let input = if refs.is_empty() {
+            Tensor::zeros(&[0, 4, s, s])
+        } else {
+            crate::backend::cpu::CpuBackend.concat(&refs, 0)?
+        };
         let pre = ms(t0);
         let t1 = Instant::now();
         let maps = if items.is_empty() { vec![Tensor::zeros(&[0, 1, s, s]); 4] } else { self.run_network(b, &input)? };
@@ -113,10 +122,9 @@ impl<B: Backend> GraspStage<B> {
         let mut grasps = Vec::new();
         let (mut qs, mut angs, mut wids) = (Vec::new(), Vec::new(), Vec::new());
         for (n, (object, bbox, area, crop, cm)) in items.into_iter().enumerate() {
-            let d = decode(&plane(&maps[0], n, s, s), &plane(&maps[1], n, s, s), &plane(&maps[2], n, s, s), &plane(&maps[3], n, s, s), &self.decode);
-            if let Some((r, c)) = best_in_mask(&d.q, &cm) {
-                let (x, y) = crop.to_frame(c as f32, r as f32);
-                let g = ImageGrasp::new(y, x, d.angle.at(r, c), d.width.at(r, c) * crop.scale, d.q.at(r, c), self.lambda);
+            let (d, g) =
+                object_grasp([&maps[0], &maps[1], &maps[2], &maps[3]], n, &crop, &cm, &self.decode, self.lambda);
+            if let Some(g) = g {
                 grasps.push(ObjectGrasp { object, grasp: g, bbox, mask_area: area });
             }
             qs.push(d.q);
@@ -124,7 +132,13 @@ impl<B: Backend> GraspStage<B> {
             wids.push(d.width);
         }
         let decoded = vec![stack(&qs)?, stack(&angs)?, stack(&wids)?];
-        Ok(GraspRun { grasps, input, maps, decoded, timings_ms: vec![("preprocess", pre), ("network", net), ("decode", ms(t2))] })
+        Ok(GraspRun {
+            grasps,
+            input,
+            maps,
+            decoded,
+            timings_ms: vec![("preprocess", pre), ("network", net), ("decode", ms(t2))],
+        })
     }
 
     /// The whole frame through the network at once, grasps from GR-ConvNet's peak detection
@@ -144,20 +158,34 @@ impl<B: Backend> GraspStage<B> {
         let padded = self.run_network(b, &input)?;
         let net = ms(t1);
         let t2 = Instant::now();
-        let crop = |t: &Tensor| Map { h, w, data: (0..h).flat_map(|r| t.data()[r * pw..r * pw + w].to_vec()).collect() };
+        let crop =
+            |t: &Tensor| Map { h, w, data: (0..h).flat_map(|r| t.data()[r * pw..r * pw + w].to_vec()).collect() };
         let d = decode(&crop(&padded[0]), &crop(&padded[1]), &crop(&padded[2]), &crop(&padded[3]), &self.decode);
         let peaks = peak_local_max(&d.q, self.decode.min_distance, self.decode.threshold_abs, max_grasps);
         let grasps = peaks
             .into_iter()
             .map(|(r, c)| ObjectGrasp {
                 object: 0,
-                grasp: ImageGrasp::new(r as f32, c as f32, d.angle.at(r, c), d.width.at(r, c), d.q.at(r, c), self.lambda),
+                grasp: ImageGrasp::new(
+                    r as f32,
+                    c as f32,
+                    d.angle.at(r, c),
+                    d.width.at(r, c),
+                    d.q.at(r, c),
+                    self.lambda,
+                ),
                 bbox: [0, 0, w - 1, h - 1],
                 mask_area: w * h,
             })
             .collect();
         let maps = padded.iter().map(|t| Tensor::new(&[1, 1, h, w], crop(t).data)).collect::<Result<Vec<_>>>()?;
         let decoded = vec![stack(&[d.q])?, stack(&[d.angle])?, stack(&[d.width])?];
-        Ok(GraspRun { grasps, input, maps, decoded, timings_ms: vec![("preprocess", pre), ("network", net), ("decode", ms(t2))] })
+        Ok(GraspRun {
+            grasps,
+            input,
+            maps,
+            decoded,
+            timings_ms: vec![("preprocess", pre), ("network", net), ("decode", ms(t2))],
+        })
     }
 }

@@ -1,13 +1,14 @@
 //! Reading RGB images, depth maps (16-bit PNG in depth units, float32 TIFF or `.npy` in metres)
-//! and mask images; writing PNGs atomically.
+//! mask images and whole RGB-D frames; writing PNGs atomically.
 
-use crate::error::{Error, Result};
-use crate::frame::Mask;
+use crate::core::error::{Error, Result};
+use crate::frame::{Mask, RgbdFrame};
 use std::path::Path;
 
 fn open_image(path: &Path, what: &str) -> Result<image::DynamicImage> {
     let bytes = std::fs::read(path).map_err(|e| Error::Input(format!("cannot read {what} {}: {e}", path.display())))?;
-    image::load_from_memory(&bytes).map_err(|e| Error::Input(format!("{what} {} is not a readable image: {e}", path.display())))
+    image::load_from_memory(&bytes)
+        .map_err(|e| Error::Input(format!("{what} {} is not a readable image: {e}", path.display())))
 }
 
 /// An 8-bit RGB image: (width, height, interleaved RGB).
@@ -23,7 +24,7 @@ pub fn read_depth(path: &Path, png_scale: f32) -> Result<(usize, usize, Vec<f32>
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_lowercase();
     match ext.as_str() {
         "npy" => {
-            let t = crate::io::read_npy(path)?;
+            let t = crate::io::npy::read_npy(path)?;
             let s = t.shape();
             let ok = s.len() == 2 || (s.len() == 3 && s[2] == 1);
             if !ok {
@@ -51,7 +52,8 @@ pub fn read_depth(path: &Path, png_scale: f32) -> Result<(usize, usize, Vec<f32>
 
 fn read_tiff_depth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
     let bad = |m: String| Error::Input(format!("depth {}: {m}", path.display()));
-    let file = std::fs::File::open(path).map_err(|e| Error::Input(format!("cannot read depth {}: {e}", path.display())))?;
+    let file =
+        std::fs::File::open(path).map_err(|e| Error::Input(format!("cannot read depth {}: {e}", path.display())))?;
     let mut dec = tiff::decoder::Decoder::new(std::io::BufReader::new(file)).map_err(|e| bad(e.to_string()))?;
     let (w, h) = dec.dimensions().map_err(|e| bad(e.to_string()))?;
     let data = match dec.read_image().map_err(|e| bad(e.to_string()))? {
@@ -83,7 +85,12 @@ pub fn read_mask(path: &Path, width: usize, height: usize) -> Result<Mask> {
 pub fn read_ids(path: &Path, width: usize, height: usize) -> Result<Vec<u32>> {
     let img = open_image(path, "instance mask")?;
     if (img.width() as usize, img.height() as usize) != (width, height) {
-        return Err(Error::Input(format!("instance mask {} is {} x {}, the image is {width} x {height}", path.display(), img.width(), img.height())));
+        return Err(Error::Input(format!(
+            "instance mask {} is {} x {}, the image is {width} x {height}",
+            path.display(),
+            img.width(),
+            img.height()
+        )));
     }
     Ok(match img {
         image::DynamicImage::ImageLuma8(g) => g.into_raw().into_iter().map(u32::from).collect(),
@@ -96,5 +103,23 @@ pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<()> {
     let mut bytes = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
         .map_err(|e| Error::Input(format!("cannot encode {}: {e}", path.display())))?;
-    crate::io::write_atomic(path, &bytes)
+    crate::io::files::write_atomic(path, &bytes)
+}
+
+/// Reads the RGB and depth files into a frame (depth holes kept), checking that they have the
+/// same size and that the depth has at least one valid pixel.
+pub fn read_frame(rgb: &Path, depth: &Path, depth_scale: f32) -> Result<RgbdFrame> {
+    let (w, h, rgb_data) = read_rgb(rgb)?;
+    let (dw, dh, d) = read_depth(depth, depth_scale)?;
+    if (dw, dh) != (w, h) {
+        return Err(Error::Input(format!(
+            "RGB {} is {w} x {h} but depth {} is {dw} x {dh}",
+            rgb.display(),
+            depth.display()
+        )));
+    }
+    if !d.iter().any(|v| v.is_finite() && *v > 0.0) {
+        return Err(Error::Input(format!("depth {} has no valid pixel (all zero or NaN)", depth.display())));
+    }
+    RgbdFrame::new(w, h, rgb_data, d)
 }

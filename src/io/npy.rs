@@ -1,24 +1,8 @@
-//! File output that never leaves a partial file, and `.npy` arrays (float32 written; float32,
-//! float64 and integer types read).
+//! `.npy` arrays (float32 written; float32, float64 and integer types read).
 
-use crate::error::{Error, Result};
-use crate::tensor::Tensor;
-use std::io::Write;
+use crate::core::error::{Error, Result};
+use crate::core::tensor::Tensor;
 use std::path::Path;
-
-/// Writes `bytes` to `path` through a temporary sibling renamed into place when complete.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path.file_name().ok_or_else(|| Error::Input(format!("{} is not a file path", path.display())))?;
-    let tmp = path.with_file_name(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
-    let result = std::fs::File::create(&tmp)
-        .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
-        .and_then(|_| std::fs::rename(&tmp, path));
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
-    }
-    Ok(())
-}
 
 /// A tensor encoded as a version-1 `.npy` file (little-endian float32, C order).
 pub fn npy_bytes(t: &Tensor) -> Vec<u8> {
@@ -42,7 +26,7 @@ pub fn npy_bytes(t: &Tensor) -> Vec<u8> {
 
 /// Writes `t` to `path` as `.npy`.
 pub fn write_npy(path: &Path, t: &Tensor) -> Result<()> {
-    write_atomic(path, &npy_bytes(t))
+    super::files::write_atomic(path, &npy_bytes(t))
 }
 
 /// Reads a `.npy` file of float32/float64/(u)int8/16/32/64 in C order as f32.
@@ -68,7 +52,8 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<Tensor, String> {
         2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
         v => return Err(format!("unsupported npy version {v}")),
     };
-    let header = std::str::from_utf8(bytes.get(start..start + hlen).ok_or("truncated npy header")?).map_err(|e| e.to_string())?;
+    let header = std::str::from_utf8(bytes.get(start..start + hlen).ok_or("truncated npy header")?)
+        .map_err(|e| e.to_string())?;
     if field(header, "fortran_order")? != "False" {
         return Err("Fortran-order arrays are not supported".into());
     }

@@ -4,9 +4,9 @@
 
 use super::{check_input, split_heads, GraspMaps};
 use crate::backend::Backend;
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
+use crate::core::shapes::{Activation, Conv2d, ConvTranspose2d};
 use crate::nn::{Conv, Deconv, Linear};
-use crate::ops::{Activation, Conv2d, ConvTranspose2d};
 use crate::weights::Weights;
 use crate::Tensor;
 
@@ -39,9 +39,27 @@ impl<B: Backend> SeBottleneck<B> {
         // Without SE the add and ReLU fuse into the restoring conv's epilogue.
         let restore_act = if se.is_some() { Activation::None } else { relu };
         Ok(SeBottleneck {
-            reduce: Conv::load(b, w, &format!("{p}.conv1"), Some(&format!("{p}.bn1")), Conv2d::new(1, 0).with_activation(relu))?,
-            spatial: Conv::load(b, w, &format!("{p}.conv2"), Some(&format!("{p}.bn2")), Conv2d::new(1, 1).with_activation(relu))?,
-            restore: Conv::load(b, w, &format!("{p}.conv3"), Some(&format!("{p}.bn3")), Conv2d::new(1, 0).with_activation(restore_act))?,
+            reduce: Conv::load(
+                b,
+                w,
+                &format!("{p}.conv1"),
+                Some(&format!("{p}.bn1")),
+                Conv2d::new(1, 0).with_activation(relu),
+            )?,
+            spatial: Conv::load(
+                b,
+                w,
+                &format!("{p}.conv2"),
+                Some(&format!("{p}.bn2")),
+                Conv2d::new(1, 1).with_activation(relu),
+            )?,
+            restore: Conv::load(
+                b,
+                w,
+                &format!("{p}.conv3"),
+                Some(&format!("{p}.bn3")),
+                Conv2d::new(1, 0).with_activation(restore_act),
+            )?,
             se,
         })
     }
@@ -73,9 +91,14 @@ pub struct SsgdGraspNet<B: Backend> {
 impl<B: Backend> SsgdGraspNet<B> {
     /// Loads the reference module's keys (`encoder.*`, `bottleneck.*`, `decoder.*`, `*_head`).
     pub fn load(b: &B, w: &Weights) -> Result<Self> {
-        let s = w.shape_of("encoder.0.0.weight").ok_or_else(|| Error::Weights(format!("{}: missing tensor encoder.0.0.weight", w.source())))?;
+        let s = w
+            .shape_of("encoder.0.0.weight")
+            .ok_or_else(|| Error::Weights(format!("{}: missing tensor encoder.0.0.weight", w.source())))?;
         if s.len() != 4 || s[1] != 4 || s[2] != 9 {
-            return Err(Error::Weights(format!("{}: encoder.0.0.weight has shape {s:?}, expected [C, 4, 9, 9]", w.source())));
+            return Err(Error::Weights(format!(
+                "{}: encoder.0.0.weight has shape {s:?}, expected [C, 4, 9, 9]",
+                w.source()
+            )));
         }
         let c = s[0];
         Self::check_shapes(w, c)?;
@@ -94,9 +117,27 @@ impl<B: Backend> SsgdGraspNet<B> {
             return Err(Error::Weights(format!("{}: missing tensor bottleneck.0.conv1.weight", w.source())));
         }
         let decoder = vec![
-            Deconv::load(b, w, "decoder.0.0", Some("decoder.0.1"), ConvTranspose2d::new(2, 1, 0).with_activation(relu))?,
-            Deconv::load(b, w, "decoder.1.0", Some("decoder.1.1"), ConvTranspose2d::new(2, 1, 0).with_activation(relu))?,
-            Deconv::load(b, w, "decoder.2.0", Some("decoder.2.1"), ConvTranspose2d::new(2, 1, 0).with_activation(relu))?,
+            Deconv::load(
+                b,
+                w,
+                "decoder.0.0",
+                Some("decoder.0.1"),
+                ConvTranspose2d::new(2, 1, 0).with_activation(relu),
+            )?,
+            Deconv::load(
+                b,
+                w,
+                "decoder.1.0",
+                Some("decoder.1.1"),
+                ConvTranspose2d::new(2, 1, 0).with_activation(relu),
+            )?,
+            Deconv::load(
+                b,
+                w,
+                "decoder.2.0",
+                Some("decoder.2.1"),
+                ConvTranspose2d::new(2, 1, 0).with_activation(relu),
+            )?,
             Deconv::load(b, w, "decoder.3", None, ConvTranspose2d::new(1, 4, 0))?,
         ];
         // Heads: quality (1), angle (cos, sin), width (1) stacked into one 1x1 conv of 4 outputs.
@@ -105,7 +146,8 @@ impl<B: Backend> SsgdGraspNet<B> {
         let wd = (w.get_shaped("width_head.weight", &[1, c, 1, 1])?, w.get_shaped("width_head.bias", &[1])?);
         let hw: Vec<f32> = [q.0.data(), a.0.data(), wd.0.data()].concat();
         let hb: Vec<f32> = [q.1.data(), a.1.data(), wd.1.data()].concat();
-        let heads = Conv::from_tensors(b, &Tensor::new(&[4, c, 1, 1], hw)?, Some(&Tensor::new(&[4], hb)?), Conv2d::new(1, 0))?;
+        let heads =
+            Conv::from_tensors(b, &Tensor::new(&[4, c, 1, 1], hw)?, Some(&Tensor::new(&[4], hb)?), Conv2d::new(1, 0))?;
         // The RGB-D ablation's weights say so in their training config.
         let rgbd_input = w.config().is_some_and(|c| c["input"].as_str() == Some("rgbd"));
         Ok(SsgdGraspNet { encoder, blocks, decoder, heads, channels: c, rgbd_input })
@@ -179,10 +221,11 @@ type Push<'a> = dyn FnMut(String, &[usize], Vec<f32>) + 'a;
 /// SE-Bottleneck blocks, under the reference module's keys (for benchmarks without a trained
 /// file; batch norms get non-trivial statistics).
 pub fn random_weights(channels: usize, blocks: usize, seed: u64) -> Vec<(String, Tensor)> {
-    let mut generator = crate::seeded::Uniform::new(seed);
+    let mut generator = crate::core::seeded::Uniform::new(seed);
     let mut uniform = move |n: usize, scale: f32| -> Vec<f32> { generator.values(n, scale) };
     let mut out: Vec<(String, Tensor)> = Vec::new();
-    let mut push = |name: String, shape: &[usize], data: Vec<f32>| out.push((name, Tensor::new(shape, data).expect("sized")));
+    let mut push =
+        |name: String, shape: &[usize], data: Vec<f32>| out.push((name, Tensor::new(shape, data).expect("sized")));
     let c = channels;
     let mut conv = |push: &mut Push, name: &str, shape: [usize; 4], fan_in: usize| {
         let n = shape.iter().product();

@@ -3,9 +3,9 @@
 
 use super::{check_input, split_heads, stack_heads, GraspMaps};
 use crate::backend::Backend;
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
+use crate::core::shapes::{Activation, Conv2d, ConvTranspose2d};
 use crate::nn::{Conv, Deconv};
-use crate::ops::{Activation, Conv2d, ConvTranspose2d};
 use crate::weights::Weights;
 
 /// grconvnet3 on backend `B`.
@@ -20,9 +20,14 @@ pub struct GrConvNet<B: Backend> {
 impl<B: Backend> GrConvNet<B> {
     /// Loads the official keys (`conv1..6`, `bn1..5`, `res1..5.*`, `*_output`).
     pub fn load(b: &B, w: &Weights) -> Result<Self> {
-        let c1 = w.shape_of("conv1.weight").ok_or_else(|| Error::Weights(format!("{}: missing tensor conv1.weight", w.source())))?;
+        let c1 = w
+            .shape_of("conv1.weight")
+            .ok_or_else(|| Error::Weights(format!("{}: missing tensor conv1.weight", w.source())))?;
         if c1.len() != 4 || c1[1] != 4 || c1[2] != 9 {
-            return Err(Error::Weights(format!("{}: conv1.weight has shape {c1:?}, expected [C, 4, 9, 9]", w.source())));
+            return Err(Error::Weights(format!(
+                "{}: conv1.weight has shape {c1:?}, expected [C, 4, 9, 9]",
+                w.source()
+            )));
         }
         let c = c1[0];
         for (name, shape) in [
@@ -51,7 +56,13 @@ impl<B: Backend> GrConvNet<B> {
         for i in 1..=5 {
             let p = format!("res{i}");
             res.push((
-                Conv::load(b, w, &format!("{p}.conv1"), Some(&format!("{p}.bn1")), Conv2d::new(1, 1).with_activation(relu))?,
+                Conv::load(
+                    b,
+                    w,
+                    &format!("{p}.conv1"),
+                    Some(&format!("{p}.bn1")),
+                    Conv2d::new(1, 1).with_activation(relu),
+                )?,
                 Conv::load(b, w, &format!("{p}.conv2"), Some(&format!("{p}.bn2")), Conv2d::new(1, 1))?,
             ));
         }

@@ -7,8 +7,8 @@ pub mod segmentation;
 pub mod swin;
 
 use crate::backend::Backend;
-use crate::error::{Error, Result};
-use crate::ops::{InputLayout, SliceAxis};
+use crate::core::error::{Error, Result};
+use crate::core::shapes::{InputLayout, SliceAxis};
 use crate::weights::Weights;
 
 /// The four raw per-pixel output maps of a grasp network, each `[N, 1, H, W]`.
@@ -80,7 +80,10 @@ impl<B: Backend> GraspNetwork<B> {
         let arch = GraspArch::of(w)?;
         if let Some(e) = expected {
             if e != arch {
-                return Err(Error::Weights(format!("{} holds a {arch:?} network, but --model asks for {e:?}", w.source())));
+                return Err(Error::Weights(format!(
+                    "{} holds a {arch:?} network, but --model asks for {e:?}",
+                    w.source()
+                )));
             }
         }
         Ok(match arch {
@@ -132,8 +135,17 @@ pub(crate) fn split_heads<B: Backend>(b: &B, heads: &B::Tensor) -> Result<GraspM
 
 /// Checks that `x` is a `[N, 4, H, W]` batch with H and W multiples of `multiple`.
 pub(crate) fn check_input(shape: &[usize], multiple: usize, model: &str) -> Result<()> {
-    if shape.len() != 4 || shape[1] != 4 || !shape[2].is_multiple_of(multiple) || !shape[3].is_multiple_of(multiple) || shape[2] == 0 || shape[3] == 0 {
-        return Err(Error::shape("grasp network", format!("{model} needs [N, 4, H, W] with H, W multiples of {multiple}, got {shape:?}")));
+    if shape.len() != 4
+        || shape[1] != 4
+        || !shape[2].is_multiple_of(multiple)
+        || !shape[3].is_multiple_of(multiple)
+        || shape[2] == 0
+        || shape[3] == 0
+    {
+        return Err(Error::shape(
+            "grasp network",
+            format!("{model} needs [N, 4, H, W] with H, W multiples of {multiple}, got {shape:?}"),
+        ));
     }
     Ok(())
 }

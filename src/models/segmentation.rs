@@ -7,10 +7,12 @@
 
 use super::swin::SwinBackbone;
 use crate::backend::Backend;
-use crate::detection::{self, Box4};
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
+use crate::core::sampling::paste_mask;
+use crate::core::shapes::{Activation, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis};
+use crate::core::Box4;
 use crate::nn::{Conv, Deconv, Linear};
-use crate::ops::{Activation, Conv2d, ConvTranspose2d, MaxPool2d, ResizeMode, RoiAlign, SliceAxis};
+use crate::segmentation::boxes;
 use crate::weights::Weights;
 use crate::Tensor;
 
@@ -122,13 +124,20 @@ impl<B: Backend> SegmentationModel<B> {
         let c1 = Conv2d::new(1, 0);
         let c3 = Conv2d::new(1, 1);
         let fpn = Fpn {
-            inner: (0..4).map(|i| Conv::load(b, w, &format!("backbone.fpn.inner_blocks.{i}.0"), None, c1)).collect::<Result<_>>()?,
-            layer: (0..4).map(|i| Conv::load(b, w, &format!("backbone.fpn.layer_blocks.{i}.0"), None, c3)).collect::<Result<_>>()?,
+            inner: (0..4)
+                .map(|i| Conv::load(b, w, &format!("backbone.fpn.inner_blocks.{i}.0"), None, c1))
+                .collect::<Result<_>>()?,
+            layer: (0..4)
+                .map(|i| Conv::load(b, w, &format!("backbone.fpn.layer_blocks.{i}.0"), None, c3))
+                .collect::<Result<_>>()?,
         };
         let cls = w.get("rpn.head.cls_logits.weight")?;
         let anchors = cls.shape()[0];
         if anchors != RATIOS.len() {
-            return Err(Error::Weights(format!("rpn.head.cls_logits.weight has shape {:?}: {anchors} anchors per location, expected 3", cls.shape())));
+            return Err(Error::Weights(format!(
+                "rpn.head.cls_logits.weight has shape {:?}: {anchors} anchors per location, expected 3",
+                cls.shape()
+            )));
         }
         let (hw, hb) = stack_rows(w, &["rpn.head.cls_logits", "rpn.head.bbox_pred"])?;
         let rpn = Rpn {
@@ -138,11 +147,20 @@ impl<B: Backend> SegmentationModel<B> {
         };
         let (pw, pb) = stack_rows(w, &["roi_heads.box_predictor.cls_score", "roi_heads.box_predictor.bbox_pred"])?;
         if pw.shape()[0] != 2 + 8 {
-            return Err(Error::Weights(format!("roi_heads.box_predictor: {} outputs, expected 2 classes + 8 box deltas (class-agnostic model)", pw.shape()[0])));
+            return Err(Error::Weights(format!(
+                "roi_heads.box_predictor: {} outputs, expected 2 classes + 8 box deltas (class-agnostic model)",
+                pw.shape()[0]
+            )));
         }
         let mut mask_convs = Vec::new();
         while w.contains(&format!("roi_heads.mask_head.{}.0.weight", mask_convs.len())) {
-            mask_convs.push(Conv::load(b, w, &format!("roi_heads.mask_head.{}.0", mask_convs.len()), None, c3.with_activation(Activation::Relu))?);
+            mask_convs.push(Conv::load(
+                b,
+                w,
+                &format!("roi_heads.mask_head.{}.0", mask_convs.len()),
+                None,
+                c3.with_activation(Activation::Relu),
+            )?);
         }
         if mask_convs.is_empty() {
             return Err(Error::Weights(format!("{}: missing tensor roi_heads.mask_head.0.0.weight", w.source())));
@@ -155,7 +173,13 @@ impl<B: Backend> SegmentationModel<B> {
             fc7: Linear::load(b, w, "roi_heads.box_head.fc7", Activation::Relu)?,
             predictor: Linear::from_tensors(b, &pw, Some(&pb), Activation::None)?,
             mask_convs,
-            mask_up: Deconv::load(b, w, "roi_heads.mask_predictor.conv5_mask", None, ConvTranspose2d::new(2, 0, 0).with_activation(Activation::Relu))?,
+            mask_up: Deconv::load(
+                b,
+                w,
+                "roi_heads.mask_predictor.conv5_mask",
+                None,
+                ConvTranspose2d::new(2, 0, 0).with_activation(Activation::Relu),
+            )?,
             mask_logits: Conv::load(b, w, "roi_heads.mask_predictor.mask_fcn_logits", None, c1)?,
             config,
         })
@@ -164,7 +188,9 @@ impl<B: Backend> SegmentationModel<B> {
     /// Checks that the FPN, RPN and RoI head tensors chain: every shape follows from the FPN
     /// width, the box representation size and the mask head widths.
     fn check_shapes(w: &Weights, stage_channels: [usize; 4]) -> Result<()> {
-        let f = w.shape_of("backbone.fpn.inner_blocks.0.0.weight").ok_or_else(|| Error::Weights(format!("{}: missing tensor backbone.fpn.inner_blocks.0.0.weight", w.source())))?[0];
+        let f = w.shape_of("backbone.fpn.inner_blocks.0.0.weight").ok_or_else(|| {
+            Error::Weights(format!("{}: missing tensor backbone.fpn.inner_blocks.0.0.weight", w.source()))
+        })?[0];
         for (i, c) in stage_channels.iter().enumerate() {
             w.expect_shape(&format!("backbone.fpn.inner_blocks.{i}.0.weight"), &[f, *c, 1, 1])?;
             w.expect_shape(&format!("backbone.fpn.layer_blocks.{i}.0.weight"), &[f, f, 3, 3])?;
@@ -172,7 +198,9 @@ impl<B: Backend> SegmentationModel<B> {
         w.expect_shape("rpn.head.conv.0.0.weight", &[f, f, 3, 3])?;
         w.expect_shape("rpn.head.cls_logits.weight", &[RATIOS.len(), f, 1, 1])?;
         w.expect_shape("rpn.head.bbox_pred.weight", &[4 * RATIOS.len(), f, 1, 1])?;
-        let r = w.shape_of("roi_heads.box_head.fc6.weight").ok_or_else(|| Error::Weights(format!("{}: missing tensor roi_heads.box_head.fc6.weight", w.source())))?[0];
+        let r = w
+            .shape_of("roi_heads.box_head.fc6.weight")
+            .ok_or_else(|| Error::Weights(format!("{}: missing tensor roi_heads.box_head.fc6.weight", w.source())))?[0];
         w.expect_shape("roi_heads.box_head.fc6.weight", &[r, f * 49])?;
         w.expect_shape("roi_heads.box_head.fc7.weight", &[r, r])?;
         w.expect_shape("roi_heads.box_predictor.cls_score.weight", &[2, r])?;
@@ -229,7 +257,12 @@ impl<B: Backend> SegmentationModel<B> {
 
     /// [`Self::forward`], also returning the `[K, 28, 28]` mask probabilities still resident on
     /// the backend (None without detections), for building grasp inputs there.
-    pub fn forward_keeping_masks(&self, b: &B, image: &Tensor, keep_fpn: bool) -> Result<(SegOutput, Option<B::Tensor>)> {
+    pub fn forward_keeping_masks(
+        &self,
+        b: &B,
+        image: &Tensor,
+        keep_fpn: bool,
+    ) -> Result<(SegOutput, Option<B::Tensor>)> {
         let s = image.shape();
         if s.len() != 4 || s[0] != 1 || s[1] != 3 {
             return Err(Error::shape("segmentation", format!("input must be [1, 3, H, W], got {s:?}")));
@@ -242,7 +275,10 @@ impl<B: Backend> SegmentationModel<B> {
         let feats = self.fpn_forward(b, &stages)?;
         // RPN head on every level; the heads conv gives [A objectness | 4A deltas] channels.
         let a = self.rpn.anchors;
-        let heads: Vec<B::Tensor> = feats.iter().map(|f| self.rpn.heads.forward(b, &self.rpn.conv.forward(b, f, None)?, None)).collect::<Result<_>>()?;
+        let heads: Vec<B::Tensor> = feats
+            .iter()
+            .map(|f| self.rpn.heads.forward(b, &self.rpn.conv.forward(b, f, None)?, None))
+            .collect::<Result<_>>()?;
         let mut reads: Vec<&B::Tensor> = heads.iter().collect();
         if keep_fpn {
             reads.extend(feats.iter());
@@ -251,7 +287,13 @@ impl<B: Backend> SegmentationModel<B> {
         let host = b.download(&reads)?;
         let t_backbone = ms(t0);
         let t1 = std::time::Instant::now();
-        let proposals = self.proposals(&host[..5], &feats.iter().map(|f| b.shape(f).to_vec()).collect::<Vec<_>>(), (padded[2], padded[3]), (rh, rw), a);
+        let proposals = self.proposals(
+            &host[..5],
+            &feats.iter().map(|f| b.shape(f).to_vec()).collect::<Vec<_>>(),
+            (padded[2], padded[3]),
+            (rh, rw),
+            a,
+        );
         let t_rpn = ms(t1);
         let t2 = std::time::Instant::now();
         let (boxes, scores) = self.box_stage(b, &feats, &proposals, (rh, rw))?;
@@ -269,30 +311,47 @@ impl<B: Backend> SegmentationModel<B> {
             .enumerate()
             .map(|(i, (bx, &score))| {
                 let bbox = [bx[0] * rx, bx[1] * ry, bx[2] * rx, bx[3] * ry];
-                let mask_prob = detection::paste_mask(&host_masks.data()[i * 28 * 28..(i + 1) * 28 * 28], 28, &bbox, oh, ow);
+                let mask_prob = paste_mask(&host_masks.data()[i * 28 * 28..(i + 1) * 28 * 28], 28, &bbox, oh, ow);
                 Detection { bbox, score, mask_prob }
             })
             .collect();
         let t_mask = ms(t3);
-        let (fpn, input) = if keep_fpn { (host[5..10].to_vec(), host[10].clone()) } else { (Vec::new(), Tensor::zeros(&[0])) };
+        let (fpn, input) =
+            if keep_fpn { (host[5..10].to_vec(), host[10].clone()) } else { (Vec::new(), Tensor::zeros(&[0])) };
         let out = SegOutput {
             detections,
             proposals: Tensor::new(&[proposals.len(), 4], proposals.iter().flat_map(|p| p.iter().cloned()).collect())?,
             fpn,
             input,
-            timings_ms: vec![("backbone_fpn_rpn_head", t_backbone), ("proposals", t_rpn), ("box_head", t_box), ("mask_head_paste", t_mask)],
+            timings_ms: vec![
+                ("backbone_fpn_rpn_head", t_backbone),
+                ("proposals", t_rpn),
+                ("box_head", t_box),
+                ("mask_head_paste", t_mask),
+            ],
         };
         Ok((out, device_masks))
     }
 
     /// RPN post-processing on the host: anchors, decode, per-level top-k, clip, small-box
     /// removal, per-level NMS, post-NMS top-k.
-    fn proposals(&self, heads: &[Tensor], shapes: &[Vec<usize>], padded: (usize, usize), resized: (usize, usize), a: usize) -> Vec<Box4> {
+    fn proposals(
+        &self,
+        heads: &[Tensor],
+        shapes: &[Vec<usize>],
+        padded: (usize, usize),
+        resized: (usize, usize),
+        a: usize,
+    ) -> Vec<Box4> {
         let (mut boxes, mut logits, mut levels) = (Vec::new(), Vec::new(), Vec::new());
         for (lvl, (t, s)) in heads.iter().zip(shapes).enumerate() {
             let (gh, gw) = (s[2], s[3]);
             let hw = gh * gw;
-            let anchors = detection::grid_anchors(&detection::cell_anchors(SIZES[lvl], &RATIOS), (gh, gw), (padded.0 / gh, padded.1 / gw));
+            let anchors = boxes::grid_anchors(
+                &boxes::cell_anchors(SIZES[lvl], &RATIOS),
+                (gh, gw),
+                (padded.0 / gh, padded.1 / gw),
+            );
             // Objectness [A, H, W] and deltas [A, 4, H, W] to (y, x, a) order.
             let obj = |i: usize| t.data()[(i % a) * hw + i / a];
             let delta = |i: usize, k: usize| t.data()[(a + (i % a) * 4 + k) * hw + i / a];
@@ -302,7 +361,7 @@ impl<B: Backend> SegmentationModel<B> {
             order.truncate(self.config.rpn_pre_nms_top_n.min(n));
             for i in order {
                 let d = [delta(i, 0), delta(i, 1), delta(i, 2), delta(i, 3)];
-                boxes.push(detection::decode(&d, &anchors[i], (1.0, 1.0, 1.0, 1.0)));
+                boxes.push(boxes::decode(&d, &anchors[i], (1.0, 1.0, 1.0, 1.0)));
                 logits.push(obj(i));
                 levels.push(lvl);
             }
@@ -310,22 +369,22 @@ impl<B: Backend> SegmentationModel<B> {
         let (rh, rw) = (resized.0 as f32, resized.1 as f32);
         let (mut kb, mut ks, mut kl) = (Vec::new(), Vec::new(), Vec::new());
         for ((bx, &l), &lvl) in boxes.iter().zip(&logits).zip(&levels) {
-            let c = detection::clip(bx, rh, rw);
+            let c = boxes::clip(bx, rh, rw);
             let prob = 1.0 / (1.0 + (-l).exp());
-            if detection::big_enough(&c, 1e-3) && prob >= 0.0 {
+            if boxes::big_enough(&c, 1e-3) && prob >= 0.0 {
                 kb.push(c);
                 ks.push(prob);
                 kl.push(lvl);
             }
         }
-        let keep = detection::batched_nms(&kb, &ks, &kl, self.config.rpn_nms_thresh);
+        let keep = boxes::batched_nms(&kb, &ks, &kl, self.config.rpn_nms_thresh);
         keep.into_iter().take(self.config.rpn_post_nms_top_n).map(|i| kb[i]).collect()
     }
 
     /// MultiScaleRoIAlign over FPN levels 0-3 (torchvision's level mapper, aligned=False,
     /// sampling ratio 2); results in the order of `boxes`.
     fn pool(&self, b: &B, feats: &[B::Tensor], boxes: &[Box4], size: usize) -> Result<B::Tensor> {
-        let levels: Vec<usize> = boxes.iter().map(|bx| detection::roi_level(bx, 2, 5)).collect();
+        let levels: Vec<usize> = boxes.iter().map(|bx| boxes::roi_level(bx, 2, 5)).collect();
         let mut parts = Vec::new();
         let mut order = Vec::new();
         for (lvl, feat) in feats.iter().enumerate().take(4) {
@@ -333,8 +392,16 @@ impl<B: Backend> SegmentationModel<B> {
             if idx.is_empty() {
                 continue;
             }
-            let rois = Tensor::new(&[idx.len(), 5], idx.iter().flat_map(|&i| [0.0, boxes[i][0], boxes[i][1], boxes[i][2], boxes[i][3]]).collect())?;
-            let p = RoiAlign { output: (size, size), spatial_scale: 1.0 / (4 << lvl) as f32, sampling_ratio: 2, aligned: false };
+            let rois = Tensor::new(
+                &[idx.len(), 5],
+                idx.iter().flat_map(|&i| [0.0, boxes[i][0], boxes[i][1], boxes[i][2], boxes[i][3]]).collect(),
+            )?;
+            let p = RoiAlign {
+                output: (size, size),
+                spatial_scale: 1.0 / (4 << lvl) as f32,
+                sampling_ratio: 2,
+                aligned: false,
+            };
             parts.push(b.roi_align(feat, &b.upload(&rois)?, &p)?);
             order.extend(idx);
         }
@@ -352,7 +419,13 @@ impl<B: Backend> SegmentationModel<B> {
     }
 
     /// Box head, predictor and torchvision's `postprocess_detections` (resized coordinates).
-    fn box_stage(&self, b: &B, feats: &[B::Tensor], proposals: &[Box4], resized: (usize, usize)) -> Result<(Vec<Box4>, Vec<f32>)> {
+    fn box_stage(
+        &self,
+        b: &B,
+        feats: &[B::Tensor],
+        proposals: &[Box4],
+        resized: (usize, usize),
+    ) -> Result<(Vec<Box4>, Vec<f32>)> {
         if proposals.is_empty() {
             return Ok((Vec::new(), Vec::new()));
         }
@@ -367,13 +440,13 @@ impl<B: Backend> SegmentationModel<B> {
             let m = row[0].max(row[1]);
             let (e0, e1) = ((row[0] - m).exp(), (row[1] - m).exp());
             let score = e1 / (e0 + e1);
-            let bx = detection::clip(&detection::decode(&row[6..10], &proposals[i], (10.0, 10.0, 5.0, 5.0)), rh, rw);
-            if score > self.config.box_score_thresh && detection::big_enough(&bx, 1e-2) {
+            let bx = boxes::clip(&boxes::decode(&row[6..10], &proposals[i], (10.0, 10.0, 5.0, 5.0)), rh, rw);
+            if score > self.config.box_score_thresh && boxes::big_enough(&bx, 1e-2) {
                 boxes.push(bx);
                 scores.push(score);
             }
         }
-        let keep = detection::batched_nms(&boxes, &scores, &vec![1; boxes.len()], self.config.box_nms_thresh);
+        let keep = boxes::batched_nms(&boxes, &scores, &vec![1; boxes.len()], self.config.box_nms_thresh);
         let keep: Vec<usize> = keep.into_iter().take(self.config.detections_per_img).collect();
         Ok((keep.iter().map(|&i| boxes[i]).collect(), keep.iter().map(|&i| scores[i]).collect()))
     }
@@ -406,7 +479,10 @@ fn stack_rows(w: &Weights, prefixes: &[&str]) -> Result<(Tensor, Tensor)> {
         let t = w.get(&format!("{p}.weight"))?;
         let tl = t.shape()[1..].to_vec();
         if tail.get_or_insert_with(|| tl.clone()) != &tl {
-            return Err(Error::Weights(format!("{p}.weight has shape {:?}, which does not stack with {prefixes:?}", t.shape())));
+            return Err(Error::Weights(format!(
+                "{p}.weight has shape {:?}, which does not stack with {prefixes:?}",
+                t.shape()
+            )));
         }
         bs.extend_from_slice(w.get_shaped(&format!("{p}.bias"), &[t.shape()[0]])?.data());
         rows += t.shape()[0];

@@ -4,9 +4,9 @@
 //! returned NCHW for the feature pyramid.
 
 use crate::backend::Backend;
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
+use crate::core::shapes::{Activation, Conv2d, SliceAxis, WindowAttention};
 use crate::nn::{Conv, Linear};
-use crate::ops::{Activation, Conv2d, SliceAxis, WindowAttention};
 use crate::weights::Weights;
 use crate::Tensor;
 
@@ -48,7 +48,10 @@ pub fn dense_relative_bias(table: &Tensor, window: (usize, usize)) -> Result<Ten
     let (wh, ww) = window;
     let rows = (2 * wh - 1) * (2 * ww - 1);
     if table.rank() != 2 || table.shape()[0] != rows {
-        return Err(Error::Weights(format!("relative_position_bias_table has shape {:?}, expected [{rows}, heads]", table.shape())));
+        return Err(Error::Weights(format!(
+            "relative_position_bias_table has shape {:?}, expected [{rows}, heads]",
+            table.shape()
+        )));
     }
     let heads = table.shape()[1];
     let n = wh * ww;
@@ -66,7 +69,10 @@ impl<B: Backend> SwinBlock<B> {
         let table = w.get(&table_name)?;
         let side = ((table.shape()[0] as f64).sqrt().round() as usize).div_ceil(2);
         if table.rank() != 2 || (2 * side - 1) * (2 * side - 1) != table.shape()[0] {
-            return Err(Error::Weights(format!("{table_name} has shape {:?}, expected [(2w-1)^2, heads]", table.shape())));
+            return Err(Error::Weights(format!(
+                "{table_name} has shape {:?}, expected [(2w-1)^2, heads]",
+                table.shape()
+            )));
         }
         let heads = table.shape()[1];
         if heads == 0 || !dim.is_multiple_of(heads) {
@@ -162,9 +168,15 @@ impl<B: Backend> SwinBackbone<B> {
     /// `backbone.body.` for the segmentation model or `` for a torchvision state_dict.
     pub fn load(b: &B, w: &Weights, prefix: &str) -> Result<Self> {
         let f = |s: &str| format!("{prefix}features.{s}");
-        let pe = w.shape_of(&f("0.0.weight")).ok_or_else(|| Error::Weights(format!("{}: missing tensor {}", w.source(), f("0.0.weight"))))?;
+        let pe = w
+            .shape_of(&f("0.0.weight"))
+            .ok_or_else(|| Error::Weights(format!("{}: missing tensor {}", w.source(), f("0.0.weight"))))?;
         if pe.len() != 4 || pe[1] != 3 || pe[2] != pe[3] {
-            return Err(Error::Weights(format!("{}: {} has shape {pe:?}, expected [C, 3, p, p]", w.source(), f("0.0.weight"))));
+            return Err(Error::Weights(format!(
+                "{}: {} has shape {pe:?}, expected [C, 3, p, p]",
+                w.source(),
+                f("0.0.weight")
+            )));
         }
         let (mut dim, patch) = (pe[0], pe[2]);
         let patch_embed = Conv::load(b, w, &f("0.0"), None, Conv2d::new(patch, 0))?;
@@ -180,7 +192,11 @@ impl<B: Backend> SwinBackbone<B> {
                 blocks.push(SwinBlock::load(b, w, &f(&format!("{idx}.{i}")), dim, i % 2 == 1)?);
             }
             if blocks.is_empty() {
-                return Err(Error::Weights(format!("{}: missing tensor {}", w.source(), f(&format!("{idx}.0.norm1.weight")))));
+                return Err(Error::Weights(format!(
+                    "{}: missing tensor {}",
+                    w.source(),
+                    f(&format!("{idx}.0.norm1.weight"))
+                )));
             }
             config.depths.push(blocks.len());
             config.heads.push(blocks[0].attn.heads);
@@ -197,7 +213,11 @@ impl<B: Backend> SwinBackbone<B> {
             }
         }
         let out_norms = if w.contains(&format!("{prefix}norms.0.weight")) {
-            Some((0..4).map(|i| LayerNorm::load(b, w, &format!("{prefix}norms.{i}"), config.embed_dim << i)).collect::<Result<Vec<_>>>()?)
+            Some(
+                (0..4)
+                    .map(|i| LayerNorm::load(b, w, &format!("{prefix}norms.{i}"), config.embed_dim << i))
+                    .collect::<Result<Vec<_>>>()?,
+            )
         } else {
             None
         };
@@ -219,7 +239,10 @@ impl<B: Backend> SwinBackbone<B> {
     pub fn forward(&self, b: &B, x: &B::Tensor) -> Result<SwinOutputs<B::Tensor>> {
         let s = b.shape(x);
         if s.len() != 4 || s[1] != 3 || s[2] < self.config.patch || s[3] < self.config.patch {
-            return Err(Error::shape("swin", format!("input must be [B, 3, H, W] with H, W >= {}, got {s:?}", self.config.patch)));
+            return Err(Error::shape(
+                "swin",
+                format!("input must be [B, 3, H, W] with H, W >= {}, got {s:?}", self.config.patch),
+            ));
         }
         let e = self.patch_embed.forward(b, x, None)?;
         let mut h = self.patch_norm.forward(b, &b.permute(&e, &[0, 2, 3, 1])?)?;
@@ -247,8 +270,15 @@ impl<B: Backend> SwinBackbone<B> {
 /// Seeded random weights of a Swin body under `{prefix}features.*` and `{prefix}norms.*` (for
 /// benchmarks without a trained file), e.g. `swin_t`: embed 96, depths [2, 2, 6, 2], heads
 /// [3, 6, 12, 24], window 7.
-pub fn random_weights(prefix: &str, embed_dim: usize, depths: &[usize], heads: &[usize], window: usize, seed: u64) -> Vec<(String, Tensor)> {
-    let mut uniform = crate::seeded::Uniform::new(seed);
+pub fn random_weights(
+    prefix: &str,
+    embed_dim: usize,
+    depths: &[usize],
+    heads: &[usize],
+    window: usize,
+    seed: u64,
+) -> Vec<(String, Tensor)> {
+    let mut uniform = crate::core::seeded::Uniform::new(seed);
     let mut rnd = move |shape: &[usize], scale: f32| -> Tensor { Tensor::from_fn(shape, |_| uniform.next(scale)) };
     let mut out = Vec::new();
     let f = |s: String| format!("{prefix}features.{s}");
@@ -268,7 +298,10 @@ pub fn random_weights(prefix: &str, embed_dim: usize, depths: &[usize], heads: &
             out.push((format!("{p}.attn.qkv.bias"), rnd(&[3 * d], 0.02)));
             out.push((format!("{p}.attn.proj.weight"), rnd(&[d, d], (1.0 / d as f32).sqrt())));
             out.push((format!("{p}.attn.proj.bias"), Tensor::zeros(&[d])));
-            out.push((format!("{p}.attn.relative_position_bias_table"), rnd(&[(2 * window - 1) * (2 * window - 1), h], 0.02)));
+            out.push((
+                format!("{p}.attn.relative_position_bias_table"),
+                rnd(&[(2 * window - 1) * (2 * window - 1), h], 0.02),
+            ));
             ln(&mut out, format!("{p}.norm2"), d);
             out.push((format!("{p}.mlp.0.weight"), rnd(&[4 * d, d], (1.0 / d as f32).sqrt())));
             out.push((format!("{p}.mlp.0.bias"), Tensor::zeros(&[4 * d])));

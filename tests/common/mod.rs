@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use ssgd::backend::gpu::GpuBackend;
-use ssgd::tensor::max_abs_diff;
+use ssgd::core::tensor::max_abs_diff;
 use ssgd::Tensor;
 
 /// A tensor of `shape` with values uniform in [-1, 1), from a SplitMix64 stream seeded by `seed`.

@@ -1,11 +1,12 @@
 //! CPU shifted-window attention: (window, head) pairs in parallel, each `q·kᵀ` and `p·v` on
 //! SGEMM (single-threaded inside a pair).
 
-use crate::error::Result;
-use super::conv::SharedOut;
+use super::activation::exp_f32;
+use super::epilogue::SharedOut;
 use super::gemm::{gemm, Gemm, Rhs};
 use super::isa;
-use crate::ops::{self, Activation, WindowAttention};
+use crate::core::error::Result;
+use crate::core::shapes::{self, Activation, WindowAttention};
 use crate::Tensor;
 use rayon::prelude::*;
 
@@ -14,7 +15,7 @@ use rayon::prelude::*;
 /// projection of a zero token), computes `softmax(q·kᵀ · d^-½ + bias + mask) · v` with a
 /// max-subtracted softmax, and writes each real token's output back at its unshifted position.
 pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &WindowAttention) -> Result<Tensor> {
-    let g = ops::window_attention_shape(qkv.shape(), qkv_bias.shape(), rel_bias.shape(), p)?;
+    let g = shapes::window_attention_shape(qkv.shape(), qkv_bias.shape(), rel_bias.shape(), p)?;
     let (c, heads) = (g.channels, p.heads);
     let hd = c / heads;
     let (wh, ww) = p.window;
@@ -62,10 +63,38 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
             // s = q kᵀ: n x np (the columns past n are not used), then s (n x n, row stride np)
             // times v into the head's output block (n x hd).
             let mut s = vec![0.0f32; n * np];
-            gemm(&Gemm { m: n, k: hd, n: np, a: &q, lda: hd, b: Rhs::Strided { b: &kt, rs: np, cs: 1 }, bias: None, act: Activation::None }, &mut s, np, false);
+            gemm(
+                &Gemm {
+                    m: n,
+                    k: hd,
+                    n: np,
+                    a: &q,
+                    lda: hd,
+                    b: Rhs::Strided { b: &kt, rs: np, cs: 1 },
+                    bias: None,
+                    act: Activation::None,
+                },
+                &mut s,
+                np,
+                false,
+            );
             softmax_rows(&mut s, np, n, &rel_bias.data()[h * n * n..][..n * n], &region);
             let mut out = vec![0.0f32; n * hd];
-            gemm(&Gemm { m: n, k: n, n: hd, a: &s, lda: np, b: Rhs::Strided { b: &v, rs: hd, cs: 1 }, bias: None, act: Activation::None }, &mut out, hd, false);
+            gemm(
+                &Gemm {
+                    m: n,
+                    k: n,
+                    n: hd,
+                    a: &s,
+                    lda: np,
+                    b: Rhs::Strided { b: &v, rs: hd, cs: 1 },
+                    bias: None,
+                    act: Activation::None,
+                },
+                &mut out,
+                hd,
+                false,
+            );
             out
         })
         .collect();
@@ -80,7 +109,13 @@ pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &
         for t in 0..n {
             if let (Some((y, x)), _, _) = token(wy, wx, t) {
                 // SAFETY: the slot lies inside the allocation and no other task writes it.
-                unsafe { std::ptr::copy_nonoverlapping(block[t * hd..].as_ptr(), dst.at(((b * g.h + y) * g.w + x) * c + h * hd), hd) };
+                unsafe {
+                    std::ptr::copy_nonoverlapping(
+                        block[t * hd..].as_ptr(),
+                        dst.at(((b * g.h + y) * g.w + x) * c + h * hd),
+                        hd,
+                    )
+                };
             }
         }
     });
@@ -126,7 +161,7 @@ fn softmax_each(s: &mut [f32], np: usize, n: usize, bias: &[f32], region: &[u32]
         // normal range, whose subnormal arithmetic is several times slower on x86.
         row.iter_mut().for_each(|v| {
             let d = *v - m;
-            *v = if d < -80.0 { 0.0 } else { super::exp_f32(d) };
+            *v = if d < -80.0 { 0.0 } else { exp_f32(d) };
         });
         let inv = 1.0 / reduce(row, 0.0, |a, v| a + v);
         row.iter_mut().for_each(|v| *v *= inv);

@@ -10,8 +10,9 @@
 //! convolutions run on the direct kernels of [`super::direct_conv`] instead, with the epilogue
 //! applied in registers.
 
-use super::{activate_in_place, direct_conv};
-use crate::ops::{Activation, Conv2d, ConvTranspose2d};
+use super::direct_conv;
+use super::epilogue::{Epilogue, SharedOut};
+use crate::core::shapes::{Conv2d, ConvTranspose2d};
 use crate::Tensor;
 use rayon::prelude::*;
 
@@ -21,48 +22,45 @@ const BLOCK_FLOATS: usize = 1 << 18;
 /// Columns per task of a parallel GEMM split by columns.
 const MIN_COLUMNS: usize = 256;
 
-/// An output pointer shared by tasks that write disjoint blocks of it.
-#[derive(Clone, Copy)]
-pub struct SharedOut(*mut f32);
-
-// SAFETY: every task writes a block no other task touches (see the call sites).
-unsafe impl Send for SharedOut {}
-unsafe impl Sync for SharedOut {}
-
-impl SharedOut {
-    /// Wraps `out`.
-    pub fn new(out: &mut [f32]) -> Self {
-        SharedOut(out.as_mut_ptr())
-    }
-
-    /// Wraps the allocation at `p` (e.g. a vector's spare capacity).
-    pub fn from_ptr(p: *mut f32) -> Self {
-        SharedOut(p)
-    }
-
-    /// The pointer `offset` floats in.
-    ///
-    /// # Safety
-    /// `offset` must be inside the wrapped slice.
-    pub unsafe fn at(self, offset: usize) -> *mut f32 {
-        self.0.add(offset)
-    }
-}
-
 /// `C[m x n] = A · B` split into column blocks over rayon's threads (A `m x k` under strides
 /// `(rsa, csa)`, B row-major `k x n` with row stride `ldb`, C row-major with row stride `ldc`).
 ///
 /// # Safety
 /// As [`gemm`], for the whole `m x n` product.
 #[allow(clippy::too_many_arguments)]
-unsafe fn gemm_by_columns(m: usize, k: usize, n: usize, a: *const f32, rsa: isize, csa: isize, b: *const f32, ldb: usize, c: *mut f32, ldc: usize) {
+unsafe fn gemm_by_columns(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: *const f32,
+    rsa: isize,
+    csa: isize,
+    b: *const f32,
+    ldb: usize,
+    c: *mut f32,
+    ldc: usize,
+) {
     let tasks = rayon::current_num_threads().min(n / MIN_COLUMNS).max(1);
     let step = n.div_ceil(tasks);
     let (a, b, out) = (a as usize, b as usize, SharedOut(c));
     (0..n.div_ceil(step.max(1))).into_par_iter().for_each(|t| {
         let j0 = t * step;
         // SAFETY: task t reads columns j0.. of B and writes the disjoint columns j0.. of C.
-        unsafe { gemm(m, k, step.min(n - j0), a as *const f32, rsa, csa, (b as *const f32).add(j0), ldb as isize, 1, out.at(j0), ldc) };
+        unsafe {
+            gemm(
+                m,
+                k,
+                step.min(n - j0),
+                a as *const f32,
+                rsa,
+                csa,
+                (b as *const f32).add(j0),
+                ldb as isize,
+                1,
+                out.at(j0),
+                ldc,
+            )
+        };
     });
 }
 
@@ -73,41 +71,20 @@ unsafe fn gemm_by_columns(m: usize, k: usize, n: usize, a: *const f32, rsa: isiz
 /// `a` must hold `m x k` elements under strides `(rsa, csa)`, `b` `k x n` under `(rsb, csb)` and
 /// `c` `m x n` under `(ldc, 1)`.
 #[allow(clippy::too_many_arguments)]
-unsafe fn gemm(m: usize, k: usize, n: usize, a: *const f32, rsa: isize, csa: isize, b: *const f32, rsb: isize, csb: isize, c: *mut f32, ldc: usize) {
+unsafe fn gemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: *const f32,
+    rsa: isize,
+    csa: isize,
+    b: *const f32,
+    rsb: isize,
+    csb: isize,
+    c: *mut f32,
+    ldc: usize,
+) {
     matrixmultiply::sgemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, 0.0, c, ldc as isize, 1);
-}
-
-/// Bias, residual and activation applied to a convolution's output.
-#[derive(Clone, Copy)]
-pub struct Epilogue<'a> {
-    /// Per output channel.
-    pub bias: Option<&'a [f32]>,
-    /// Shaped as the output.
-    pub residual: Option<&'a [f32]>,
-    pub act: Activation,
-}
-
-impl Epilogue<'_> {
-    /// Whether it changes nothing.
-    fn is_identity(&self) -> bool {
-        self.bias.is_none() && self.residual.is_none() && self.act == Activation::None
-    }
-
-    /// Applies it in place over `[N, C, H*W]` planes.
-    fn apply(&self, out: &mut [f32], npix: usize, cout: usize) {
-        if self.is_identity() {
-            return;
-        }
-        out.par_chunks_mut(npix.max(1)).enumerate().for_each(|(plane, vals)| {
-            let bv = self.bias.map_or(0.0, |b| b[plane % cout]);
-            match self.residual {
-                Some(r) => vals.iter_mut().zip(&r[plane * npix..(plane + 1) * npix]).for_each(|(v, r)| *v += bv + r),
-                None if bv != 0.0 => vals.iter_mut().for_each(|v| *v += bv),
-                None => {}
-            }
-            activate_in_place(vals, self.act);
-        });
-    }
 }
 
 /// The output range `[lo, hi)` whose input index `o * s + off` falls inside `[0, n)`.
@@ -171,11 +148,25 @@ impl Plane<'_> {
         let pointwise = kh == 1 && kw == 1 && self.stride == (1, 1) && self.padding == (0, 0);
         if pointwise {
             // SAFETY: wm is cout_g x cin_g, x is cin_g x npix, out is cout_g x npix.
-            unsafe { gemm_by_columns(cout_g, kdim, npix, wm.as_ptr(), kdim as isize, 1, self.x.as_ptr(), npix, out.as_mut_ptr(), npix) };
+            unsafe {
+                gemm_by_columns(
+                    cout_g,
+                    kdim,
+                    npix,
+                    wm.as_ptr(),
+                    kdim as isize,
+                    1,
+                    self.x.as_ptr(),
+                    npix,
+                    out.as_mut_ptr(),
+                    npix,
+                )
+            };
             return;
         }
         // Blocks that fit a core's cache, and at least one per thread where the image allows.
-        let rows = (BLOCK_FLOATS / (kdim * self.ow).max(1)).clamp(1, self.oh.div_ceil(rayon::current_num_threads()).max(1));
+        let rows =
+            (BLOCK_FLOATS / (kdim * self.ow).max(1)).clamp(1, self.oh.div_ceil(rayon::current_num_threads()).max(1));
         let dst = SharedOut::new(out);
         (0..self.oh.div_ceil(rows)).into_par_iter().for_each_init(Vec::new, |cols: &mut Vec<f32>, blk| {
             let r0 = blk * rows;
@@ -184,13 +175,34 @@ impl Plane<'_> {
             self.im2col(r0, width / self.ow, cols);
             // SAFETY: wm is cout_g x kdim, cols holds kdim x width, and this task alone writes
             // the output block cout_g x width (row stride npix) at column r0 * ow.
-            unsafe { gemm(cout_g, kdim, width, wm.as_ptr(), kdim as isize, 1, cols.as_ptr(), width as isize, 1, dst.at(r0 * self.ow), npix) };
+            unsafe {
+                gemm(
+                    cout_g,
+                    kdim,
+                    width,
+                    wm.as_ptr(),
+                    kdim as isize,
+                    1,
+                    cols.as_ptr(),
+                    width as isize,
+                    1,
+                    dst.at(r0 * self.ow),
+                    npix,
+                )
+            };
         });
     }
 }
 
 /// Convolution of `[N, Cin, H, W]` by weights `[Cout, Cin/g, kh, kw]`.
-pub fn conv2d(x: &Tensor, w: &Tensor, bias: Option<&Tensor>, residual: Option<&Tensor>, p: &Conv2d, out_shape: [usize; 4]) -> Tensor {
+pub fn conv2d(
+    x: &Tensor,
+    w: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    p: &Conv2d,
+    out_shape: [usize; 4],
+) -> Tensor {
     let k = (w.shape()[2], w.shape()[3]);
     let padding = (p.padding.0 as isize, p.padding.1 as isize);
     let epi = Epilogue { bias: bias.map(Tensor::data), residual: residual.map(Tensor::data), act: p.activation };
@@ -199,13 +211,36 @@ pub fn conv2d(x: &Tensor, w: &Tensor, bias: Option<&Tensor>, residual: Option<&T
 
 /// The convolution driver: the direct kernel where it applies, else per (image, group) GEMMs.
 #[allow(clippy::too_many_arguments)]
-fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize), padding: (isize, isize), dilation: (usize, usize), groups: usize, out_shape: [usize; 4], epi: &Epilogue) -> Tensor {
+fn convolution(
+    x: &Tensor,
+    wm: &[f32],
+    k: (usize, usize),
+    stride: (usize, usize),
+    padding: (isize, isize),
+    dilation: (usize, usize),
+    groups: usize,
+    out_shape: [usize; 4],
+    epi: &Epilogue,
+) -> Tensor {
     let [n, cout, oh, ow] = out_shape;
     let (cin, ih, iw) = (x.shape()[1], x.shape()[2], x.shape()[3]);
     let (cin_g, cout_g) = (cin / groups, cout / groups);
     let kdim = cin_g * k.0 * k.1;
     if groups == 1 && padding.0 >= 0 && padding.1 >= 0 {
-        let g = direct_conv::Geometry { n, cin, ih, iw, cout, oh, ow, kh: k.0, kw: k.1, stride, padding: (padding.0 as usize, padding.1 as usize), dilation };
+        let g = direct_conv::Geometry {
+            n,
+            cin,
+            ih,
+            iw,
+            cout,
+            oh,
+            ow,
+            kh: k.0,
+            kw: k.1,
+            stride,
+            padding: (padding.0 as usize, padding.1 as usize),
+            dilation,
+        };
         if let Some(out) = direct_conv::conv(x.data(), wm, &g, epi) {
             return Tensor::new(&out_shape, out).expect("output sized from its shape");
         }
@@ -213,7 +248,17 @@ fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize)
     let mut out = vec![0.0f32; n * cout * oh * ow];
     for b in 0..n {
         for grp in 0..groups {
-            let plane = Plane { x: &x.data()[(b * cin + grp * cin_g) * ih * iw..][..cin_g * ih * iw], ih, iw, oh, ow, k, stride, padding, dilation };
+            let plane = Plane {
+                x: &x.data()[(b * cin + grp * cin_g) * ih * iw..][..cin_g * ih * iw],
+                ih,
+                iw,
+                oh,
+                ow,
+                k,
+                stride,
+                padding,
+                dilation,
+            };
             let dst = &mut out[(b * cout + grp * cout_g) * oh * ow..][..cout_g * oh * ow];
             plane.convolve(cin_g, &wm[grp * cout_g * kdim..][..cout_g * kdim], cout_g, dst);
         }
@@ -223,7 +268,13 @@ fn convolution(x: &Tensor, wm: &[f32], k: (usize, usize), stride: (usize, usize)
 }
 
 /// Transposed convolution of `[N, Cin, H, W]` by weights `[Cin, Cout/g, kh, kw]`.
-pub fn conv_transpose2d(x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvTranspose2d, out_shape: [usize; 4]) -> Tensor {
+pub fn conv_transpose2d(
+    x: &Tensor,
+    w: &Tensor,
+    bias: Option<&Tensor>,
+    p: &ConvTranspose2d,
+    out_shape: [usize; 4],
+) -> Tensor {
     let (cin, cout_g, kh, kw) = (w.shape()[0], w.shape()[1], w.shape()[2], w.shape()[3]);
     let cin_g = cin / p.groups;
     let epi = Epilogue { bias: bias.map(Tensor::data), residual: None, act: p.activation };
@@ -247,7 +298,20 @@ pub fn conv_transpose2d(x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvT
     }
     if p.groups == 1 && p.dilation == (1, 1) {
         let [n, cout, oh, ow] = out_shape;
-        let g = direct_conv::Geometry { n, cin, ih: x.shape()[2], iw: x.shape()[3], cout, oh, ow, kh, kw, stride: p.stride, padding: p.padding, dilation: (1, 1) };
+        let g = direct_conv::Geometry {
+            n,
+            cin,
+            ih: x.shape()[2],
+            iw: x.shape()[3],
+            cout,
+            oh,
+            ow,
+            kh,
+            kw,
+            stride: p.stride,
+            padding: p.padding,
+            dilation: (1, 1),
+        };
         if let Some(out) = direct_conv::conv_transpose(x.data(), w.data(), &g, &epi) {
             return Tensor::new(&out_shape, out).expect("output sized from its shape");
         }
@@ -268,44 +332,59 @@ fn col2im(x: &Tensor, w: &Tensor, p: &ConvTranspose2d, out_shape: [usize; 4], ep
     let rows = (BLOCK_FLOATS / (cout_g * khw * iw).max(1)).clamp(1, ih.max(1));
     // Images in parallel (each with its own products buffer), and within each image column
     // blocks of the product and output channels of the scatter.
-    out.par_chunks_mut((cout * opix).max(1)).enumerate().for_each_init(|| vec![0.0f32; cout_g * khw * rows * iw], |cols, (b, image)| {
-        for grp in 0..p.groups {
-            let xin = &x.data()[(b * cin + grp * cin_g) * ipix..][..cin_g * ipix];
-            let wg = &w.data()[grp * cin_g * cout_g * khw..][..cin_g * cout_g * khw];
-            let planes = &mut image[grp * cout_g * opix..][..cout_g * opix];
-            for r0 in (0..ih).step_by(rows) {
-                let nr = rows.min(ih - r0);
-                let width = nr * iw;
-                // SAFETY: wg is [cin_g, cout_g * khw], read as its transpose (cout_g * khw) x cin_g
-                // with strides (1, cout_g * khw); the x block is cin_g x width with row stride
-                // ipix from column r0 * iw; cols holds (cout_g * khw) x width.
-                unsafe {
-                    gemm_by_columns(cout_g * khw, cin_g, width, wg.as_ptr(), 1, (cout_g * khw) as isize, xin[r0 * iw..].as_ptr(), ipix, cols.as_mut_ptr(), width);
-                }
-                let cols = &cols[..cout_g * khw * width];
-                planes.par_chunks_mut(opix).enumerate().for_each(|(co, plane)| {
-                    for ky in 0..kh {
-                        for kx in 0..kw {
-                            let src = &cols[(co * khw + ky * kw + kx) * width..][..width];
-                            let offx = (kx * p.dilation.1) as isize - p.padding.1 as isize;
-                            let (lo, hi) = valid_range(offx, p.stride.1, ow, iw);
-                            for r in 0..nr {
-                                let oy = ((r0 + r) * p.stride.0 + ky * p.dilation.0) as isize - p.padding.0 as isize;
-                                if oy < 0 || oy as usize >= oh {
-                                    continue;
-                                }
-                                let dst = &mut plane[oy as usize * ow..][..ow];
-                                let s = &src[r * iw..][..iw];
-                                for ix in lo..hi {
-                                    dst[(ix as isize * p.stride.1 as isize + offx) as usize] += s[ix];
+    out.par_chunks_mut((cout * opix).max(1)).enumerate().for_each_init(
+        || vec![0.0f32; cout_g * khw * rows * iw],
+        |cols, (b, image)| {
+            for grp in 0..p.groups {
+                let xin = &x.data()[(b * cin + grp * cin_g) * ipix..][..cin_g * ipix];
+                let wg = &w.data()[grp * cin_g * cout_g * khw..][..cin_g * cout_g * khw];
+                let planes = &mut image[grp * cout_g * opix..][..cout_g * opix];
+                for r0 in (0..ih).step_by(rows) {
+                    let nr = rows.min(ih - r0);
+                    let width = nr * iw;
+                    // SAFETY: wg is [cin_g, cout_g * khw], read as its transpose (cout_g * khw) x cin_g
+                    // with strides (1, cout_g * khw); the x block is cin_g x width with row stride
+                    // ipix from column r0 * iw; cols holds (cout_g * khw) x width.
+                    unsafe {
+                        gemm_by_columns(
+                            cout_g * khw,
+                            cin_g,
+                            width,
+                            wg.as_ptr(),
+                            1,
+                            (cout_g * khw) as isize,
+                            xin[r0 * iw..].as_ptr(),
+                            ipix,
+                            cols.as_mut_ptr(),
+                            width,
+                        );
+                    }
+                    let cols = &cols[..cout_g * khw * width];
+                    planes.par_chunks_mut(opix).enumerate().for_each(|(co, plane)| {
+                        for ky in 0..kh {
+                            for kx in 0..kw {
+                                let src = &cols[(co * khw + ky * kw + kx) * width..][..width];
+                                let offx = (kx * p.dilation.1) as isize - p.padding.1 as isize;
+                                let (lo, hi) = valid_range(offx, p.stride.1, ow, iw);
+                                for r in 0..nr {
+                                    let oy =
+                                        ((r0 + r) * p.stride.0 + ky * p.dilation.0) as isize - p.padding.0 as isize;
+                                    if oy < 0 || oy as usize >= oh {
+                                        continue;
+                                    }
+                                    let dst = &mut plane[oy as usize * ow..][..ow];
+                                    let s = &src[r * iw..][..iw];
+                                    for ix in lo..hi {
+                                        dst[(ix as isize * p.stride.1 as isize + offx) as usize] += s[ix];
+                                    }
                                 }
                             }
                         }
-                    }
-                });
+                    });
+                }
             }
-        }
-    });
+        },
+    );
     epi.apply(&mut out, opix, cout);
     Tensor::new(&out_shape, out).expect("output sized from its shape")
 }

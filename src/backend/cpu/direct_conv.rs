@@ -11,7 +11,7 @@
 //! channels, tap-major (`[Cout / CO][taps][CO]`, zero-padded). Tiles are spread over rayon's
 //! threads. Each output is one FMA chain over its taps in (channel, row, column) order.
 
-use super::conv::{Epilogue, SharedOut};
+use super::epilogue::{Epilogue, SharedOut};
 use super::isa::{self, Isa};
 use rayon::prelude::*;
 
@@ -119,7 +119,13 @@ struct Job {
 
 impl Job {
     /// Packs `weight(o, t)` for the `taps.len()` taps of every output channel.
-    fn new(taps: Vec<usize>, segments: Vec<Segment>, cout: usize, co: usize, weight: impl Fn(usize, usize) -> f32) -> Self {
+    fn new(
+        taps: Vec<usize>,
+        segments: Vec<Segment>,
+        cout: usize,
+        co: usize,
+        weight: impl Fn(usize, usize) -> f32,
+    ) -> Self {
         let k = taps.len();
         let mut packed = vec![0.0f32; cout.div_ceil(co) * k * co];
         for o in 0..cout {
@@ -158,7 +164,12 @@ fn conv_on(isa: Isa, x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Vec<
     for b in 0..g.n {
         for oy in 0..g.oh {
             for ox in (0..g.ow).step_by(lanes) {
-                segments.push(Segment { input: b * src.image + oy * row + ox, output: (b * g.cout * g.oh + oy) * g.ow + ox, len: lanes.min(g.ow - ox), step: 1 });
+                segments.push(Segment {
+                    input: b * src.image + oy * row + ox,
+                    output: (b * g.cout * g.oh + oy) * g.ow + ox,
+                    len: lanes.min(g.ow - ox),
+                    step: 1,
+                });
             }
         }
     }
@@ -212,7 +223,12 @@ fn conv_transpose_on(isa: Isa, x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogu
                     let mut qx = qx0;
                     while let Some(ox) = (sx * qx + fx).checked_sub(px).filter(|&o| o < g.ow) {
                         let len = lanes.min((g.ow - ox).div_ceil(sx));
-                        segments.push(Segment { input: b * src.image + qy * row + qx, output: (b * g.cout * g.oh + oy) * g.ow + ox, len, step: sx });
+                        segments.push(Segment {
+                            input: b * src.image + qy * row + qx,
+                            output: (b * g.cout * g.oh + oy) * g.ow + ox,
+                            len,
+                            step: sx,
+                        });
                         qx += len;
                     }
                 }
@@ -267,7 +283,7 @@ fn run(isa: Isa, src: &Source, jobs: &[Job], g: &Geometry, epi: &Epilogue) -> Ve
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::{Epilogue, Job, Segment, SharedOut, TILE_VECTORS};
-    use crate::backend::cpu::activate;
+    use crate::backend::cpu::activation::activate;
     use crate::backend::cpu::isa;
     use crate::backend::cpu::simd::{Vector, Ymm, Zmm};
 
@@ -291,7 +307,12 @@ mod x86 {
     /// pixels of `work.out`.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // register tile: one index over several fixed-size arrays
-    unsafe fn tile<V: Vector, const CO: usize, const PV: usize>(work: &Work, w: *const f32, segs: &[Segment], co0: usize) {
+    unsafe fn tile<V: Vector, const CO: usize, const PV: usize>(
+        work: &Work,
+        w: *const f32,
+        segs: &[Segment],
+        co0: usize,
+    ) {
         let (x, taps) = (work.x.as_ptr(), &work.job.taps);
         let mut acc = [[V::zero(); PV]; CO];
         let mut base = [0usize; PV];
@@ -377,10 +398,10 @@ mod x86 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ops::Activation;
+    use crate::core::shapes::Activation;
 
     fn values(n: usize, seed: u64) -> Vec<f32> {
-        crate::seeded::Uniform::new(seed).values(n, 1.0)
+        crate::core::seeded::Uniform::new(seed).values(n, 1.0)
     }
 
     /// The convolution (or, `transposed`, the transposed convolution with the same geometry
@@ -403,15 +424,24 @@ mod tests {
                                     } else {
                                         let ny = iy as isize + g.padding.0 as isize - (ky * g.dilation.0) as isize;
                                         let nx = ix as isize + g.padding.1 as isize - (kx * g.dilation.1) as isize;
-                                        if ny < 0 || nx < 0 || ny % g.stride.0 as isize != 0 || nx % g.stride.1 as isize != 0 {
+                                        if ny < 0
+                                            || nx < 0
+                                            || ny % g.stride.0 as isize != 0
+                                            || nx % g.stride.1 as isize != 0
+                                        {
                                             continue;
                                         }
-                                        (ny / g.stride.0 as isize, nx / g.stride.1 as isize, w[((co * g.cin + ci) * g.kh + ky) * g.kw + kx])
+                                        (
+                                            ny / g.stride.0 as isize,
+                                            nx / g.stride.1 as isize,
+                                            w[((co * g.cin + ci) * g.kh + ky) * g.kw + kx],
+                                        )
                                     };
                                     if oy < 0 || ox < 0 || oy as usize >= g.oh || ox as usize >= g.ow {
                                         continue;
                                     }
-                                    out[((b * g.cout + co) * g.oh + oy as usize) * g.ow + ox as usize] += xv * wv as f64;
+                                    out[((b * g.cout + co) * g.oh + oy as usize) * g.ow + ox as usize] +=
+                                        xv * wv as f64;
                                 }
                             }
                         }
@@ -421,18 +451,33 @@ mod tests {
         }
         let npix = g.oh * g.ow;
         for (i, v) in out.iter_mut().enumerate() {
-            let pre = *v + epi.bias.map_or(0.0, |b| b[(i / npix) % g.cout] as f64) + epi.residual.map_or(0.0, |r| r[i] as f64);
-            *v = crate::backend::cpu::activate(pre as f32, epi.act) as f64;
+            let pre = *v
+                + epi.bias.map_or(0.0, |b| b[(i / npix) % g.cout] as f64)
+                + epi.residual.map_or(0.0, |r| r[i] as f64);
+            *v = crate::backend::cpu::activation::activate(pre as f32, epi.act) as f64;
         }
         out
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn geometry(n: usize, cin: usize, (ih, iw): (usize, usize), cout: usize, (kh, kw): (usize, usize), stride: (usize, usize), padding: (usize, usize), dilation: (usize, usize), transposed: bool) -> Geometry {
+    fn geometry(
+        n: usize,
+        cin: usize,
+        (ih, iw): (usize, usize),
+        cout: usize,
+        (kh, kw): (usize, usize),
+        stride: (usize, usize),
+        padding: (usize, usize),
+        dilation: (usize, usize),
+        transposed: bool,
+    ) -> Geometry {
         let (oh, ow) = if transposed {
             ((ih - 1) * stride.0 + kh - 2 * padding.0, (iw - 1) * stride.1 + kw - 2 * padding.1)
         } else {
-            ((ih + 2 * padding.0 - dilation.0 * (kh - 1) - 1) / stride.0 + 1, (iw + 2 * padding.1 - dilation.1 * (kw - 1) - 1) / stride.1 + 1)
+            (
+                (ih + 2 * padding.0 - dilation.0 * (kh - 1) - 1) / stride.0 + 1,
+                (iw + 2 * padding.1 - dilation.1 * (kw - 1) - 1) / stride.1 + 1,
+            )
         };
         Geometry { n, cin, ih, iw, cout, oh, ow, kh, kw, stride, padding, dilation }
     }
@@ -479,7 +524,11 @@ mod tests {
                     let got = if t { conv_transpose_on(isa, &x, &w, g, epi) } else { conv_on(isa, &x, &w, g, epi) };
                     assert_eq!(got.len(), want.len());
                     let worst = got.iter().zip(&want).map(|(a, b)| (*a as f64 - b).abs()).fold(0.0, f64::max);
-                    assert!(worst < 2e-5, "case {case} ({isa:?}, transposed {t}, act {:?}): max error {worst}", epi.act);
+                    assert!(
+                        worst < 2e-5,
+                        "case {case} ({isa:?}, transposed {t}, act {:?}): max error {worst}",
+                        epi.act
+                    );
                     checked += 1;
                 }
             }

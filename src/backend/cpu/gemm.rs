@@ -13,10 +13,10 @@
 //! is the larger operand (each panel is then read from memory once and reused over all rows) and
 //! A's rows otherwise. Each output is one FMA chain over `k` in order.
 
-use super::activate_in_place;
-use super::conv::SharedOut;
+use super::activation::activate_in_place;
+use super::epilogue::SharedOut;
 use super::isa::{self, Isa};
-use crate::ops::Activation;
+use crate::core::shapes::Activation;
 use rayon::prelude::*;
 
 /// The right-hand operand B (`k x n`) of a [`Gemm`].
@@ -131,7 +131,10 @@ pub fn gemm_new(g: &Gemm, parallel: bool) -> Vec<f32> {
 
 /// Checks that `c` (of `c_len` floats) and `a` hold the product's rows.
 fn check(g: &Gemm, c_len: usize, ldc: usize) {
-    assert!(g.m == 0 || (c_len >= (g.m - 1) * ldc + g.n && g.a.len() >= (g.m - 1) * g.lda + g.k), "gemm operands too small");
+    assert!(
+        g.m == 0 || (c_len >= (g.m - 1) * ldc + g.n && g.a.len() >= (g.m - 1) * g.lda + g.k),
+        "gemm operands too small"
+    );
     if let Rhs::Panels(b) = g.b {
         assert!(b.len() >= g.k * g.n, "packed gemm operand too small");
     }
@@ -157,7 +160,22 @@ fn portable(g: &Gemm, c: &mut [f32], ldc: usize, parallel: bool) {
         // SAFETY: a holds rows i0..i0 + mr of k floats, b holds k x n under (rsb, csb), and this
         // task alone writes rows i0..i0 + mr of c (n floats each, ldc apart; checked above).
         unsafe {
-            matrixmultiply::sgemm(mr, g.k, g.n, 1.0, g.a.as_ptr().add(i0 * g.lda), g.lda as isize, 1, b.as_ptr(), rsb as isize, csb as isize, 0.0, out.at(i0 * ldc), ldc as isize, 1);
+            matrixmultiply::sgemm(
+                mr,
+                g.k,
+                g.n,
+                1.0,
+                g.a.as_ptr().add(i0 * g.lda),
+                g.lda as isize,
+                1,
+                b.as_ptr(),
+                rsb as isize,
+                csb as isize,
+                0.0,
+                out.at(i0 * ldc),
+                ldc as isize,
+                1,
+            );
         }
         if g.bias.is_none() && g.act == Activation::None {
             return;
@@ -241,7 +259,9 @@ fn gemm_on(isa: Isa, g: &Gemm, out: SharedOut, c_len: usize, ldc: usize, paralle
     } else {
         // Row blocks split over the tasks, each walking every panel.
         let per_task = blocks.div_ceil(tasks).max(1);
-        (0..blocks.div_ceil(per_task)).into_par_iter().for_each(|t| work(t * per_task..((t + 1) * per_task).min(blocks), &spans));
+        (0..blocks.div_ceil(per_task))
+            .into_par_iter()
+            .for_each(|t| work(t * per_task..((t + 1) * per_task).min(blocks), &spans));
     }
 }
 
@@ -258,7 +278,13 @@ mod x86 {
     /// The CPU supports `V`'s instructions; `panels` cover `g`'s B in panels of `PV * V::LANES`
     /// columns; rows `rb` of `out` (row stride `ldc`) are this call's alone.
     #[inline(always)]
-    unsafe fn rows<V: Vector, const MR: usize, const PV: usize>(g: &Gemm, panels: &[Panel], rb: std::ops::Range<usize>, out: SharedOut, ldc: usize) {
+    unsafe fn rows<V: Vector, const MR: usize, const PV: usize>(
+        g: &Gemm,
+        panels: &[Panel],
+        rb: std::ops::Range<usize>,
+        out: SharedOut,
+        ldc: usize,
+    ) {
         for panel in panels {
             for blk in rb.clone() {
                 let i0 = blk * MR;
@@ -290,7 +316,13 @@ mod x86 {
     /// As [`rows`].
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // register tile: one index over several fixed-size arrays
-    unsafe fn tile<V: Vector, const MR: usize, const PV: usize>(g: &Gemm, panel: &Panel, i0: usize, out: SharedOut, ldc: usize) {
+    unsafe fn tile<V: Vector, const MR: usize, const PV: usize>(
+        g: &Gemm,
+        panel: &Panel,
+        i0: usize,
+        out: SharedOut,
+        ldc: usize,
+    ) {
         let (j0, cols) = (panel.j0, panel.cols);
         let arow: [*const f32; MR] = std::array::from_fn(|r| g.a.as_ptr().add((i0 + r) * g.lda));
         let mut acc = [[V::zero(); PV]; MR];
@@ -330,7 +362,14 @@ mod x86 {
     /// # Safety
     /// As [`rows`], on a CPU with AVX-512F.
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn rows_avx512(pv: usize, g: &Gemm, panels: &[Panel], rb: std::ops::Range<usize>, out: SharedOut, ldc: usize) {
+    pub unsafe fn rows_avx512(
+        pv: usize,
+        g: &Gemm,
+        panels: &[Panel],
+        rb: std::ops::Range<usize>,
+        out: SharedOut,
+        ldc: usize,
+    ) {
         match pv {
             1 => rows::<Zmm, { isa::AVX512_TILE_ROWS }, 1>(g, panels, rb, out, ldc),
             2 => rows::<Zmm, { isa::AVX512_TILE_ROWS }, 2>(g, panels, rb, out, ldc),
@@ -343,7 +382,14 @@ mod x86 {
     /// # Safety
     /// As [`rows`], on a CPU with AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
-    pub unsafe fn rows_avx2(pv: usize, g: &Gemm, panels: &[Panel], rb: std::ops::Range<usize>, out: SharedOut, ldc: usize) {
+    pub unsafe fn rows_avx2(
+        pv: usize,
+        g: &Gemm,
+        panels: &[Panel],
+        rb: std::ops::Range<usize>,
+        out: SharedOut,
+        ldc: usize,
+    ) {
         match pv {
             1 => rows::<Ymm, { isa::AVX2_TILE_ROWS }, 1>(g, panels, rb, out, ldc),
             2 => rows::<Ymm, { isa::AVX2_TILE_ROWS }, 2>(g, panels, rb, out, ldc),
@@ -357,7 +403,7 @@ mod tests {
     use super::*;
 
     fn values(n: usize, seed: u64) -> Vec<f32> {
-        crate::seeded::Uniform::new(seed).values(n, 1.0)
+        crate::core::seeded::Uniform::new(seed).values(n, 1.0)
     }
 
     /// Every instruction set this CPU has and the portable path, on shapes off the tile (row and
@@ -371,13 +417,22 @@ mod tests {
         let isas = isa::supported();
         println!("gemm instruction sets on this CPU: {isas:?} (and the portable path)");
         let mut checked = 0;
-        for (case, &(m, k, n)) in [(1, 1, 1), (7, 3, 5), (9, 17, 49), (13, 64, 200), (33, 96, 100), (64, 300, 48), (3, 5, 130), (49, 40, 49)].iter().enumerate() {
+        for (case, &(m, k, n)) in
+            [(1, 1, 1), (7, 3, 5), (9, 17, 49), (13, 64, 200), (33, 96, 100), (64, 300, 48), (3, 5, 130), (49, 40, 49)]
+                .iter()
+                .enumerate()
+        {
             let a = values(m * (k + 2), case as u64);
             let b = values(k * n, 50 + case as u64);
             let bias = values(n, 90 + case as u64);
             for layout in ["plain", "transposed", "packed"] {
                 let (rsb, csb) = if layout == "transposed" { (1, k) } else { (n, 1) };
-                for (act, with_bias) in [(Activation::None, false), (Activation::Relu, true), (Activation::Gelu, true), (Activation::Sigmoid, false)] {
+                for (act, with_bias) in [
+                    (Activation::None, false),
+                    (Activation::Relu, true),
+                    (Activation::Gelu, true),
+                    (Activation::Sigmoid, false),
+                ] {
                     // The exact sum, and the f32 forward error bound of a k-term FMA chain
                     // (k u Σ|a b|, u = 2^-24) plus the bias add's rounding.
                     let (want, bound): (Vec<f64>, Vec<f64>) = (0..m * n)
@@ -386,12 +441,19 @@ mod tests {
                             let terms = (0..k).map(|p| a[i * (k + 2) + p] as f64 * b[p * rsb + j * csb] as f64);
                             let s: f64 = terms.clone().sum::<f64>() + if with_bias { bias[j] as f64 } else { 0.0 };
                             let mag: f64 = terms.map(f64::abs).sum::<f64>() + 1.0;
-                            (crate::backend::cpu::activate(s as f32, act) as f64, (k + 1) as f64 * mag * 2f64.powi(-24) + 1e-7)
+                            (
+                                crate::backend::cpu::activation::activate(s as f32, act) as f64,
+                                (k + 1) as f64 * mag * 2f64.powi(-24) + 1e-7,
+                            )
                         })
                         .unzip();
                     for isa in isas.iter().copied().map(Some).chain([None]) {
                         let packed = pack_rhs_for(isa, &b, rsb, csb, k, n);
-                        let rhs = if layout == "packed" { Rhs::Panels(&packed) } else { Rhs::Strided { b: &b, rs: rsb, cs: csb } };
+                        let rhs = if layout == "packed" {
+                            Rhs::Panels(&packed)
+                        } else {
+                            Rhs::Strided { b: &b, rs: rsb, cs: csb }
+                        };
                         let g = Gemm { m, k, n, a: &a, lda: k + 2, b: rhs, bias: with_bias.then_some(&bias[..]), act };
                         for parallel in [false, true] {
                             let ldc = n + 3;
@@ -403,9 +465,15 @@ mod tests {
                             for i in 0..m {
                                 for j in 0..n {
                                     let err = (c[i * ldc + j] as f64 - want[i * n + j]).abs();
-                                    assert!(err <= bound[i * n + j], "{m}x{k}x{n} {isa:?} {layout} {act:?}: ({i}, {j}) off by {err}");
+                                    assert!(
+                                        err <= bound[i * n + j],
+                                        "{m}x{k}x{n} {isa:?} {layout} {act:?}: ({i}, {j}) off by {err}"
+                                    );
                                 }
-                                assert!(c[i * ldc + n..(i + 1) * ldc].iter().all(|v| v.is_nan()), "{m}x{k}x{n}: wrote past column n");
+                                assert!(
+                                    c[i * ldc + n..(i + 1) * ldc].iter().all(|v| v.is_nan()),
+                                    "{m}x{k}x{n}: wrote past column n"
+                                );
                             }
                             assert!(c[m * ldc..].iter().all(|v| v.is_nan()), "{m}x{k}x{n}: wrote past row m");
                             checked += 1;

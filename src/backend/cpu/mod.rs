@@ -1,19 +1,28 @@
-//! The CPU reference backend: plain Rust loops over host tensors (convolutions and matmul on a
-//! multithreaded SGEMM), the oracle for the GPU path.
+//! The CPU backend: host tensors, the kernels in AVX-512 / AVX2 where the CPU has them (direct
+//! convolutions, GEMM, attention, activations) and in portable Rust elsewhere, on one rayon pool;
+//! the oracle for the GPU path.
 
 use super::Backend;
-use crate::error::Result;
-use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
-use crate::tensor::{contiguous_strides, Tensor};
+use crate::core::error::Result;
+use crate::core::sampling::bilinear_taps;
+use crate::core::shapes::{
+    self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis,
+    WindowAttention,
+};
+use crate::core::tensor::{contiguous_strides, Tensor};
+use activation::{activate_in_place, exp_f32};
 
+pub(crate) mod activation;
 mod attention;
 mod conv;
 mod direct_conv;
+mod epilogue;
 mod gemm;
 mod isa;
+pub mod mask_d;
+mod roi_align;
 #[cfg(target_arch = "x86_64")]
 mod simd;
-mod roi_align;
 
 /// The pure-Rust reference backend. Tensors are host [`Tensor`]s.
 #[derive(Clone, Copy, Debug, Default)]
@@ -26,118 +35,22 @@ impl CpuBackend {
     }
 }
 
-/// `e^x` in f32 without a library call, so that loops over it vectorise: round-to-nearest range
-/// reduction by ln 2 (Cody-Waite, two constants) and a degree-6 Taylor polynomial on
-/// [-ln2/2, ln2/2]; relative error below 2.5e-7. Arguments are clamped to [-87, 88.7] (the
-/// result stays a normal float, 0 is never returned).
-#[inline(always)]
-pub fn exp_f32(x: f32) -> f32 {
-    const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23: adding and subtracting it rounds to an integer.
-    let x = x.clamp(-87.0, 88.7);
-    let n = (x * std::f32::consts::LOG2_E + ROUND) - ROUND;
-    let r = x - n * 0.693_145_75 - n * 1.428_606_8e-6;
-    let p = 1.0 + r * (1.0 + r * (0.5 + r * (0.166_666_67 + r * (0.041_666_668 + r * (0.008_333_334 + r * 0.001_388_889)))));
-    f32::from_bits(((n as i32 + 127) as u32) << 23) * p
-}
-
-/// `erfc(z)` for `z >= 0` with fractional error below 1.2e-7 (Numerical Recipes' erfcc, the
-/// formula of `shaders/common.wgsl`), so that GELU keeps its relative accuracy in the far negative
-/// tail too; 0 beyond z = 9 (erfc(9) < 5e-37).
-#[inline(always)]
-fn erfc_pos(z: f32) -> f32 {
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let p = -1.265_512_2
-        + t * (1.000_023_7 + t * (0.374_091_96 + t * (0.096_784_18 + t * (-0.186_288_06 + t * (0.278_868_07 + t * (-1.135_204 + t * (1.488_515_9 + t * (-0.822_152_2 + t * 0.170_872_77))))))));
-    let e = t * exp_f32(-z * z + p);
-    if z < 9.0 {
-        e
-    } else {
-        0.0
-    }
-}
-
-/// `x * Φ(x)` = `x/2 (1 + erf(x / √2))`, PyTorch's exact GELU.
-#[inline(always)]
-pub fn gelu(x: f32) -> f32 {
-    let c = erfc_pos(x.abs() * std::f32::consts::FRAC_1_SQRT_2);
-    0.5 * x * if x >= 0.0 { 2.0 - c } else { c }
-}
-
-/// One value through an activation.
-#[inline(always)]
-pub fn activate(x: f32, act: Activation) -> f32 {
-    match act {
-        Activation::None => x,
-        Activation::Relu => x.max(0.0),
-        Activation::Gelu => gelu(x),
-        Activation::Sigmoid => 1.0 / (1.0 + exp_f32(-x)),
-    }
-}
-
-/// Applies an activation to every value: in vectors of the widest instruction set the CPU has
-/// (the same bits as [`activate`]), else value by value.
-pub fn activate_in_place(v: &mut [f32], act: Activation) {
-    if act == Activation::None {
-        return;
-    }
-    match isa::best() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the instruction set was detected at run time.
-        Some(isa::Isa::Avx512) => unsafe { activate_avx512(v, act) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        Some(isa::Isa::Avx2) => unsafe { activate_avx2(v, act) },
-        _ => v.iter_mut().for_each(|x| *x = activate(*x, act)),
-    }
-}
-
-/// # Safety
-/// The CPU supports AVX-512F.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn activate_avx512(v: &mut [f32], act: Activation) {
-    activate_vectors::<simd::Zmm>(v, act)
-}
-
-/// # Safety
-/// The CPU supports AVX2 and FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn activate_avx2(v: &mut [f32], act: Activation) {
-    activate_vectors::<simd::Ymm>(v, act)
-}
-
-/// [`simd::Vector::activate`] over `v`, a vector at a time (a masked one for the tail).
-///
-/// # Safety
-/// The CPU supports `V`'s instructions.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-unsafe fn activate_vectors<V: simd::Vector>(v: &mut [f32], act: Activation) {
-    let mut chunks = v.chunks_exact_mut(V::LANES);
-    for c in &mut chunks {
-        V::load(c.as_ptr()).activate(act).store(c.as_mut_ptr(), V::LANES);
-    }
-    let rest = chunks.into_remainder();
-    if !rest.is_empty() {
-        V::load_first(rest.as_ptr(), rest.len()).activate(act).store(rest.as_mut_ptr(), rest.len());
-    }
-}
-
 /// A copy of `src` made in parallel chunks of `chunk` floats, each chunk then transformed in
 /// place by `f(chunk index, chunk)` on the task that copied it (no serial copy first).
 fn copied_in_parallel(src: &[f32], chunk: usize, f: impl Fn(usize, &mut [f32]) + Sync) -> Vec<f32> {
     use rayon::prelude::*;
     let chunk = chunk.max(1);
     let mut out: Vec<f32> = Vec::with_capacity(src.len());
-    out.spare_capacity_mut()[..src.len()].par_chunks_mut(chunk).zip(src.par_chunks(chunk)).enumerate().for_each(|(i, (dst, s))| {
-        for (d, &v) in dst.iter_mut().zip(s) {
-            d.write(v);
-        }
-        // SAFETY: every element of `dst` was written just above.
-        let dst = unsafe { &mut *(dst as *mut [std::mem::MaybeUninit<f32>] as *mut [f32]) };
-        f(i, dst);
-    });
+    out.spare_capacity_mut()[..src.len()].par_chunks_mut(chunk).zip(src.par_chunks(chunk)).enumerate().for_each(
+        |(i, (dst, s))| {
+            for (d, &v) in dst.iter_mut().zip(s) {
+                d.write(v);
+            }
+            // SAFETY: every element of `dst` was written just above.
+            let dst = unsafe { &mut *(dst as *mut [std::mem::MaybeUninit<f32>] as *mut [f32]) };
+            f(i, dst);
+        },
+    );
     // SAFETY: the chunks cover all `src.len()` elements, each written above.
     unsafe { out.set_len(src.len()) };
     out
@@ -177,7 +90,15 @@ fn layer_norm_each(rows: &mut [f32], c: usize, gamma: &[f32], beta: &[f32], eps:
 
 /// Copies the elements of a `shape`-shaped strided view of `src` into a strided view of `dst`,
 /// one innermost row at a time (a slice copy where both rows are contiguous).
-fn strided_copy(src: &[f32], src_offset: usize, src_strides: &[usize], dst: &mut [f32], dst_offset: usize, dst_strides: &[usize], shape: &[usize]) {
+fn strided_copy(
+    src: &[f32],
+    src_offset: usize,
+    src_strides: &[usize],
+    dst: &mut [f32],
+    dst_offset: usize,
+    dst_strides: &[usize],
+    shape: &[usize],
+) {
     let Some((&len, outer)) = shape.split_last() else {
         dst[dst_offset] = src[src_offset];
         return;
@@ -224,8 +145,15 @@ impl Backend for CpuBackend {
         t.shape()
     }
 
-    fn conv2d(&self, x: &Tensor, w: &Tensor, bias: Option<&Tensor>, residual: Option<&Tensor>, p: &Conv2d) -> Result<Tensor> {
-        let out_shape = ops::conv2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
+    fn conv2d(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        bias: Option<&Tensor>,
+        residual: Option<&Tensor>,
+        p: &Conv2d,
+    ) -> Result<Tensor> {
+        let out_shape = shapes::conv2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
         if let Some(r) = residual {
             if r.shape() != out_shape {
                 return Err(crate::Error::shape("conv2d", format!("residual {:?} must be {out_shape:?}", r.shape())));
@@ -235,12 +163,12 @@ impl Backend for CpuBackend {
     }
 
     fn conv_transpose2d(&self, x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvTranspose2d) -> Result<Tensor> {
-        let out_shape = ops::conv_transpose2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
+        let out_shape = shapes::conv_transpose2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
         Ok(conv::conv_transpose2d(x, w, bias, p, out_shape))
     }
 
     fn batch_norm(&self, x: &Tensor, scale: &Tensor, shift: &Tensor) -> Result<Tensor> {
-        let c = ops::channel_affine_check(x.shape(), scale.shape(), shift.shape())?;
+        let c = shapes::channel_affine_check(x.shape(), scale.shape(), shift.shape())?;
         let inner: usize = x.shape()[2..].iter().product();
         let (s, t) = (scale.data(), shift.data());
         Ok(Tensor::from_fn(x.shape(), |i| {
@@ -249,8 +177,15 @@ impl Backend for CpuBackend {
         }))
     }
 
-    fn matmul(&self, a: &Tensor, b: &Tensor, bias: Option<&Tensor>, transpose_b: bool, act: Activation) -> Result<Tensor> {
-        let s = ops::matmul_shape(a.shape(), b.shape(), transpose_b, bias.map(|t| t.shape()))?;
+    fn matmul(
+        &self,
+        a: &Tensor,
+        b: &Tensor,
+        bias: Option<&Tensor>,
+        transpose_b: bool,
+        act: Activation,
+    ) -> Result<Tensor> {
+        let s = shapes::matmul_shape(a.shape(), b.shape(), transpose_b, bias.map(|t| t.shape()))?;
         let (m, k, n) = (s.m, s.k, s.n);
         let mut out = vec![0.0f32; s.batch * m * n];
         for p in 0..s.batch {
@@ -260,7 +195,16 @@ impl Backend for CpuBackend {
             let cm = &mut out[p * m * n..][..m * n];
             // b is [k, n] (row stride n) or, transposed, [n, k] read as k x n with strides (1, k).
             let (rs, cs) = if transpose_b { (1, k) } else { (n, 1) };
-            let g = gemm::Gemm { m, k, n, a: am, lda: k, b: gemm::Rhs::Strided { b: bm, rs, cs }, bias: bias.map(Tensor::data), act };
+            let g = gemm::Gemm {
+                m,
+                k,
+                n,
+                a: am,
+                lda: k,
+                b: gemm::Rhs::Strided { b: bm, rs, cs },
+                bias: bias.map(Tensor::data),
+                act,
+            };
             gemm::gemm(&g, cm, n, true);
         }
         Tensor::new(&s.out, out)
@@ -281,16 +225,27 @@ impl Backend for CpuBackend {
         if weight.rank() != 2 {
             return Err(crate::Error::shape("linear", format!("weight {:?} must be [in, out]", weight.shape())));
         }
-        let s = ops::matmul_shape(x.shape(), weight.shape(), false, bias.map(|t| t.shape()))?;
-        let g = gemm::Gemm { m: s.m, k: s.k, n: s.n, a: x.data(), lda: s.k, b: gemm::Rhs::Panels(weight.data()), bias: bias.map(Tensor::data), act };
+        let s = shapes::matmul_shape(x.shape(), weight.shape(), false, bias.map(|t| t.shape()))?;
+        let g = gemm::Gemm {
+            m: s.m,
+            k: s.k,
+            n: s.n,
+            a: x.data(),
+            lda: s.k,
+            b: gemm::Rhs::Panels(weight.data()),
+            bias: bias.map(Tensor::data),
+            act,
+        };
         Tensor::new(&s.out, gemm::gemm_new(&g, true))
     }
 
     fn layer_norm(&self, x: &Tensor, gamma: &Tensor, beta: &Tensor, eps: f32) -> Result<Tensor> {
-        let c = ops::layer_norm_check(x.shape(), gamma.shape(), beta.shape())?.max(1);
+        let c = shapes::layer_norm_check(x.shape(), gamma.shape(), beta.shape())?.max(1);
         let rows_per_task = (x.len() / c).div_ceil(rayon::current_num_threads() * 4).max(1);
         // Each task copies its rows into the output and normalises them there.
-        let out = copied_in_parallel(x.data(), c * rows_per_task, |_, rows| layer_norm_rows(rows, c, gamma.data(), beta.data(), eps));
+        let out = copied_in_parallel(x.data(), c * rows_per_task, |_, rows| {
+            layer_norm_rows(rows, c, gamma.data(), beta.data(), eps)
+        });
         Tensor::new(x.shape(), out)
     }
 
@@ -317,17 +272,19 @@ impl Backend for CpuBackend {
     }
 
     fn binary(&self, a: &Tensor, b: &Tensor, op: BinaryOp) -> Result<Tensor> {
-        let out = ops::broadcast_shapes("binary", a.shape(), b.shape())?;
+        let out = shapes::broadcast_shapes("binary", a.shape(), b.shape())?;
         let apply = move |x: f32, y: f32| match op {
             BinaryOp::Add => x + y,
             BinaryOp::Mul => x * y,
         };
         if a.shape() == b.shape() {
             const CHUNK: usize = 16_384;
-            let data = copied_in_parallel(a.data(), CHUNK, |i, x| x.iter_mut().zip(&b.data()[i * CHUNK..]).for_each(|(x, y)| *x = apply(*x, *y)));
+            let data = copied_in_parallel(a.data(), CHUNK, |i, x| {
+                x.iter_mut().zip(&b.data()[i * CHUNK..]).for_each(|(x, y)| *x = apply(*x, *y))
+            });
             return Tensor::new(&out, data);
         }
-        let (sa, sb) = (ops::broadcast_strides(a.shape(), &out), ops::broadcast_strides(b.shape(), &out));
+        let (sa, sb) = (shapes::broadcast_strides(a.shape(), &out), shapes::broadcast_strides(b.shape(), &out));
         let Some((&last, outer)) = out.split_last() else {
             return Tensor::new(&out, vec![apply(a.data()[0], b.data()[0])]);
         };
@@ -355,7 +312,10 @@ impl Backend for CpuBackend {
                     (0, 0) => row.fill(apply(ad[ia], bd[ib])),
                     (0, _) => row.iter_mut().zip(&bd[ib..ib + last]).for_each(|(o, &y)| *o = apply(ad[ia], y)),
                     (_, 0) => row.iter_mut().zip(&ad[ia..ia + last]).for_each(|(o, &x)| *o = apply(x, bd[ib])),
-                    _ => row.iter_mut().zip(ad[ia..ia + last].iter().zip(&bd[ib..ib + last])).for_each(|(o, (&x, &y))| *o = apply(x, y)),
+                    _ => row
+                        .iter_mut()
+                        .zip(ad[ia..ia + last].iter().zip(&bd[ib..ib + last]))
+                        .for_each(|(o, (&x, &y))| *o = apply(x, y)),
                 }
             }
         });
@@ -367,12 +327,13 @@ impl Backend for CpuBackend {
             return Err(crate::Error::shape("global_avg_pool", format!("input must be NCHW, got {:?}", x.shape())));
         }
         let hw = x.shape()[2] * x.shape()[3];
-        let data = x.data().chunks(hw.max(1)).map(|p| (p.iter().map(|&v| v as f64).sum::<f64>() / hw as f64) as f32).collect();
+        let data =
+            x.data().chunks(hw.max(1)).map(|p| (p.iter().map(|&v| v as f64).sum::<f64>() / hw as f64) as f32).collect();
         Tensor::new(&[x.shape()[0], x.shape()[1], 1, 1], data)
     }
 
     fn max_pool2d(&self, x: &Tensor, p: &MaxPool2d) -> Result<Tensor> {
-        let out_shape = ops::max_pool2d_shape(x.shape(), p)?;
+        let out_shape = shapes::max_pool2d_shape(x.shape(), p)?;
         let [_, _, oh, ow] = out_shape;
         let (ih, iw) = (x.shape()[2], x.shape()[3]);
         Ok(Tensor::from_fn(&out_shape, |i| {
@@ -395,7 +356,7 @@ impl Backend for CpuBackend {
     }
 
     fn resize(&self, x: &Tensor, size: (usize, usize), mode: ResizeMode) -> Result<Tensor> {
-        let out_shape = ops::resize_shape(x.shape(), size)?;
+        let out_shape = shapes::resize_shape(x.shape(), size)?;
         let (ih, iw) = (x.shape()[2], x.shape()[3]);
         let (oh, ow) = size;
         let (sy, sx) = (ih as f32 / oh as f32, iw as f32 / ow as f32);
@@ -405,8 +366,13 @@ impl Backend for CpuBackend {
         }
         // Output rows in parallel; each column's taps computed once, for the mode in use only.
         let nearest = |o: usize, s: f32, n: usize| ((o as f32 * s).floor() as usize).min(n - 1);
-        let x_near: Vec<usize> = if mode == ResizeMode::Nearest { (0..ow).map(|ox| nearest(ox, sx, iw)).collect() } else { Vec::new() };
-        let x_taps: Vec<(usize, usize, f32)> = if mode == ResizeMode::Bilinear { (0..ow).map(|ox| bilinear_taps(ox, sx, iw)).collect() } else { Vec::new() };
+        let x_near: Vec<usize> =
+            if mode == ResizeMode::Nearest { (0..ow).map(|ox| nearest(ox, sx, iw)).collect() } else { Vec::new() };
+        let x_taps: Vec<(usize, usize, f32)> = if mode == ResizeMode::Bilinear {
+            (0..ow).map(|ox| bilinear_taps(ox, sx, iw)).collect()
+        } else {
+            Vec::new()
+        };
         use rayon::prelude::*;
         let mut data = vec![0.0f32; total];
         data.par_chunks_mut(ow).enumerate().for_each(|(r, row)| {
@@ -431,7 +397,7 @@ impl Backend for CpuBackend {
 
     fn concat(&self, xs: &[&Tensor], dim: usize) -> Result<Tensor> {
         let shapes: Vec<&[usize]> = xs.iter().map(|t| t.shape()).collect();
-        let out_shape = ops::concat_shape(&shapes, dim)?;
+        let out_shape = shapes::concat_shape(&shapes, dim)?;
         let out_strides = contiguous_strides(&out_shape);
         let mut out = vec![0.0f32; out_shape.iter().product()];
         let mut start = 0;
@@ -443,7 +409,7 @@ impl Backend for CpuBackend {
     }
 
     fn permute(&self, x: &Tensor, dims: &[usize]) -> Result<Tensor> {
-        let out_shape = ops::permute_shape(x.shape(), dims)?;
+        let out_shape = shapes::permute_shape(x.shape(), dims)?;
         let in_strides = x.strides();
         let src_strides: Vec<usize> = dims.iter().map(|&d| in_strides[d]).collect();
         let mut out = vec![0.0f32; x.len()];
@@ -456,7 +422,7 @@ impl Backend for CpuBackend {
     }
 
     fn pad(&self, x: &Tensor, pads: &[(usize, usize)], value: f32) -> Result<Tensor> {
-        let out_shape = ops::pad_shape(x.shape(), pads)?;
+        let out_shape = shapes::pad_shape(x.shape(), pads)?;
         let out_strides = contiguous_strides(&out_shape);
         let mut out = vec![value; out_shape.iter().product()];
         let offset: usize = pads.iter().zip(&out_strides).map(|((b, _), s)| b * s).sum();
@@ -464,7 +430,13 @@ impl Backend for CpuBackend {
         Tensor::new(&out_shape, out)
     }
 
-    fn window_attention(&self, qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &WindowAttention) -> Result<Tensor> {
+    fn window_attention(
+        &self,
+        qkv: &Tensor,
+        qkv_bias: &Tensor,
+        rel_bias: &Tensor,
+        p: &WindowAttention,
+    ) -> Result<Tensor> {
         attention::window_attention(qkv, qkv_bias, rel_bias, p)
     }
 
@@ -473,11 +445,11 @@ impl Backend for CpuBackend {
     }
 
     fn mask_d(&self, frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &Tensor, p: &MaskD) -> Result<Tensor> {
-        crate::grasp::input::mask_d_reference(frame, masks, boxes, crops, p)
+        mask_d::mask_d(frame, masks, boxes, crops, p)
     }
 
     fn gather_rows(&self, x: &Tensor, rows: &Tensor) -> Result<Tensor> {
-        let shape = ops::gather_rows_shape(x.shape(), rows.shape())?;
+        let shape = shapes::gather_rows_shape(x.shape(), rows.shape())?;
         let per: usize = x.shape()[1..].iter().product();
         let mut out = Vec::with_capacity(rows.len() * per);
         for &r in rows.data() {
@@ -491,54 +463,12 @@ impl Backend for CpuBackend {
     }
 
     fn slice(&self, x: &Tensor, s: SliceAxis) -> Result<Tensor> {
-        let out_shape = ops::slice_shape(x.shape(), &s)?;
+        let out_shape = shapes::slice_shape(x.shape(), &s)?;
         let mut src_strides = x.strides();
         let offset = s.start * src_strides[s.dim];
         src_strides[s.dim] *= s.step;
         let mut out = vec![0.0f32; out_shape.iter().product()];
         strided_copy(x.data(), offset, &src_strides, &mut out, 0, &contiguous_strides(&out_shape), &out_shape);
         Tensor::new(&out_shape, out)
-    }
-}
-
-/// PyTorch's bilinear source taps for output index `o` (align_corners=False):
-/// the two input indices and the weight of the second.
-pub fn bilinear_taps(o: usize, scale: f32, input: usize) -> (usize, usize, f32) {
-    let src = ((o as f32 + 0.5) * scale - 0.5).max(0.0);
-    let i0 = (src as usize).min(input - 1);
-    let i1 = if i0 < input - 1 { i0 + 1 } else { i0 };
-    (i0, i1, src - i0 as f32)
-}
-
-#[cfg(all(test, target_arch = "x86_64"))]
-mod tests {
-    use super::*;
-
-    /// The vector activations give the scalar formulas' bits on every instruction set this CPU
-    /// has, over [-120, 120] (both clamps of exp, erfc's cut-off at z = 9, signed zeros) and on a
-    /// length that leaves a masked tail.
-    #[test]
-    fn vector_activations_match_the_scalar_formulas() {
-        let mut xs: Vec<f32> = (0..24_001).map(|i| (i as f32 - 12_000.0) * 0.01).collect();
-        xs.extend([0.0, -0.0, 9.0 * std::f32::consts::SQRT_2, -9.0 * std::f32::consts::SQRT_2, 87.0, -87.0, 88.7, 1e-30, -1e-30, 7.0]);
-        let isas = isa::supported();
-        println!("vector activations checked on {isas:?}");
-        assert!(!xs.len().is_multiple_of(16), "the sweep must end in a partial vector");
-        for act in [Activation::Relu, Activation::Gelu, Activation::Sigmoid] {
-            let want: Vec<u32> = xs.iter().map(|&x| activate(x, act).to_bits()).collect();
-            for &isa in &isas {
-                let mut got = xs.clone();
-                // SAFETY: `isa` is one this CPU supports.
-                unsafe {
-                    match isa {
-                        isa::Isa::Avx512 => activate_avx512(&mut got, act),
-                        isa::Isa::Avx2 => activate_avx2(&mut got, act),
-                    }
-                }
-                for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-                    assert_eq!(g.to_bits(), *w, "{act:?} on {isa:?} at x = {}: {g} instead of {}", xs[i], f32::from_bits(*w));
-                }
-            }
-        }
     }
 }

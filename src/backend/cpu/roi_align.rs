@@ -2,8 +2,8 @@
 //! sample taps (four indices and weights per sample, the same for every channel) are computed
 //! once per region and reused across its channels, with torchvision's arithmetic.
 
-use crate::error::Result;
-use crate::ops::{self, RoiAlign};
+use crate::core::error::Result;
+use crate::core::shapes::{self, RoiAlign};
 use crate::Tensor;
 use rayon::prelude::*;
 
@@ -69,7 +69,7 @@ fn region_taps(h: usize, w: usize, roi: &[f32], p: &RoiAlign) -> (Vec<Vec<Tap>>,
 
 /// See [`crate::backend::Backend::roi_align`].
 pub fn roi_align(x: &Tensor, rois: &Tensor, p: &RoiAlign) -> Result<Tensor> {
-    let out_shape = ops::roi_align_shape(x.shape(), rois.shape(), p)?;
+    let out_shape = shapes::roi_align_shape(x.shape(), rois.shape(), p)?;
     let [_, c, oh, ow] = out_shape;
     let (b, h, w) = (x.shape()[0], x.shape()[2], x.shape()[3]);
     for (k, roi) in rois.data().chunks(5).enumerate() {

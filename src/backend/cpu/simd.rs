@@ -1,10 +1,10 @@
 //! The x86-64 vector types of the CPU backend's register-tiled kernels (`direct_conv`, `gemm`):
 //! one trait over AVX-512 and AVX2 vectors, so that each kernel is written once and compiled per
 //! instruction set. Inlined into `#[target_feature]` functions. The activations are the scalar
-//! formulas of `cpu/mod.rs` ([`super::activate`]) operation for operation (no fused multiply-adds),
+//! formulas of `cpu/activation.rs` ([`super::activation::activate`]) operation for operation (no fused multiply-adds),
 //! so a vector lane gives the same bits as the scalar path.
 
-use crate::ops::Activation;
+use crate::core::shapes::Activation;
 use std::arch::x86_64::*;
 
 /// The vector operations the register tiles need, over 16 (AVX-512) or 8 (AVX2) f32 lanes.
@@ -44,7 +44,7 @@ pub trait Vector: Copy {
         rest.iter().rev().fold(Self::set(*last), |q, &a| Self::set(a).add(self.mul(q)))
     }
 
-    /// [`super::exp_f32`] per lane.
+    /// [`super::activation::exp_f32`] per lane.
     #[inline(always)]
     unsafe fn exp(self) -> Self {
         const ROUND: f32 = 12_582_912.0;
@@ -55,19 +55,30 @@ pub trait Vector: Copy {
         n.pow2().mul(p)
     }
 
-    /// [`super::gelu`] per lane (erfc by the same Numerical Recipes formula).
+    /// [`super::activation::gelu`] per lane (erfc by the same Numerical Recipes formula).
     #[inline(always)]
     unsafe fn gelu(self) -> Self {
         let z = self.abs().mul(Self::set(std::f32::consts::FRAC_1_SQRT_2));
         let t = Self::set(1.0).div(Self::set(1.0).add(Self::set(0.5).mul(z)));
-        let p = t.horner(&[-1.265_512_2, 1.000_023_7, 0.374_091_96, 0.096_784_18, -0.186_288_06, 0.278_868_07, -1.135_204, 1.488_515_9, -0.822_152_2, 0.170_872_77]);
+        let p = t.horner(&[
+            -1.265_512_2,
+            1.000_023_7,
+            0.374_091_96,
+            0.096_784_18,
+            -0.186_288_06,
+            0.278_868_07,
+            -1.135_204,
+            1.488_515_9,
+            -0.822_152_2,
+            0.170_872_77,
+        ]);
         let e = t.mul(p.sub(z.mul(z)).exp());
         let c = z.select_lt(Self::set(9.0), e, Self::zero());
         let phi2 = self.select_lt(Self::zero(), c, Self::set(2.0).sub(c));
         Self::set(0.5).mul(self).mul(phi2)
     }
 
-    /// [`super::activate`] per lane.
+    /// [`super::activation::activate`] per lane.
     #[inline(always)]
     unsafe fn activate(self, act: Activation) -> Self {
         match act {

@@ -1,7 +1,7 @@
 //! wgpu device acquisition: adapter choice, the adapter's own limits requested at device
 //! creation, an error sink that turns wgpu validation errors into [`Error::Gpu`] values.
 
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 use serde::Serialize;
 use std::sync::{Arc, Mutex};
 
@@ -68,6 +68,18 @@ impl AdapterSummary {
     }
 }
 
+/// Switches off Mesa's Vulkan device-select layer where it cannot work. With `XDG_RUNTIME_DIR`
+/// unset (a service, a container, a login without a session) the layer tries a Wayland
+/// connection on every Vulkan instance and prints "error: XDG_RUNTIME_DIR is invalid or not set"
+/// (twice per instance). ssgd orders the adapters itself, so the layer has nothing to add:
+/// `NODEVICE_SELECT=1` is set unless the caller set it. It sets an environment variable, so call
+/// it at the start of `main`, before any other thread runs.
+pub fn quiet_mesa_without_session() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() && std::env::var_os("NODEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
+}
+
 fn instance() -> wgpu::Instance {
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
     if std::env::var_os("WGPU_BACKEND").is_none() {
@@ -110,7 +122,9 @@ impl GpuContext {
         }
         .ok_or_else(|| match &wanted {
             Some(w) => Error::Gpu(format!("no GPU adapter matches SSGD_ADAPTER={w:?} (see `ssgd info`)")),
-            None => Error::Gpu("no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers for lavapipe)".into()),
+            None => Error::Gpu(
+                "no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers for lavapipe)".into(),
+            ),
         })?;
         let limits = adapter.limits();
         let features = adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SHADER_F16);

@@ -7,12 +7,15 @@ mod pipelines;
 mod pool;
 mod recorder;
 
-pub use context::{adapters, AdapterSummary, GpuContext};
+pub use context::{adapters, quiet_mesa_without_session, AdapterSummary, GpuContext};
 
 use super::Backend;
-use crate::error::{Error, Result};
-use crate::ops::{self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention};
-use crate::tensor::{contiguous_strides, Tensor};
+use crate::core::error::{Error, Result};
+use crate::core::shapes::{
+    self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis,
+    WindowAttention,
+};
+use crate::core::tensor::{contiguous_strides, Tensor};
 use params::*;
 use pipelines::{Kernel, PipelineCache, Shader};
 use pool::{BufferPool, PooledBuffer};
@@ -155,7 +158,15 @@ impl GpuBackend {
 
     /// A convolution or transposed convolution (already shape-checked) as one implicit-GEMM
     /// dispatch of `conv.wgsl`.
-    fn conv_gemm(&self, x: &GpuTensor, w: &GpuTensor, bias: Option<&GpuTensor>, residual: Option<&GpuTensor>, out_shape: [usize; 4], g: &ConvGeometry) -> Result<GpuTensor> {
+    fn conv_gemm(
+        &self,
+        x: &GpuTensor,
+        w: &GpuTensor,
+        bias: Option<&GpuTensor>,
+        residual: Option<&GpuTensor>,
+        out_shape: [usize; 4],
+        g: &ConvGeometry,
+    ) -> Result<GpuTensor> {
         let out = self.alloc(&out_shape)?;
         let cout_g = out_shape[1] / g.groups;
         let (tiles_m, tiles_n) = (cout_g.div_ceil(64), (out_shape[2] * out_shape[3]).div_ceil(64));
@@ -187,7 +198,13 @@ impl GpuBackend {
         let wgs = (tiles_m * tiles_n * x.shape[0] * g.groups) as u64;
         self.run(
             (Shader::Conv, "conv2d"),
-            &[(0, x.buffer()), (1, w.buffer()), (2, self.or_placeholder(bias)), (3, self.or_placeholder(residual)), (4, out.buffer())],
+            &[
+                (0, x.buffer()),
+                (1, w.buffer()),
+                (2, self.or_placeholder(bias)),
+                (3, self.or_placeholder(residual)),
+                (4, out.buffer()),
+            ],
             bytemuck::bytes_of(&prm),
             if out.is_empty() { 0 } else { wgs },
         )?;
@@ -196,7 +213,16 @@ impl GpuBackend {
 
     /// Copies the `dims`-shaped strided view of `src` into a strided view of `dst`.
     #[allow(clippy::too_many_arguments)]
-    fn strided_copy(&self, src: &GpuTensor, src_offset: usize, src_strides: &[usize], dst: &GpuTensor, dst_offset: usize, dst_strides: &[usize], dims: &[usize]) -> Result<()> {
+    fn strided_copy(
+        &self,
+        src: &GpuTensor,
+        src_offset: usize,
+        src_strides: &[usize],
+        dst: &GpuTensor,
+        dst_offset: usize,
+        dst_strides: &[usize],
+        dims: &[usize],
+    ) -> Result<()> {
         let n: usize = dims.iter().product();
         let p = LayoutParams {
             n: n as u32,
@@ -208,7 +234,12 @@ impl GpuBackend {
             dst_strides: slots("strided_copy", dst_strides)?,
             ..Default::default()
         };
-        self.run((Shader::Layout, "strided_copy"), &[(0, src.buffer()), (1, dst.buffer())], bytemuck::bytes_of(&p), groups(n))
+        self.run(
+            (Shader::Layout, "strided_copy"),
+            &[(0, src.buffer()), (1, dst.buffer())],
+            bytemuck::bytes_of(&p),
+            groups(n),
+        )
     }
 }
 
@@ -243,27 +274,59 @@ impl Backend for GpuBackend {
         &t.shape
     }
 
-    fn conv2d(&self, x: &GpuTensor, w: &GpuTensor, bias: Option<&GpuTensor>, residual: Option<&GpuTensor>, p: &Conv2d) -> Result<GpuTensor> {
-        let out_shape = ops::conv2d_shape(&x.shape, &w.shape, bias.map(|b| b.shape()), p)?;
+    fn conv2d(
+        &self,
+        x: &GpuTensor,
+        w: &GpuTensor,
+        bias: Option<&GpuTensor>,
+        residual: Option<&GpuTensor>,
+        p: &Conv2d,
+    ) -> Result<GpuTensor> {
+        let out_shape = shapes::conv2d_shape(&x.shape, &w.shape, bias.map(|b| b.shape()), p)?;
         if let Some(r) = residual {
             if r.shape != out_shape {
                 return Err(Error::shape("conv2d", format!("residual {:?} must be {out_shape:?}", r.shape)));
             }
         }
-        let geometry = ConvGeometry { stride: p.stride, padding: p.padding, dilation: p.dilation, groups: p.groups, act: p.activation, transposed: false };
+        let geometry = ConvGeometry {
+            stride: p.stride,
+            padding: p.padding,
+            dilation: p.dilation,
+            groups: p.groups,
+            act: p.activation,
+            transposed: false,
+        };
         self.conv_gemm(x, w, bias, residual, out_shape, &geometry)
     }
 
-    fn conv_transpose2d(&self, x: &GpuTensor, w: &GpuTensor, bias: Option<&GpuTensor>, p: &ConvTranspose2d) -> Result<GpuTensor> {
-        let out_shape = ops::conv_transpose2d_shape(&x.shape, &w.shape, bias.map(|b| b.shape()), p)?;
-        let geometry = ConvGeometry { stride: p.stride, padding: p.padding, dilation: p.dilation, groups: p.groups, act: p.activation, transposed: true };
+    fn conv_transpose2d(
+        &self,
+        x: &GpuTensor,
+        w: &GpuTensor,
+        bias: Option<&GpuTensor>,
+        p: &ConvTranspose2d,
+    ) -> Result<GpuTensor> {
+        let out_shape = shapes::conv_transpose2d_shape(&x.shape, &w.shape, bias.map(|b| b.shape()), p)?;
+        let geometry = ConvGeometry {
+            stride: p.stride,
+            padding: p.padding,
+            dilation: p.dilation,
+            groups: p.groups,
+            act: p.activation,
+            transposed: true,
+        };
         self.conv_gemm(x, w, bias, None, out_shape, &geometry)
     }
 
     fn batch_norm(&self, x: &GpuTensor, scale: &GpuTensor, shift: &GpuTensor) -> Result<GpuTensor> {
-        let c = ops::channel_affine_check(&x.shape, &scale.shape, &shift.shape)?;
+        let c = shapes::channel_affine_check(&x.shape, &scale.shape, &shift.shape)?;
         let out = self.alloc(&x.shape)?;
-        let prm = NormParams { rows: x.len() as u32, cols: c as u32, inner: x.shape[2..].iter().product::<usize>() as u32, eps: 0.0 };
+        let prm = NormParams {
+            rows: x.len() as u32,
+            cols: c as u32,
+            inner: x.shape[2..].iter().product::<usize>() as u32,
+            eps: 0.0,
+        };
         self.run(
             (Shader::Norm, "batch_norm"),
             &[(0, x.buffer()), (1, scale.buffer()), (2, shift.buffer()), (3, out.buffer())],
@@ -273,10 +336,20 @@ impl Backend for GpuBackend {
         Ok(out)
     }
 
-    fn matmul(&self, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, transpose_b: bool, act: Activation) -> Result<GpuTensor> {
-        let s = ops::matmul_shape(&a.shape, &b.shape, transpose_b, bias.map(|t| t.shape()))?;
+    fn matmul(
+        &self,
+        a: &GpuTensor,
+        b: &GpuTensor,
+        bias: Option<&GpuTensor>,
+        transpose_b: bool,
+        act: Activation,
+    ) -> Result<GpuTensor> {
+        let s = shapes::matmul_shape(&a.shape, &b.shape, transpose_b, bias.map(|t| t.shape()))?;
         if s.batch_shape.len() > 4 {
-            return Err(Error::shape("matmul", format!("at most 4 batch dimensions on the GPU, got {:?}", s.batch_shape)));
+            return Err(Error::shape(
+                "matmul",
+                format!("at most 4 batch dimensions on the GPU, got {:?}", s.batch_shape),
+            ));
         }
         let out = self.alloc(&s.out)?;
         let (tiles_m, tiles_n) = (s.m.div_ceil(64), s.n.div_ceil(64));
@@ -306,7 +379,7 @@ impl Backend for GpuBackend {
     }
 
     fn layer_norm(&self, x: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor, eps: f32) -> Result<GpuTensor> {
-        let c = ops::layer_norm_check(&x.shape, &gamma.shape, &beta.shape)?;
+        let c = shapes::layer_norm_check(&x.shape, &gamma.shape, &beta.shape)?;
         let out = self.alloc(&x.shape)?;
         let rows = x.len().checked_div(c).unwrap_or(0);
         let prm = NormParams { rows: rows as u32, cols: c as u32, inner: 1, eps };
@@ -324,19 +397,29 @@ impl Backend for GpuBackend {
         let out = self.alloc(&x.shape)?;
         let rows = x.len().checked_div(c).unwrap_or(0);
         let prm = SoftmaxParams { rows: rows as u32, cols: c as u32, ..Default::default() };
-        self.run((Shader::Softmax, "softmax"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), rows as u64)?;
+        self.run(
+            (Shader::Softmax, "softmax"),
+            &[(0, x.buffer()), (1, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            rows as u64,
+        )?;
         Ok(out)
     }
 
     fn activation(&self, x: &GpuTensor, act: Activation) -> Result<GpuTensor> {
         let out = self.alloc(&x.shape)?;
         let prm = ElementwiseParams { n: x.len() as u32, op: act.code(), ..Default::default() };
-        self.run((Shader::Elementwise, "unary"), &[(0, x.buffer()), (2, out.buffer())], bytemuck::bytes_of(&prm), groups(x.len()))?;
+        self.run(
+            (Shader::Elementwise, "unary"),
+            &[(0, x.buffer()), (2, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            groups(x.len()),
+        )?;
         Ok(out)
     }
 
     fn binary(&self, a: &GpuTensor, b: &GpuTensor, op: BinaryOp) -> Result<GpuTensor> {
-        let shape = ops::broadcast_shapes("binary", &a.shape, &b.shape)?;
+        let shape = shapes::broadcast_shapes("binary", &a.shape, &b.shape)?;
         let out = self.alloc(&shape)?;
         let prm = ElementwiseParams {
             n: out.len() as u32,
@@ -344,8 +427,8 @@ impl Backend for GpuBackend {
             rank: shape.len() as u32,
             _pad: 0,
             dims: slots("binary", &shape)?,
-            a_strides: slots("binary", &ops::broadcast_strides(&a.shape, &shape))?,
-            b_strides: slots("binary", &ops::broadcast_strides(&b.shape, &shape))?,
+            a_strides: slots("binary", &shapes::broadcast_strides(&a.shape, &shape))?,
+            b_strides: slots("binary", &shapes::broadcast_strides(&b.shape, &shape))?,
         };
         self.run(
             (Shader::Elementwise, "binary"),
@@ -362,13 +445,19 @@ impl Backend for GpuBackend {
         }
         let planes = x.shape[0] * x.shape[1];
         let out = self.alloc(&[x.shape[0], x.shape[1], 1, 1])?;
-        let prm = PoolParams { planes: planes as u32, ih: x.shape[2] as u32, iw: x.shape[3] as u32, ..Default::default() };
-        self.run((Shader::Pool, "global_avg_pool"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), planes as u64)?;
+        let prm =
+            PoolParams { planes: planes as u32, ih: x.shape[2] as u32, iw: x.shape[3] as u32, ..Default::default() };
+        self.run(
+            (Shader::Pool, "global_avg_pool"),
+            &[(0, x.buffer()), (1, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            planes as u64,
+        )?;
         Ok(out)
     }
 
     fn max_pool2d(&self, x: &GpuTensor, p: &MaxPool2d) -> Result<GpuTensor> {
-        let out_shape = ops::max_pool2d_shape(&x.shape, p)?;
+        let out_shape = shapes::max_pool2d_shape(&x.shape, p)?;
         let out = self.alloc(&out_shape)?;
         let prm = PoolParams {
             planes: (x.shape[0] * x.shape[1]) as u32,
@@ -386,12 +475,17 @@ impl Backend for GpuBackend {
             dil_w: p.dilation.1 as u32,
             ..Default::default()
         };
-        self.run((Shader::Pool, "max_pool2d"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        self.run(
+            (Shader::Pool, "max_pool2d"),
+            &[(0, x.buffer()), (1, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            groups(out.len()),
+        )?;
         Ok(out)
     }
 
     fn resize(&self, x: &GpuTensor, size: (usize, usize), mode: ResizeMode) -> Result<GpuTensor> {
-        let out_shape = ops::resize_shape(&x.shape, size)?;
+        let out_shape = shapes::resize_shape(&x.shape, size)?;
         let out = self.alloc(&out_shape)?;
         let prm = ResizeParams {
             planes: (x.shape[0] * x.shape[1]) as u32,
@@ -403,25 +497,38 @@ impl Backend for GpuBackend {
             scale_h: x.shape[2] as f32 / size.0 as f32,
             scale_w: x.shape[3] as f32 / size.1 as f32,
         };
-        self.run((Shader::Upsample, "resize"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        self.run(
+            (Shader::Upsample, "resize"),
+            &[(0, x.buffer()), (1, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            groups(out.len()),
+        )?;
         Ok(out)
     }
 
     fn concat(&self, xs: &[&GpuTensor], dim: usize) -> Result<GpuTensor> {
         let shapes: Vec<&[usize]> = xs.iter().map(|t| t.shape()).collect();
-        let out_shape = ops::concat_shape(&shapes, dim)?;
+        let out_shape = shapes::concat_shape(&shapes, dim)?;
         let out = self.alloc(&out_shape)?;
         let out_strides = contiguous_strides(&out_shape);
         let mut start = 0;
         for t in xs {
-            self.strided_copy(t, 0, &contiguous_strides(&t.shape), &out, start * out_strides[dim], &out_strides, &t.shape)?;
+            self.strided_copy(
+                t,
+                0,
+                &contiguous_strides(&t.shape),
+                &out,
+                start * out_strides[dim],
+                &out_strides,
+                &t.shape,
+            )?;
             start += t.shape[dim];
         }
         Ok(out)
     }
 
     fn permute(&self, x: &GpuTensor, dims: &[usize]) -> Result<GpuTensor> {
-        let out_shape = ops::permute_shape(&x.shape, dims)?;
+        let out_shape = shapes::permute_shape(&x.shape, dims)?;
         let out = self.alloc(&out_shape)?;
         let in_strides = contiguous_strides(&x.shape);
         let src_strides: Vec<usize> = dims.iter().map(|&d| in_strides[d]).collect();
@@ -431,13 +538,16 @@ impl Backend for GpuBackend {
 
     fn reshape(&self, x: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
         if shape.iter().product::<usize>() != x.len() {
-            return Err(Error::shape("reshape", format!("cannot view {:?} ({} elements) as {shape:?}", x.shape, x.len())));
+            return Err(Error::shape(
+                "reshape",
+                format!("cannot view {:?} ({} elements) as {shape:?}", x.shape, x.len()),
+            ));
         }
         Ok(GpuTensor { buf: x.buf.clone(), shape: shape.to_vec() })
     }
 
     fn pad(&self, x: &GpuTensor, pads: &[(usize, usize)], value: f32) -> Result<GpuTensor> {
-        let out_shape = ops::pad_shape(&x.shape, pads)?;
+        let out_shape = shapes::pad_shape(&x.shape, pads)?;
         let out = self.alloc(&out_shape)?;
         let before: Vec<usize> = pads.iter().map(|p| p.0).collect();
         let after: Vec<usize> = pads.iter().map(|p| p.1).collect();
@@ -451,12 +561,23 @@ impl Backend for GpuBackend {
             value,
             ..Default::default()
         };
-        self.run((Shader::Layout, "pad"), &[(0, x.buffer()), (1, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        self.run(
+            (Shader::Layout, "pad"),
+            &[(0, x.buffer()), (1, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            groups(out.len()),
+        )?;
         Ok(out)
     }
 
-    fn window_attention(&self, qkv: &GpuTensor, qkv_bias: &GpuTensor, rel_bias: &GpuTensor, p: &WindowAttention) -> Result<GpuTensor> {
-        let g = ops::window_attention_shape(&qkv.shape, &qkv_bias.shape, &rel_bias.shape, p)?;
+    fn window_attention(
+        &self,
+        qkv: &GpuTensor,
+        qkv_bias: &GpuTensor,
+        rel_bias: &GpuTensor,
+        p: &WindowAttention,
+    ) -> Result<GpuTensor> {
+        let g = shapes::window_attention_shape(&qkv.shape, &qkv_bias.shape, &rel_bias.shape, p)?;
         let hd = g.channels / p.heads;
         if hd > 64 {
             return Err(Error::shape("window_attention", format!("head dimension {hd} above the kernel's 64")));
@@ -495,7 +616,7 @@ impl Backend for GpuBackend {
     }
 
     fn roi_align(&self, x: &GpuTensor, rois: &GpuTensor, p: &RoiAlign) -> Result<GpuTensor> {
-        let out_shape = ops::roi_align_shape(&x.shape, &rois.shape, p)?;
+        let out_shape = shapes::roi_align_shape(&x.shape, &rois.shape, p)?;
         let out = self.alloc(&out_shape)?;
         let prm = RoiAlignParams {
             k: out_shape[0] as u32,
@@ -510,15 +631,36 @@ impl Backend for GpuBackend {
             batch: x.shape[0] as u32,
             ..Default::default()
         };
-        self.run((Shader::RoiAlign, "roi_align"), &[(0, x.buffer()), (1, rois.buffer()), (2, out.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        self.run(
+            (Shader::RoiAlign, "roi_align"),
+            &[(0, x.buffer()), (1, rois.buffer()), (2, out.buffer())],
+            bytemuck::bytes_of(&prm),
+            groups(out.len()),
+        )?;
         Ok(out)
     }
 
-    fn mask_d(&self, frame: &GpuTensor, masks: &GpuTensor, boxes: &GpuTensor, crops: &GpuTensor, p: &MaskD) -> Result<GpuTensor> {
-        let (k, h, w, m) = ops::mask_d_shape(&frame.shape, &masks.shape, &boxes.shape, &crops.shape)?;
+    fn mask_d(
+        &self,
+        frame: &GpuTensor,
+        masks: &GpuTensor,
+        boxes: &GpuTensor,
+        crops: &GpuTensor,
+        p: &MaskD,
+    ) -> Result<GpuTensor> {
+        let (k, h, w, m) = shapes::mask_d_shape(&frame.shape, &masks.shape, &boxes.shape, &crops.shape)?;
         let out = self.alloc(&[k, 5, p.size, p.size])?;
         let stats = self.alloc(&[k, 2])?;
-        let prm = MaskDParams { k: k as u32, h: h as u32, w: w as u32, m: m as u32, s: p.size as u32, input_layout: p.layout.code(), thresh: p.mask_thresh, _pad0: 0 };
+        let prm = MaskDParams {
+            k: k as u32,
+            h: h as u32,
+            w: w as u32,
+            m: m as u32,
+            s: p.size as u32,
+            input_layout: p.layout.code(),
+            thresh: p.mask_thresh,
+            _pad0: 0,
+        };
         let bytes = bytemuck::bytes_of(&prm);
         let pixels = k * p.size * p.size;
         self.run(
@@ -533,16 +675,21 @@ impl Backend for GpuBackend {
     }
 
     fn gather_rows(&self, x: &GpuTensor, rows: &GpuTensor) -> Result<GpuTensor> {
-        let shape = ops::gather_rows_shape(&x.shape, &rows.shape)?;
+        let shape = shapes::gather_rows_shape(&x.shape, &rows.shape)?;
         let out = self.alloc(&shape)?;
         let per: usize = x.shape[1..].iter().product();
         let prm = LayoutParams { n: out.len() as u32, src_offset: per as u32, ..Default::default() };
-        self.run((Shader::Layout, "gather_rows"), &[(0, x.buffer()), (1, out.buffer()), (3, rows.buffer())], bytemuck::bytes_of(&prm), groups(out.len()))?;
+        self.run(
+            (Shader::Layout, "gather_rows"),
+            &[(0, x.buffer()), (1, out.buffer()), (3, rows.buffer())],
+            bytemuck::bytes_of(&prm),
+            groups(out.len()),
+        )?;
         Ok(out)
     }
 
     fn slice(&self, x: &GpuTensor, s: SliceAxis) -> Result<GpuTensor> {
-        let out_shape = ops::slice_shape(&x.shape, &s)?;
+        let out_shape = shapes::slice_shape(&x.shape, &s)?;
         let out = self.alloc(&out_shape)?;
         let mut src_strides = contiguous_strides(&x.shape);
         let offset = s.start * src_strides[s.dim];

@@ -1,7 +1,7 @@
 //! Uniform parameter blocks of the kernels, laid out exactly as the WGSL `Params` structs
 //! (16-byte multiples; `[u32; 8]` is WGSL's `array<vec4<u32>, 2>`).
 
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 use bytemuck::{Pod, Zeroable};
 
 /// Packs up to 8 values into the kernels' 8-slot arrays.

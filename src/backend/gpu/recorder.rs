@@ -4,7 +4,7 @@
 
 use super::context::GpuContext;
 use super::pipelines::{Kernel, PipelineCache};
-use crate::error::{Error, Result};
+use crate::core::error::{Error, Result};
 use std::num::NonZeroU64;
 
 const PARAM_CHUNK: u64 = 64 * 1024;
@@ -32,9 +32,20 @@ struct Timestamps {
 impl Timestamps {
     fn new(ctx: &GpuContext) -> Self {
         let bytes = TIMED_PASSES as u64 * 16;
-        let buffer = |label, usage| ctx.device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes, usage, mapped_at_creation: false });
+        let buffer = |label, usage| {
+            ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: bytes,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
         Timestamps {
-            set: ctx.device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("ssgd timestamps"), ty: wgpu::QueryType::Timestamp, count: 2 * TIMED_PASSES }),
+            set: ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("ssgd timestamps"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2 * TIMED_PASSES,
+            }),
             resolve: buffer("ssgd timestamp resolve", wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC),
             read: buffer("ssgd timestamp readback", wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
             labels: Vec::new(),
@@ -45,7 +56,9 @@ impl Timestamps {
 
 /// The encoder in `slot`, created there on first use after a submit.
 fn open_encoder<'a>(slot: &'a mut Option<wgpu::CommandEncoder>, ctx: &GpuContext) -> &'a mut wgpu::CommandEncoder {
-    slot.get_or_insert_with(|| ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ssgd forward") }))
+    slot.get_or_insert_with(|| {
+        ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ssgd forward") })
+    })
 }
 
 /// Work recorded since the last submit.
@@ -145,8 +158,10 @@ impl Recorder {
         }
         let pipeline = pipelines.get(kernel);
         let (chunk, offset) = self.push_params(ctx, params);
-        let mut entries: Vec<wgpu::BindGroupEntry> =
-            storage.iter().map(|(b, buf)| wgpu::BindGroupEntry { binding: *b, resource: buf.as_entire_binding() }).collect();
+        let mut entries: Vec<wgpu::BindGroupEntry> = storage
+            .iter()
+            .map(|(b, buf)| wgpu::BindGroupEntry { binding: *b, resource: buf.as_entire_binding() })
+            .collect();
         entries.push(wgpu::BindGroupEntry {
             binding: kernel.0.uniform_binding(),
             resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
@@ -169,10 +184,15 @@ impl Recorder {
         };
         let encoder = open_encoder(&mut self.encoder, ctx);
         let timestamp_writes = match (&self.timestamps, timed) {
-            (Some(t), Some(i)) => Some(wgpu::ComputePassTimestampWrites { query_set: &t.set, beginning_of_pass_write_index: Some(2 * i), end_of_pass_write_index: Some(2 * i + 1) }),
+            (Some(t), Some(i)) => Some(wgpu::ComputePassTimestampWrites {
+                query_set: &t.set,
+                beginning_of_pass_write_index: Some(2 * i),
+                end_of_pass_write_index: Some(2 * i + 1),
+            }),
             _ => None,
         };
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.1), timestamp_writes });
+        let mut pass =
+            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.1), timestamp_writes });
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind_group, &[]);
         pass.dispatch_workgroups(x as u32, y as u32, 1);
@@ -242,7 +262,9 @@ impl Recorder {
             reads
                 .iter()
                 .zip(&offsets)
-                .map(|((_, len), off)| bytemuck::pod_collect_to_vec::<u8, f32>(&view[*off as usize..(*off + *len) as usize]))
+                .map(|((_, len), off)| {
+                    bytemuck::pod_collect_to_vec::<u8, f32>(&view[*off as usize..(*off + *len) as usize])
+                })
                 .collect()
         };
         staging.unmap();
@@ -252,7 +274,11 @@ impl Recorder {
                 .map_err(|e| Error::Gpu(format!("timestamp readback failed: {e}")))?;
             let period_ms = ctx.queue.get_timestamp_period() as f64 * 1e-6;
             {
-                let view = t.read.slice(..16 * timed).get_mapped_range().map_err(|e| Error::Gpu(format!("timestamp mapping failed: {e}")))?;
+                let view = t
+                    .read
+                    .slice(..16 * timed)
+                    .get_mapped_range()
+                    .map_err(|e| Error::Gpu(format!("timestamp mapping failed: {e}")))?;
                 let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&view[..]);
                 for (i, label) in t.labels.drain(..).enumerate() {
                     t.done.push((label, ticks[2 * i + 1].saturating_sub(ticks[2 * i]) as f64 * period_ms));

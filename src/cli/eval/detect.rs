@@ -2,17 +2,16 @@
 //! grasps land on the ground-truth objects (`mask.png`): does every visible object get one grasp,
 //! on it, and does that grasp pass the rectangle metric against the object's label?
 
-use super::eval::{progress, read_labels, scenes};
-use super::segment::SegOptions;
-use super::{backend_labels, emit_json, AnyBackend, BackendChoice};
-use crate::backend::Backend;
-use crate::error::Result;
-use crate::metrics::{grasp_correct, CascadeMetrics, GraspPolygon, Rect, SceneGrasps};
-use crate::pipeline::{Detector, DetectorOptions};
-use crate::weights::Weights;
-use crate::image_io;
+use crate::cli::args::{CascadeArgs, JsonArgs};
+use crate::cli::detect::Cascade;
+use crate::cli::{emit_json, progress};
+use crate::core::error::Result;
+use crate::eval::datasets::{read_scene_labels, scene_dirs};
+use crate::eval::metrics::{grasp_correct, CascadeMetrics, SceneGrasps};
+use crate::grasp::rectangle::{GraspPolygon, Rect};
+use crate::io::image;
 use serde_json::json;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `ssgd eval detect`.
 #[derive(clap::Args)]
@@ -20,40 +19,28 @@ pub struct DetectEvalArgs {
     /// Scenes folder (`tools/gen_scenes.py` output: rgb.png, depth.png, mask.png and grasps.json
     /// per scene; pixels are scored, so the default intrinsics serve).
     pub path: PathBuf,
-    /// Segmentation model and thresholds (default: the shipped model and its threshold).
+    /// Models, thresholds, the workspace prior and the backend (default: the shipped models and
+    /// their thresholds).
     #[command(flatten)]
-    pub seg: SegOptions,
-    /// Grasp network weights.
-    #[arg(long, default_value = "weights/ssgd_grasp.safetensors")]
-    pub grasp_weights: PathBuf,
+    pub cascade: CascadeArgs,
     /// An object needs a grasp when at least this many of its pixels are in view (800 = 0.26 % of
     /// 640 x 480: slivers under the pile have nothing for a gripper to close on).
     #[arg(long, default_value_t = 800)]
     pub min_visible: usize,
-    /// The support-plane workspace prior.
+    /// Where the JSON goes.
     #[command(flatten)]
-    pub workspace: super::detect::WorkspaceArgs,
-    /// Where to run.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
-    /// Write the JSON summary here instead of stdout.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    pub out: JsonArgs,
 }
 
-fn eval_on<B: Backend>(b: B, a: &DetectEvalArgs, seg: &Weights, grasp: &Weights) -> Result<serde_json::Value> {
-    let (backend, adapter) = backend_labels(&b);
-    let list = scenes(&a.path)?;
-    let (w, h) = image_io::read_rgb(&list[0].join("rgb.png")).map(|(w, h, _)| (w, h))?;
-    let opts = DetectorOptions { seg: a.seg.config(seg)?, workspace: a.workspace.prior(w, h)?, ..Default::default() };
-    let detector = Detector::new(b, seg, grasp, opts)?;
+fn eval_on(detector: &dyn Cascade, a: &DetectEvalArgs, list: &[PathBuf]) -> Result<serde_json::Value> {
+    let (backend, adapter) = detector.labels();
     let (mut m, mut rect_correct) = (CascadeMetrics::default(), 0usize);
     let mut per_scene = Vec::new();
     for (i, dir) in list.iter().enumerate() {
-        let frame = super::grasp::load_frame(&dir.join("rgb.png"), &dir.join("depth.png"), 0.001)?;
+        let frame = image::read_frame(&dir.join("rgb.png"), &dir.join("depth.png"), 0.001)?;
         let d = detector.detect(&frame)?;
-        let ids = image_io::read_ids(&dir.join("mask.png"), frame.width, frame.height)?;
-        let labels = read_labels(dir)?;
+        let ids = image::read_ids(&dir.join("mask.png"), frame.width, frame.height)?;
+        let labels = read_scene_labels(dir)?;
         let centres: Vec<(f32, f32)> = d.grasps.iter().map(|g| (g.image.x, g.image.y)).collect();
         let s = SceneGrasps::new(&ids, frame.width, &centres);
         let mut correct = 0usize;
@@ -84,11 +71,13 @@ fn eval_on<B: Backend>(b: B, a: &DetectEvalArgs, seg: &Weights, grasp: &Weights)
 
 /// Runs `ssgd eval detect`.
 pub fn run(a: &DetectEvalArgs) -> Result<()> {
-    let seg = Weights::open(crate::weights::existing(&a.seg.seg_weights)?)?;
-    let grasp = Weights::open(crate::weights::existing(&a.grasp_weights)?)?;
-    let v = match AnyBackend::select(a.backend)? {
-        AnyBackend::Cpu(b) => eval_on(b, a, &seg, &grasp)?,
-        AnyBackend::Gpu(b) => eval_on(*b, a, &seg, &grasp)?,
-    };
-    emit_json(&v, a.json.as_deref())
+    let list = scene_dirs(&a.path)?;
+    let (w, h) = frame_size(&list[0].join("rgb.png"))?;
+    let v = a.cascade.with_detector(|seg| a.cascade.options(seg, w, h, None), |det| eval_on(det, a, &list))?;
+    emit_json(&v, a.out.json.as_deref())
+}
+
+/// The size of the first frame, which the workspace mask is read at.
+pub(super) fn frame_size(rgb: &Path) -> Result<(usize, usize)> {
+    image::read_rgb(rgb).map(|(w, h, _)| (w, h))
 }

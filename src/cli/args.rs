@@ -1,0 +1,236 @@
+//! The argument groups the commands share, each declared once and flattened into the commands
+//! that take it (`#[command(flatten)]`), and the default weight files.
+
+use super::BackendChoice;
+use crate::core::error::{Error, Result};
+use crate::frame::RgbdFrame;
+use crate::io::image;
+use crate::models::segmentation::SegConfig;
+use crate::weights::Weights;
+use crate::workspace::WorkspacePrior;
+use std::path::PathBuf;
+
+/// The shipped segmentation weights, relative to the repository root.
+pub const DEFAULT_SEG_WEIGHTS: &str = "weights/ssgd_seg.safetensors";
+/// The shipped grasp network weights, relative to the repository root.
+pub const DEFAULT_GRASP_WEIGHTS: &str = "weights/ssgd_grasp.safetensors";
+
+/// `--backend`: where to run.
+#[derive(clap::Args, Clone)]
+pub struct BackendArgs {
+    /// Where to run: `auto` (a hardware GPU adapter, else the CPU), `gpu` (any adapter, lavapipe
+    /// included) or `cpu`.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+}
+
+/// `--json`: where the JSON result goes.
+#[derive(clap::Args, Clone)]
+pub struct JsonArgs {
+    /// Write the JSON result to this file (whole or not at all) instead of stdout.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// The RGB-D input files of `grasp` and `detect`.
+#[derive(clap::Args)]
+pub struct FrameArgs {
+    /// RGB image (PNG or JPEG).
+    #[arg(long)]
+    pub rgb: PathBuf,
+    /// Depth: 16-bit PNG (units of --depth-scale metres), float32 TIFF or .npy in metres.
+    #[arg(long)]
+    pub depth: PathBuf,
+    /// Metres per unit of a PNG depth map.
+    #[arg(long, default_value_t = 0.001)]
+    pub depth_scale: f32,
+}
+
+impl FrameArgs {
+    /// The frame these files hold (see [`image::read_frame`]).
+    pub fn load(&self) -> Result<RgbdFrame> {
+        image::read_frame(&self.rgb, &self.depth, self.depth_scale)
+    }
+}
+
+/// `--seg-weights`: the segmentation model.
+#[derive(clap::Args, Clone)]
+pub struct SegWeightsArgs {
+    /// Segmentation weights (safetensors, the reference model's state_dict keys).
+    #[arg(long, default_value = DEFAULT_SEG_WEIGHTS)]
+    pub seg_weights: PathBuf,
+}
+
+impl SegWeightsArgs {
+    /// The weights file, opened.
+    pub fn open(&self) -> Result<Weights> {
+        Weights::open(&self.seg_weights)
+    }
+}
+
+/// Segmentation thresholds shared by `segment`, `detect` and the cascade evaluations.
+#[derive(clap::Args, Clone, Default)]
+pub struct SegOptions {
+    /// Resize so that the shorter side is this (unless the longer would pass --max-size);
+    /// default: the weights' `ssgd.config` min_size, else torchvision's 800.
+    #[arg(long)]
+    pub min_size: Option<usize>,
+    /// Longest side after resizing; default: the weights' `ssgd.config` max_size, else 1333.
+    #[arg(long)]
+    pub max_size: Option<usize>,
+    /// Detection score threshold; default: the weights' `ssgd.config` score_thresh, else
+    /// torchvision's 0.05.
+    #[arg(long)]
+    pub score_thresh: Option<f32>,
+    /// Detection NMS IoU threshold.
+    #[arg(long, default_value_t = 0.5)]
+    pub nms_thresh: f32,
+    /// Maximum detections per image.
+    #[arg(long, default_value_t = 100)]
+    pub detections: usize,
+    /// Mask probability threshold.
+    #[arg(long, default_value_t = 0.5)]
+    pub mask_thresh: f32,
+}
+
+impl SegOptions {
+    /// `ssgd detect`'s defaults: the thresholds of the command line, the score threshold and
+    /// sizes the weights declare.
+    pub fn detection() -> Self {
+        SegOptions {
+            min_size: None,
+            max_size: None,
+            score_thresh: None,
+            nms_thresh: 0.5,
+            detections: 100,
+            mask_thresh: 0.5,
+        }
+    }
+
+    /// torchvision's evaluation thresholds (score 0.05, NMS 0.5, 100 detections, masks at 0.5)
+    /// with the sizes the weights were trained at.
+    pub fn evaluation() -> Self {
+        SegOptions { score_thresh: Some(0.05), ..Self::detection() }
+    }
+
+    /// The model configuration these options describe, sizes defaulting to those the weights
+    /// were trained at (`ssgd.config` metadata).
+    pub fn config(&self, weights: &Weights) -> Result<SegConfig> {
+        let trained = weights.config();
+        let from_meta = |k: &str| trained.as_ref().and_then(|c| c[k].as_u64()).map(|v| v as usize);
+        let min_size = self.min_size.or_else(|| from_meta("min_size")).unwrap_or(800);
+        let max_size = self.max_size.or_else(|| from_meta("max_size")).unwrap_or(1333);
+        let score_thresh = self
+            .score_thresh
+            .or_else(|| trained.as_ref().and_then(|c| c["score_thresh"].as_f64()).map(|v| v as f32))
+            .unwrap_or(0.05);
+        if min_size == 0 || max_size == 0 {
+            return Err(Error::Input("--min-size and --max-size must be positive".into()));
+        }
+        for (name, v) in
+            [("--score-thresh", score_thresh), ("--nms-thresh", self.nms_thresh), ("--mask-thresh", self.mask_thresh)]
+        {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(Error::Input(format!("{name} {v} must be in [0, 1]")));
+            }
+        }
+        Ok(SegConfig {
+            min_size,
+            max_size,
+            box_score_thresh: score_thresh,
+            box_nms_thresh: self.nms_thresh,
+            detections_per_img: self.detections,
+            mask_thresh: self.mask_thresh,
+            ..SegConfig::default()
+        })
+    }
+}
+
+/// The grasp stage's model and options, shared by `grasp`, `detect` and the cascade evaluations.
+#[derive(clap::Args, Clone)]
+pub struct GraspOptions {
+    /// Grasp network weights (SS-GD or GR-ConvNet, safetensors).
+    #[arg(long, alias = "weights", default_value = DEFAULT_GRASP_WEIGHTS)]
+    pub grasp_weights: PathBuf,
+    /// Side of the per-object grasp crops, pixels (a multiple of 8).
+    #[arg(long, default_value_t = 224)]
+    pub crop_size: usize,
+    /// Closing width as a fraction of the opening width (the paper's λ), in (0, 1].
+    #[arg(long, default_value_t = crate::grasp::DEFAULT_LAMBDA)]
+    pub lambda: f32,
+}
+
+impl GraspOptions {
+    /// The weights file, opened, once the options are checked.
+    pub fn open(&self) -> Result<Weights> {
+        if !(self.lambda > 0.0 && self.lambda <= 1.0) {
+            return Err(Error::Input(format!("--lambda {} must be in (0, 1]", self.lambda)));
+        }
+        Weights::open(&self.grasp_weights)
+    }
+}
+
+/// The workspace prior's options, shared by `detect` and the cascade evaluations.
+#[derive(clap::Args, Clone)]
+pub struct WorkspaceArgs {
+    /// Keep every detection: no support-plane fit, no dropping of flat detections (table texture,
+    /// shadows, the floor) or of those whose foot lies past the table's edge (furniture, people).
+    #[arg(long)]
+    pub no_workspace_prior: bool,
+    /// Do not add, as objects, the raised patches of the depth on the support surface that no
+    /// detection covers (objects the segmentation missed; their grasps have "source": "depth").
+    #[arg(long)]
+    pub no_depth_objects: bool,
+    /// Workspace mask image of the frame's size (non-zero = workspace, as GraspNet's
+    /// workspace_mask.png): detections with less than half of their pixels inside are dropped.
+    #[arg(long)]
+    pub workspace: Option<PathBuf>,
+    /// RANSAC inlier distance of the support-plane fit, metres.
+    #[arg(long, default_value_t = 0.008)]
+    pub plane_tolerance: f64,
+    /// Height above the support plane from which a pixel belongs to an object, metres; a
+    /// detection needs half of its pixels with depth above it.
+    #[arg(long, default_value_t = 0.012)]
+    pub min_height: f64,
+}
+
+impl WorkspaceArgs {
+    /// The prior these options describe, the workspace mask read at `width x height`.
+    pub fn prior(&self, width: usize, height: usize) -> Result<WorkspacePrior> {
+        for (name, v) in [("--plane-tolerance", self.plane_tolerance), ("--min-height", self.min_height)] {
+            if !(v.is_finite() && v > 0.0 && v < 1.0) {
+                return Err(Error::Input(format!("{name} {v} must be in (0, 1) metres")));
+            }
+        }
+        let mask = self.workspace.as_deref().map(|p| image::read_mask(p, width, height).map(|m| m.data)).transpose()?;
+        Ok(WorkspacePrior {
+            enabled: !self.no_workspace_prior,
+            plane_tolerance_m: self.plane_tolerance,
+            min_height_m: self.min_height,
+            mask,
+            depth_objects: !self.no_depth_objects,
+            ..WorkspacePrior::default()
+        })
+    }
+}
+
+/// Everything the full cascade takes besides its input: models, thresholds, the workspace prior
+/// and the backend (`detect`, `eval detect`, `eval real`).
+#[derive(clap::Args)]
+pub struct CascadeArgs {
+    /// Segmentation weights.
+    #[command(flatten)]
+    pub seg_weights: SegWeightsArgs,
+    /// Segmentation thresholds.
+    #[command(flatten)]
+    pub seg: SegOptions,
+    /// Grasp network and options.
+    #[command(flatten)]
+    pub grasp: GraspOptions,
+    /// The support-plane workspace prior.
+    #[command(flatten)]
+    pub workspace: WorkspaceArgs,
+    /// Where to run.
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
