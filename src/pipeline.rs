@@ -6,13 +6,13 @@
 //! use ssgd::backend::gpu::GpuBackend;
 //! use ssgd::frame::RgbdFrame;
 //! use ssgd::pipeline::{Detector, DetectorOptions};
-//! use ssgd::weights::Weights;
+//! use ssgd::weights::{Shipped, Weights};
 //!
 //! # fn main() -> ssgd::Result<()> {
 //! let detector = Detector::new(
 //!     GpuBackend::new()?,
-//!     &Weights::open("weights/seg.safetensors")?,
-//!     &Weights::open("weights/grasp.safetensors")?,
+//!     &Shipped::Segmentation.open()?,             // the shipped models, built into ssgd
+//!     &Weights::open("my_grasp_net.safetensors")?, // or a file
 //!     DetectorOptions::default(),
 //! )?;
 //! let frame = RgbdFrame::new(640, 480, vec![0; 640 * 480 * 3], vec![0.6; 640 * 480])?;
@@ -304,6 +304,7 @@ impl<B: Backend> Detector<B> {
             reads.push(&input);
         }
         let host = b.download(&reads)?;
+        crate::grasp::stage::check_maps(&host[..4])?;
         timings.push(("mask_d_and_grasp_network".to_string(), ms(t)));
 
         let t = Instant::now();

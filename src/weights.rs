@@ -1,4 +1,5 @@
-//! Memory-mapped safetensors weights, looked up by PyTorch state_dict key, widened to f32.
+//! Memory-mapped safetensors weights, looked up by PyTorch state_dict key, widened to f32, and
+//! the shipped models ([`Shipped`]: built into the binary, or from `SSGD_WEIGHTS_DIR`).
 
 use crate::core::error::{Error, Result};
 use crate::core::tensor::Tensor;
@@ -10,6 +11,7 @@ use std::path::Path;
 enum Storage {
     Mapped(memmap2::Mmap),
     Owned(Vec<u8>),
+    Static(&'static [u8]),
 }
 
 impl Storage {
@@ -17,6 +19,68 @@ impl Storage {
         match self {
             Storage::Mapped(m) => m,
             Storage::Owned(v) => v,
+            Storage::Static(s) => s,
+        }
+    }
+}
+
+/// The models ssgd ships in `weights/`, the defaults of every command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shipped {
+    /// The segmentation (`ssgd_seg.safetensors`).
+    Segmentation,
+    /// The SS-GD grasp network (`ssgd_grasp.safetensors`).
+    Grasp,
+}
+
+impl Shipped {
+    /// The file's name, in `weights/` and in `SSGD_WEIGHTS_DIR`.
+    pub fn file_name(self) -> &'static str {
+        match self {
+            Shipped::Segmentation => "ssgd_seg.safetensors",
+            Shipped::Grasp => "ssgd_grasp.safetensors",
+        }
+    }
+
+    /// The copy built into the binary (cargo feature `builtin-weights`, on by default).
+    pub fn builtin(self) -> Option<&'static [u8]> {
+        #[cfg(feature = "builtin-weights")]
+        {
+            Some(match self {
+                Shipped::Segmentation => include_bytes!("../weights/ssgd_seg.safetensors").as_slice(),
+                Shipped::Grasp => include_bytes!("../weights/ssgd_grasp.safetensors").as_slice(),
+            })
+        }
+        #[cfg(not(feature = "builtin-weights"))]
+        {
+            None
+        }
+    }
+
+    /// The weights: `$SSGD_WEIGHTS_DIR/<file name>` when that variable is set, else the built-in
+    /// copy; an error naming both ways when neither is there.
+    pub fn open(self) -> Result<Weights> {
+        if let Some(dir) = std::env::var_os("SSGD_WEIGHTS_DIR") {
+            let path = Path::new(&dir).join(self.file_name());
+            return Weights::open(&path).map_err(|e| Error::Input(format!("SSGD_WEIGHTS_DIR: {e}")));
+        }
+        match self.builtin() {
+            Some(bytes) => Weights::parse(Storage::Static(bytes), format!("built-in {}", self.file_name())),
+            None => Err(Error::Input(format!(
+                "ssgd was built without its weights (feature builtin-weights): give the {} file or set SSGD_WEIGHTS_DIR",
+                self.file_name()
+            ))),
+        }
+    }
+
+    /// Where [`Shipped::open`] takes the weights from, in words.
+    pub fn origin(self) -> String {
+        match std::env::var_os("SSGD_WEIGHTS_DIR") {
+            Some(dir) => Path::new(&dir).join(self.file_name()).display().to_string(),
+            None if self.builtin().is_some() => {
+                format!("built into the binary ({} bytes)", self.builtin().map_or(0, <[u8]>::len))
+            }
+            None => "none (built without the builtin-weights feature)".into(),
         }
     }
 }

@@ -333,3 +333,30 @@ fn no_mesa_session_noise_without_xdg_runtime_dir() {
     assert!(!err.contains("XDG_RUNTIME_DIR"), "stderr: {err}");
     println!("ssgd info without XDG_RUNTIME_DIR: {} bytes of stderr", err.len());
 }
+
+/// A copy of fixture weights `name` with every value NaN (a broken conversion, a diverged run).
+fn poisoned(name: &str) -> String {
+    let w = ssgd::weights::Weights::open(model(name)).unwrap();
+    let tensors: Vec<(String, ssgd::Tensor)> = w
+        .names()
+        .into_iter()
+        .map(|n| {
+            let t = w.get(&n).unwrap();
+            let nan = ssgd::Tensor::new(t.shape(), vec![f32::NAN; t.len()]).unwrap();
+            (n, nan)
+        })
+        .collect();
+    let meta =
+        ["ssgd.arch", "ssgd.config"].iter().filter_map(|k| w.meta(k).map(|v| (k.to_string(), v.to_string()))).collect();
+    let path = tmp().join(format!("nan-{name}"));
+    ssgd::weights::save(&path, &tensors, Some(meta)).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+/// Non-finite network outputs end the call with an error naming the stage and the tensor, and no
+/// output: never a grasp whose angle or quality is `null`.
+#[test]
+fn nan_weights_are_an_error_naming_the_stage() {
+    fails(&["--grasp-weights", &poisoned("grasp_net_trained.safetensors")], "grasp network: ");
+    fails(&["--seg-weights", &poisoned("seg_small.safetensors")], "segmentation: ");
+}

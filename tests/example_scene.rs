@@ -75,3 +75,44 @@ fn the_example_pile_gets_one_grasp_per_visible_object_each_on_its_object() {
     assert_eq!(eval["grasps"].as_u64().unwrap() as usize, grasps.len());
     assert_eq!(eval["visible_objects"].as_u64().unwrap() as usize, tally.visible(MIN_VISIBLE_PX).len());
 }
+
+/// The grasps of a detect result, timings left out.
+fn grasps_of(out: &std::process::Output) -> Value {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice::<Value>(&out.stdout).unwrap()["grasps"].clone()
+}
+
+/// The README's first command needs no weights file: run from another directory, or as a copy
+/// of the binary elsewhere (as after `cargo install`), it uses the weights built into it and
+/// gives the grasps it gives in the repository; `SSGD_WEIGHTS_DIR` overrides them, and one that
+/// lacks the files is a clear error.
+#[test]
+fn the_first_command_runs_from_anywhere_on_the_built_in_weights() {
+    let s = |p: PathBuf| p.to_str().unwrap().to_string();
+    let args = ["detect", "--backend", "cpu", "--rgb", &s(example("rgb.png")), "--depth", &s(example("depth.png"))];
+    let run = |exe: &Path, dir: &Path, weights_dir: Option<&Path>| {
+        let mut c = Command::new(exe);
+        c.current_dir(dir).args(args).env("XDG_RUNTIME_DIR", std::env::temp_dir()).env_remove("SSGD_WEIGHTS_DIR");
+        if let Some(w) = weights_dir {
+            c.env("SSGD_WEIGHTS_DIR", w);
+        }
+        c.output().unwrap()
+    };
+    let exe = Path::new(env!("CARGO_BIN_EXE_ssgd"));
+    let elsewhere = std::env::temp_dir().join(format!("ssgd-elsewhere-{}", std::process::id()));
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let in_repo = grasps_of(&run(exe, root(), None));
+    assert!(in_repo.as_array().is_some_and(|g| !g.is_empty()));
+    assert_eq!(grasps_of(&run(exe, &elsewhere, None)), in_repo, "run from another directory");
+    let copy = elsewhere.join("ssgd");
+    std::fs::copy(exe, &copy).unwrap();
+    assert_eq!(grasps_of(&run(&copy, &elsewhere, None)), in_repo, "a copy of the binary elsewhere");
+    assert_eq!(grasps_of(&run(&copy, &elsewhere, Some(&root().join("weights")))), in_repo, "SSGD_WEIGHTS_DIR=weights");
+    let missing = run(&copy, &elsewhere, Some(&elsewhere));
+    let err = String::from_utf8_lossy(&missing.stderr);
+    assert!(
+        !missing.status.success() && err.contains("SSGD_WEIGHTS_DIR") && err.contains("ssgd_seg.safetensors"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&elsewhere).unwrap();
+}

@@ -6,14 +6,18 @@ use crate::core::error::{Error, Result};
 use crate::frame::RgbdFrame;
 use crate::io::image;
 use crate::models::segmentation::SegConfig;
-use crate::weights::Weights;
+use crate::weights::{Shipped, Weights};
 use crate::workspace::WorkspacePrior;
 use std::path::PathBuf;
 
-/// The shipped segmentation weights, relative to the repository root.
-pub const DEFAULT_SEG_WEIGHTS: &str = "weights/ssgd_seg.safetensors";
-/// The shipped grasp network weights, relative to the repository root.
-pub const DEFAULT_GRASP_WEIGHTS: &str = "weights/ssgd_grasp.safetensors";
+/// The weights file given, or the shipped model ([`Shipped::open`]: `SSGD_WEIGHTS_DIR`, else
+/// the copy built into the binary).
+pub fn weights_or_shipped(path: Option<&std::path::Path>, shipped: Shipped) -> Result<Weights> {
+    match path {
+        Some(p) => Weights::open(p),
+        None => shipped.open(),
+    }
+}
 
 /// `--backend`: where to run.
 #[derive(clap::Args, Clone)]
@@ -56,15 +60,17 @@ impl FrameArgs {
 /// `--seg-weights`: the segmentation model.
 #[derive(clap::Args, Clone)]
 pub struct SegWeightsArgs {
-    /// Segmentation weights (safetensors, the reference model's state_dict keys).
-    #[arg(long, default_value = DEFAULT_SEG_WEIGHTS)]
-    pub seg_weights: PathBuf,
+    /// Segmentation weights (safetensors, the reference model's state_dict keys); default: the
+    /// shipped model, $SSGD_WEIGHTS_DIR/ssgd_seg.safetensors when that is set, else the copy
+    /// built into ssgd.
+    #[arg(long)]
+    pub seg_weights: Option<PathBuf>,
 }
 
 impl SegWeightsArgs {
-    /// The weights file, opened.
+    /// The weights, opened.
     pub fn open(&self) -> Result<Weights> {
-        Weights::open(&self.seg_weights)
+        weights_or_shipped(self.seg_weights.as_deref(), Shipped::Segmentation)
     }
 }
 
@@ -149,9 +155,10 @@ impl SegOptions {
 /// The grasp stage's model and options, shared by `grasp`, `detect` and the cascade evaluations.
 #[derive(clap::Args, Clone)]
 pub struct GraspOptions {
-    /// Grasp network weights (SS-GD or GR-ConvNet, safetensors).
-    #[arg(long, alias = "weights", default_value = DEFAULT_GRASP_WEIGHTS)]
-    pub grasp_weights: PathBuf,
+    /// Grasp network weights (SS-GD or GR-ConvNet, safetensors); default: the shipped SS-GD net,
+    /// $SSGD_WEIGHTS_DIR/ssgd_grasp.safetensors when that is set, else the copy built into ssgd.
+    #[arg(long, alias = "weights")]
+    pub grasp_weights: Option<PathBuf>,
     /// Side of the per-object grasp crops, pixels (a multiple of 8).
     #[arg(long, default_value_t = 224)]
     pub crop_size: usize,
@@ -166,7 +173,7 @@ impl GraspOptions {
         if !(self.lambda > 0.0 && self.lambda <= 1.0) {
             return Err(Error::Input(format!("--lambda {} must be in (0, 1]", self.lambda)));
         }
-        Weights::open(&self.grasp_weights)
+        weights_or_shipped(self.grasp_weights.as_deref(), Shipped::Grasp)
     }
 }
 

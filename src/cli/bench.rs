@@ -2,7 +2,7 @@
 //! throughput, FLOPs and GFLOP/s, memory (host RSS, GPU buffers) and, on adapters with
 //! `TIMESTAMP_QUERY`, GPU time per kernel, on either backend.
 
-use super::args::{BackendArgs, JsonArgs, SegOptions, DEFAULT_GRASP_WEIGHTS, DEFAULT_SEG_WEIGHTS};
+use super::args::{weights_or_shipped, BackendArgs, JsonArgs, SegOptions};
 use super::grasp::ModelChoice;
 use super::{backend_labels, emit_json, AnyBackend};
 use crate::backend::counting::FlopCounter;
@@ -14,7 +14,7 @@ use crate::models::segmentation::SegmentationModel;
 use crate::models::swin::{self, SwinBackbone};
 use crate::models::{grasp_net, GraspArch, GraspNetwork};
 use crate::pipeline::{Detector, DetectorOptions};
-use crate::weights::Weights;
+use crate::weights::{Shipped, Weights};
 use crate::{with_backend, Tensor};
 use clap::ValueEnum;
 use serde_json::json;
@@ -46,7 +46,7 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value_t = Stage::Grasp)]
     pub stage: Stage,
     /// Grasp network weights; default: the SS-GD net, C = 32, seeded random weights (for
-    /// `all`: weights/ssgd_grasp.safetensors).
+    /// `all`: the shipped grasp net).
     #[arg(long)]
     pub grasp_weights: Option<PathBuf>,
     /// Architecture the weights must hold.
@@ -62,7 +62,7 @@ pub struct BenchArgs {
     #[arg(long, default_value = "640x480", value_parser = parse_size)]
     pub size: (usize, usize),
     /// Segmentation weights: for `swin`, the backbone under `backbone.body.` (default: seeded
-    /// random `swin_t`); for `segment` and `all`, the model (default: weights/ssgd_seg.safetensors).
+    /// random `swin_t`); for `segment` and `all`, the model (default: the shipped model).
     #[arg(long)]
     pub seg_weights: Option<PathBuf>,
     /// Timed iterations.
@@ -372,15 +372,12 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             with_backend!(&any, b => time_swin(b, a, &weights, prefix)?)
         }
         Stage::Segment => {
-            let path = a.seg_weights.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_SEG_WEIGHTS));
-            let weights = Weights::open(&path)?;
+            let weights = weights_or_shipped(a.seg_weights.as_deref(), Shipped::Segmentation)?;
             with_backend!(&any, b => time_segment(b, a, &weights)?)
         }
         Stage::All => {
-            let seg_path = a.seg_weights.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_SEG_WEIGHTS));
-            let seg = Weights::open(&seg_path)?;
-            let grasp_path = a.grasp_weights.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_GRASP_WEIGHTS));
-            let grasp = Weights::open(&grasp_path)?;
+            let seg = weights_or_shipped(a.seg_weights.as_deref(), Shipped::Segmentation)?;
+            let grasp = weights_or_shipped(a.grasp_weights.as_deref(), Shipped::Grasp)?;
             match any {
                 AnyBackend::Cpu(b) => time_all(b, a, &seg, &grasp)?,
                 AnyBackend::Gpu(b) => time_all(*b, a, &seg, &grasp)?,

@@ -1,7 +1,9 @@
-//! `ssgd info`: adapters, the chosen backend, limits and features.
+//! `ssgd info`: adapters, the chosen backend, limits and features, and where the default weights
+//! come from.
 
 use crate::backend::gpu;
 use crate::core::error::Result;
+use crate::weights::Shipped;
 
 /// Arguments of `ssgd info`.
 #[derive(clap::Args)]
@@ -16,8 +18,13 @@ pub fn run(args: &InfoArgs) -> Result<()> {
     let list = gpu::adapters();
     let chosen = gpu::GpuContext::new().ok().map(|c| c.info.name.clone());
     let backend = if chosen.is_some() { "gpu" } else { "cpu" };
+    let weights = serde_json::json!({
+        "segmentation": Shipped::Segmentation.origin(),
+        "grasp": Shipped::Grasp.origin(),
+    });
     if args.json {
-        let v = serde_json::json!({ "adapters": list, "chosen": chosen, "backend": backend });
+        let v =
+            serde_json::json!({ "adapters": list, "chosen": chosen, "backend": backend, "default_weights": weights });
         return super::emit_json(&v, None);
     }
     if list.is_empty() {
@@ -37,5 +44,8 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         println!("    timestamp queries: {}, shader f16: {}", a.timestamp_query, a.shader_f16);
     }
     println!("backend: {backend}{}", chosen.map(|c| format!(" on {c}")).unwrap_or_default());
+    for s in [Shipped::Segmentation, Shipped::Grasp] {
+        println!("default {}: {}", s.file_name(), s.origin());
+    }
     Ok(())
 }

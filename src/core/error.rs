@@ -19,6 +19,19 @@ pub enum Error {
     /// A GPU problem: no adapter, device creation, a validation error, a buffer over the limits.
     #[error("gpu: {0}")]
     Gpu(String),
+    /// A network produced NaN or infinite values (broken or diverged weights, or an input far
+    /// outside what they were trained on); the stage that made them and the tensor are named.
+    #[error("{stage}: {count} non-finite value(s) (NaN or infinity) in {tensor}, the first at index {first}; are the weights broken?")]
+    NonFinite {
+        /// The stage whose output it is.
+        stage: &'static str,
+        /// The tensor.
+        tensor: String,
+        /// How many values are not finite.
+        count: usize,
+        /// The flat index of the first.
+        first: usize,
+    },
     /// Invalid user input (files, options, values).
     #[error("{0}")]
     Input(String),

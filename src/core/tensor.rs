@@ -11,6 +11,14 @@ pub struct Tensor {
 }
 
 impl Tensor {
+    /// Fails with [`Error::NonFinite`] naming `stage` and `tensor` when a value is NaN or
+    /// infinite.
+    pub fn check_finite(&self, stage: &'static str, tensor: impl FnOnce() -> String) -> Result<()> {
+        let Some(first) = self.data().iter().position(|v| !v.is_finite()) else { return Ok(()) };
+        let count = self.data()[first..].iter().filter(|v| !v.is_finite()).count();
+        Err(Error::NonFinite { stage, tensor: tensor(), count, first })
+    }
+
     /// A tensor of `shape` holding `data`; fails when the element count does not match.
     pub fn new(shape: &[usize], data: Vec<f32>) -> Result<Self> {
         let n: usize = shape.iter().product();

@@ -57,6 +57,14 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
+/// Fails when one of the grasp network's four maps holds a NaN or an infinity.
+pub fn check_maps(maps: &[Tensor]) -> Result<()> {
+    for (t, name) in maps.iter().zip(["quality (pos)", "cos 2θ", "sin 2θ", "width"]) {
+        t.check_finite("grasp network", || format!("its {name} map"))?;
+    }
+    Ok(())
+}
+
 fn stack(maps: &[Map]) -> Result<Tensor> {
     let (h, w) = (maps.first().map_or(0, |m| m.h), maps.first().map_or(0, |m| m.w));
     Tensor::new(&[maps.len(), 1, h, w], maps.iter().flat_map(|m| m.data.iter().cloned()).collect())
@@ -75,7 +83,9 @@ impl<B: Backend> GraspStage<B> {
     fn run_network(&self, b: &B, input: &Tensor) -> Result<Vec<Tensor>> {
         let x = b.upload(input)?;
         let maps = self.net.forward(b, &x)?;
-        b.download(&maps.as_array())
+        let host = b.download(&maps.as_array())?;
+        check_maps(&host)?;
+        Ok(host)
     }
 
     /// One grasp per mask: all crops go through the network as one batch. Masks with no set

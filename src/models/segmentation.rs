@@ -285,6 +285,11 @@ impl<B: Backend> SegmentationModel<B> {
             reads.push(&x);
         }
         let host = b.download(&reads)?;
+        for (i, t) in host[..heads.len()].iter().enumerate() {
+            t.check_finite("segmentation", || {
+                format!("the RPN head's output at FPN level {i} (objectness and box deltas)")
+            })?;
+        }
         let t_backbone = ms(t0);
         let t1 = std::time::Instant::now();
         let proposals = self.proposals(
@@ -434,6 +439,7 @@ impl<B: Backend> SegmentationModel<B> {
         let flat = b.reshape(&pooled, &[s[0], s[1] * s[2] * s[3]])?;
         let out = self.predictor.forward(b, &self.fc7.forward(b, &self.fc6.forward(b, &flat)?)?)?;
         let host = b.download(&[&out])?.remove(0);
+        host.check_finite("segmentation", || "the box head's output (class logits and box deltas)".into())?;
         let (rh, rw) = (resized.0 as f32, resized.1 as f32);
         let (mut boxes, mut scores) = (Vec::new(), Vec::new());
         for (i, row) in host.data().chunks(10).enumerate() {
@@ -466,6 +472,7 @@ impl<B: Backend> SegmentationModel<B> {
         let k = b.shape(&object)[0];
         let prob = b.reshape(&b.activation(&object, Activation::Sigmoid)?, &[k, 28, 28])?;
         let host = b.download(&[&prob])?.remove(0);
+        host.check_finite("segmentation", || "the mask head's probabilities".into())?;
         Ok(Some((prob, host)))
     }
 }
