@@ -75,12 +75,10 @@ impl Shipped {
 
     /// Where [`Shipped::open`] takes the weights from, in words.
     pub fn origin(self) -> String {
-        match std::env::var_os("SSGD_WEIGHTS_DIR") {
-            Some(dir) => Path::new(&dir).join(self.file_name()).display().to_string(),
-            None if self.builtin().is_some() => {
-                format!("built into the binary ({} bytes)", self.builtin().map_or(0, <[u8]>::len))
-            }
-            None => "none (built without the builtin-weights feature)".into(),
+        match (std::env::var_os("SSGD_WEIGHTS_DIR"), self.builtin()) {
+            (Some(dir), _) => Path::new(&dir).join(self.file_name()).display().to_string(),
+            (None, Some(bytes)) => format!("built into the binary ({} bytes)", bytes.len()),
+            (None, None) => "none (built without the builtin-weights feature)".into(),
         }
     }
 }

@@ -1,11 +1,14 @@
 //! The argument groups the commands share, each declared once and flattened into the commands
 //! that take it (`#[command(flatten)]`), and the default weight files.
 
-use super::BackendChoice;
+use super::{backend_labels, AnyBackend, BackendChoice};
+use crate::backend::Backend;
+use crate::camera::Intrinsics;
 use crate::core::error::{Error, Result};
 use crate::frame::RgbdFrame;
 use crate::io::image;
 use crate::models::segmentation::SegConfig;
+use crate::pipeline::{Detections, Detector, DetectorOptions};
 use crate::weights::{Shipped, Weights};
 use crate::workspace::WorkspacePrior;
 use std::path::PathBuf;
@@ -75,7 +78,7 @@ impl SegWeightsArgs {
 }
 
 /// Segmentation thresholds shared by `segment`, `detect` and the cascade evaluations.
-#[derive(clap::Args, Clone, Default)]
+#[derive(clap::Args, Clone)]
 pub struct SegOptions {
     /// Resize so that the shorter side is this (unless the longer would pass --max-size);
     /// default: the weights' `ssgd.config` min_size, else torchvision's 800.
@@ -240,4 +243,58 @@ pub struct CascadeArgs {
     /// Where to run.
     #[command(flatten)]
     pub backend: BackendArgs,
+}
+
+impl CascadeArgs {
+    /// The detector options for `width x height` frames seen through `camera` (default
+    /// intrinsics when None), with the weights' declared sizes and score threshold.
+    pub fn options(
+        &self,
+        seg: &Weights,
+        width: usize,
+        height: usize,
+        camera: Option<Intrinsics>,
+    ) -> Result<DetectorOptions> {
+        Ok(DetectorOptions {
+            seg: self.seg.config(seg)?,
+            workspace: self.workspace.prior(width, height)?,
+            crop_size: self.grasp.crop_size,
+            lambda: self.grasp.lambda,
+            camera,
+            ..Default::default()
+        })
+    }
+
+    /// Opens both weight files, then the backend, and hands them to `f` with a detector built
+    /// on that backend from `opts(seg weights)`.
+    pub fn with_detector<T>(
+        &self,
+        opts: impl FnOnce(&Weights) -> Result<DetectorOptions>,
+        f: impl FnOnce(&dyn Cascade) -> Result<T>,
+    ) -> Result<T> {
+        let seg = self.seg_weights.open()?;
+        let grasp = self.grasp.open()?;
+        let opts = opts(&seg)?;
+        match AnyBackend::select(self.backend.backend)? {
+            AnyBackend::Cpu(b) => f(&Detector::new(b, &seg, &grasp, opts)?),
+            AnyBackend::Gpu(b) => f(&Detector::new(*b, &seg, &grasp, opts)?),
+        }
+    }
+}
+
+/// A detector on whichever backend was chosen.
+pub trait Cascade {
+    /// Runs the cascade on one frame.
+    fn detect(&self, frame: &RgbdFrame) -> Result<Detections>;
+    /// `"cpu"` or `"gpu"`, and the adapter name.
+    fn labels(&self) -> (&'static str, String);
+}
+
+impl<B: Backend> Cascade for Detector<B> {
+    fn detect(&self, frame: &RgbdFrame) -> Result<Detections> {
+        Detector::detect(self, frame)
+    }
+    fn labels(&self) -> (&'static str, String) {
+        backend_labels(self.backend())
+    }
 }

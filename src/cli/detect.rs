@@ -1,14 +1,12 @@
 //! `ssgd detect`: the full cascade on an RGB-D frame.
 
 use super::args::{CascadeArgs, FrameArgs, JsonArgs};
-use super::{backend_labels, dump, emit_json, timings_json, AnyBackend};
-use crate::backend::Backend;
+use super::{dump, emit_json, timings_json};
 use crate::camera::{Extrinsic, Intrinsics};
 use crate::core::error::{Error, Result};
-use crate::frame::RgbdFrame;
 use crate::io::image;
 use crate::overlay;
-use crate::pipeline::{Detections, Detector, DetectorOptions};
+use crate::pipeline::{Detections, DetectorOptions};
 use crate::weights::Weights;
 use serde_json::json;
 use std::path::PathBuf;
@@ -38,60 +36,6 @@ pub struct DetectArgs {
     /// Write the intermediate tensors as .npy files here.
     #[arg(long)]
     pub dump_dir: Option<PathBuf>,
-}
-
-impl CascadeArgs {
-    /// The detector options for `width x height` frames seen through `camera` (default
-    /// intrinsics when None), with the weights' declared sizes and score threshold.
-    pub fn options(
-        &self,
-        seg: &Weights,
-        width: usize,
-        height: usize,
-        camera: Option<Intrinsics>,
-    ) -> Result<DetectorOptions> {
-        Ok(DetectorOptions {
-            seg: self.seg.config(seg)?,
-            workspace: self.workspace.prior(width, height)?,
-            crop_size: self.grasp.crop_size,
-            lambda: self.grasp.lambda,
-            camera,
-            ..Default::default()
-        })
-    }
-
-    /// Opens both weight files, then the backend, and hands them to `f` with a detector built
-    /// on that backend from `opts(seg weights)`.
-    pub fn with_detector<T>(
-        &self,
-        opts: impl FnOnce(&Weights) -> Result<DetectorOptions>,
-        f: impl FnOnce(&dyn Cascade) -> Result<T>,
-    ) -> Result<T> {
-        let seg = self.seg_weights.open()?;
-        let grasp = self.grasp.open()?;
-        let opts = opts(&seg)?;
-        match AnyBackend::select(self.backend.backend)? {
-            AnyBackend::Cpu(b) => f(&Detector::new(b, &seg, &grasp, opts)?),
-            AnyBackend::Gpu(b) => f(&Detector::new(*b, &seg, &grasp, opts)?),
-        }
-    }
-}
-
-/// A detector on whichever backend was chosen.
-pub trait Cascade {
-    /// Runs the cascade on one frame.
-    fn detect(&self, frame: &RgbdFrame) -> Result<Detections>;
-    /// `"cpu"` or `"gpu"`, and the adapter name.
-    fn labels(&self) -> (&'static str, String);
-}
-
-impl<B: Backend> Cascade for Detector<B> {
-    fn detect(&self, frame: &RgbdFrame) -> Result<Detections> {
-        Detector::detect(self, frame)
-    }
-    fn labels(&self) -> (&'static str, String) {
-        backend_labels(self.backend())
-    }
 }
 
 /// The JSON of a detection result (DESIGN.md's contract).

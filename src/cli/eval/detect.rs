@@ -2,8 +2,7 @@
 //! grasps land on the ground-truth objects (`mask.png`): does every visible object get one grasp,
 //! on it, and does that grasp pass the rectangle metric against the object's label?
 
-use crate::cli::args::{CascadeArgs, JsonArgs};
-use crate::cli::detect::Cascade;
+use crate::cli::args::{Cascade, CascadeArgs, JsonArgs};
 use crate::cli::{emit_json, progress};
 use crate::core::error::Result;
 use crate::eval::datasets::{read_scene_labels, scene_dirs};

@@ -4,8 +4,7 @@
 
 use super::detect::frame_size;
 use crate::camera::Intrinsics;
-use crate::cli::args::{CascadeArgs, JsonArgs};
-use crate::cli::detect::Cascade;
+use crate::cli::args::{Cascade, CascadeArgs, JsonArgs};
 use crate::cli::{emit_json, progress};
 use crate::core::error::{Error, Result};
 use crate::eval::datasets::{real_frames, RealFrame};
