@@ -93,8 +93,9 @@ impl Extrinsic {
             || (last - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0)).abs().max() > 1e-9
         {
             return Err(Error::Input(format!(
-                "T_robot_camera is not a rigid transform (rotation error {ortho:.2e}, determinant {:.4}, last row {last})",
-                r.determinant()
+                "T_robot_camera is not a rigid transform (rotation error {ortho:.2e}, determinant {:.4}, last row [{}])",
+                r.determinant(),
+                last.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ")
             )));
         }
         let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));

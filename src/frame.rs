@@ -2,6 +2,11 @@
 
 use crate::core::error::{Error, Result};
 
+/// The largest image side ssgd accepts (pixels), in frames and in every image or depth file it
+/// reads: checked before anything of that size is allocated, so that a corrupt or hostile header
+/// cannot ask for gigabytes. 8192 covers every depth camera's colour stream (RealSense: 1920).
+pub const MAX_SIDE: usize = 8192;
+
 /// A colour image and a registered depth map of the same size.
 #[derive(Clone, Debug)]
 pub struct RgbdFrame {
@@ -21,6 +26,7 @@ impl RgbdFrame {
         if width == 0 || height == 0 {
             return Err(Error::Input("the image is empty".into()));
         }
+        check_side(width, height, "the frame")?;
         if rgb.len() != width * height * 3 || depth.len() != width * height {
             return Err(Error::Input(format!(
                 "RGB ({} values) and depth ({} values) do not fit a {width} x {height} frame",
@@ -30,6 +36,44 @@ impl RgbdFrame {
         }
         Ok(RgbdFrame { width, height, rgb, depth })
     }
+
+    /// Fails when the median valid depth lies outside [`PLAUSIBLE_DEPTH_M`], naming the likely
+    /// cause: millimetres taken for metres (or a depth scale of 1), or metres taken for
+    /// millimetres. The median is that of an even sample of at most 16,384 valid pixels.
+    pub fn check_depth_units(&self) -> Result<()> {
+        let step = (self.depth.len() / 16_384).max(1);
+        let mut v: Vec<f32> = self.depth.iter().step_by(step).copied().filter(|d| d.is_finite() && *d > 0.0).collect();
+        if v.is_empty() {
+            return Err(Error::Input("the depth has no valid pixel (all zero or NaN)".into()));
+        }
+        let mid = v.len() / 2;
+        let median = *v.select_nth_unstable_by(mid, f32::total_cmp).1;
+        let (lo, hi) = PLAUSIBLE_DEPTH_M;
+        let cause = if median < lo {
+            "metres read as millimetres? A depth PNG must hold units of --depth-scale metres (0.001: millimetres), a float depth (.npy, TIFF, numpy float32) metres"
+        } else if median > hi {
+            "millimetres given as metres? A float depth (.npy, TIFF, numpy float32) must be in metres; a millimetre PNG needs --depth-scale 0.001"
+        } else {
+            return Ok(());
+        };
+        Err(Error::Input(format!(
+            "the depth's median is {median} m, implausible for a tabletop camera ({lo} to {hi} m): {cause}"
+        )))
+    }
+}
+
+/// The range, metres, in which the median depth of a tabletop RGB-D frame must lie
+/// ([`RgbdFrame::check_depth_units`]): a depth camera's working range, 10 cm to 5 m.
+pub const PLAUSIBLE_DEPTH_M: (f32, f32) = (0.1, 5.0);
+
+/// Fails unless `width` and `height` are at most [`MAX_SIDE`]; `what` names the image.
+pub fn check_side(width: usize, height: usize, what: &str) -> Result<()> {
+    if width > MAX_SIDE || height > MAX_SIDE {
+        return Err(Error::Input(format!(
+            "{what} is {width} x {height} pixels, larger than ssgd reads ({MAX_SIDE} pixels a side at most)"
+        )));
+    }
+    Ok(())
 }
 
 /// A binary object mask over a frame, with its bounding box.
@@ -126,6 +170,20 @@ pub fn fill_depth_holes(depth: &mut [f32], width: usize, height: usize) -> Resul
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn implausible_depth_units_are_named() {
+        let frame = |d: f32| RgbdFrame::new(4, 3, vec![0; 36], vec![d; 12]).unwrap();
+        assert!(frame(0.7).check_depth_units().is_ok());
+        let e = frame(0.001).check_depth_units().unwrap_err().to_string();
+        assert!(e.contains("0.001 m") && e.contains("metres read as millimetres"), "{e}");
+        let e = frame(700.0).check_depth_units().unwrap_err().to_string();
+        assert!(e.contains("700 m") && e.contains("millimetres given as metres"), "{e}");
+        // Holes do not count: a frame mostly of holes with valid pixels at 0.9 m is plausible.
+        let mut d = vec![0.0; 12];
+        d[5] = 0.9;
+        assert!(RgbdFrame::new(4, 3, vec![0; 36], d).unwrap().check_depth_units().is_ok());
+    }
 
     #[test]
     fn holes_take_neighbour_depth() {

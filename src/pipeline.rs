@@ -204,6 +204,7 @@ impl<B: Backend> Detector<B> {
     pub fn detect(&self, frame: &RgbdFrame) -> Result<Detections> {
         let b = &self.backend;
         let (w, h) = (frame.width, frame.height);
+        frame.check_depth_units()?;
         let t_all = Instant::now();
         let mut timings = Vec::new();
         let t = Instant::now();

@@ -179,6 +179,9 @@ fn bad_input_is_a_clear_error() {
     image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w, h, image::Luma([0]))
         .save(p("depth_zero.png"))
         .unwrap();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(w, h, image::Luma([1]))
+        .save(p("depth_metres_as_mm.png"))
+        .unwrap();
     ssgd::io::npy::write_npy(Path::new(&p("depth_nan.npy")), &ssgd::Tensor::full(&[h as usize, w as usize], f32::NAN))
         .unwrap();
     let seg = std::fs::read(model("seg_small.safetensors")).unwrap();
@@ -214,6 +217,9 @@ fn bad_input_is_a_clear_error() {
     fails(&["--depth", &p("depth8.png")], "16-bit");
     fails(&["--depth", &p("depth_zero.png")], "no valid pixel");
     fails(&["--depth", &p("depth_nan.npy")], "no valid pixel");
+    fails(&["--depth", &p("depth_metres_as_mm.png")], "metres read as millimetres");
+    fails(&["--depth-scale", "0"], "0 is not a positive number");
+    fails(&["--detections", "0"], "--detections");
     fails(&["--seg-weights", &p("truncated.safetensors")], "truncated.safetensors");
     fails(&["--seg-weights", &scene("rgb.png")], "not a valid safetensors file");
     fails(

@@ -39,6 +39,16 @@ pub struct JsonArgs {
     pub json: Option<PathBuf>,
 }
 
+/// A positive, finite number (a clap value parser).
+fn positive(s: &str) -> std::result::Result<f32, String> {
+    let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a positive number"))
+    }
+}
+
 /// The RGB-D input files of `grasp` and `detect`.
 #[derive(clap::Args)]
 pub struct FrameArgs {
@@ -48,8 +58,8 @@ pub struct FrameArgs {
     /// Depth: 16-bit PNG (units of --depth-scale metres), float32 TIFF or .npy in metres.
     #[arg(long)]
     pub depth: PathBuf,
-    /// Metres per unit of a PNG depth map.
-    #[arg(long, default_value_t = 0.001)]
+    /// Metres per unit of a PNG depth map (0.001: millimetres, as RealSense writes them).
+    #[arg(long, default_value_t = 0.001, value_parser = positive)]
     pub depth_scale: f32,
 }
 
@@ -94,8 +104,8 @@ pub struct SegOptions {
     /// Detection NMS IoU threshold.
     #[arg(long, default_value_t = 0.5)]
     pub nms_thresh: f32,
-    /// Maximum detections per image.
-    #[arg(long, default_value_t = 100)]
+    /// Maximum detections per image (at least 1).
+    #[arg(long, default_value_t = 100, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub detections: usize,
     /// Mask probability threshold.
     #[arg(long, default_value_t = 0.5)]

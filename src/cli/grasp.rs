@@ -100,6 +100,7 @@ fn run_on<B: Backend>(
 /// Runs `ssgd grasp`.
 pub fn run(a: &GraspArgs) -> Result<()> {
     let mut frame = a.frame.load()?;
+    frame.check_depth_units()?;
     let holes = fill_depth_holes(&mut frame.depth, frame.width, frame.height)?;
     let masks = a.mask.iter().map(|p| image::read_mask(p, frame.width, frame.height)).collect::<Result<Vec<_>>>()?;
     let weights = a.grasp.open()?;

@@ -55,7 +55,37 @@ impl Error {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io { path: path.into(), source }
     }
+
+    /// A GPU error: `what` failed because of `cause`, whose report (wgpu's are several lines, with
+    /// "Caused by:") is folded into one line.
+    pub fn gpu(what: &str, cause: impl std::fmt::Display) -> Self {
+        Error::Gpu(format!("{what}: {}", one_line(&cause.to_string())))
+    }
+}
+
+/// A multi-line report as one line: its non-empty lines, trimmed, joined by ": " ("Caused by:"
+/// lines dropped, their content kept).
+pub fn one_line(report: &str) -> String {
+    report
+        .lines()
+        .map(|l| l.trim().trim_end_matches(':'))
+        .filter(|l| !l.is_empty() && *l != "Caused by")
+        .collect::<Vec<_>>()
+        .join(": ")
 }
 
 /// Result with the crate's [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn wgpu_reports_fold_into_one_line() {
+        let report = "Validation Error\n\nCaused by:\n  Buffer with 'ssgd upload' label is invalid\n";
+        let e = super::Error::gpu("cannot fill an upload buffer", report).to_string();
+        assert_eq!(
+            e,
+            "gpu: cannot fill an upload buffer: Validation Error: Buffer with 'ssgd upload' label is invalid"
+        );
+    }
+}

@@ -308,12 +308,15 @@ pub fn read_scene_labels(dir: &Path) -> Result<Vec<(u32, Rect)>> {
 
 /// Decodes a COCO uncompressed RLE (column-major counts starting with zeros) to a row-major mask.
 pub fn decode_rle(counts: &[u64], h: usize, w: usize) -> Result<Vec<bool>> {
+    // The counts must cover the image exactly before anything is allocated for them.
+    let total = counts.iter().try_fold(0u64, |a, &c| a.checked_add(c));
+    if h.checked_mul(w).map(|n| n as u64) != total {
+        let covers = total.map_or("more than 2^64".to_string(), |t| t.to_string());
+        return Err(Error::Input(format!("RLE covers {covers} pixels, the image {h} x {w}")));
+    }
     let mut col_major = Vec::with_capacity(h * w);
     for (i, &c) in counts.iter().enumerate() {
         col_major.extend(std::iter::repeat_n(i % 2 == 1, c as usize));
-    }
-    if col_major.len() != h * w {
-        return Err(Error::Input(format!("RLE covers {} pixels, the image {h} x {w}", col_major.len())));
     }
     Ok((0..h * w).map(|i| col_major[(i % w) * h + i / w]).collect())
 }

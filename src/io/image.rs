@@ -2,13 +2,29 @@
 //! mask images and whole RGB-D frames; writing PNGs atomically.
 
 use crate::core::error::{Error, Result};
-use crate::frame::{Mask, RgbdFrame};
+use crate::frame::{check_side, Mask, RgbdFrame, MAX_SIDE};
+use std::io::Cursor;
 use std::path::Path;
 
+/// Decodes an image file, its size read from the header and checked against [`MAX_SIDE`] first
+/// (and the decoder held to it), so that no header can make it allocate more than that.
 fn open_image(path: &Path, what: &str) -> Result<image::DynamicImage> {
     let bytes = std::fs::read(path).map_err(|e| Error::Input(format!("cannot read {what} {}: {e}", path.display())))?;
-    image::load_from_memory(&bytes)
-        .map_err(|e| Error::Input(format!("{what} {} is not a readable image: {e}", path.display())))
+    let unreadable =
+        |e: image::ImageError| Error::Input(format!("{what} {} is not a readable image: {e}", path.display()));
+    let reader = || {
+        image::ImageReader::new(Cursor::new(&bytes))
+            .with_guessed_format()
+            .map_err(|e| Error::Input(format!("cannot read {what} {}: {e}", path.display())))
+    };
+    let (w, h) = reader()?.into_dimensions().map_err(unreadable)?;
+    check_side(w as usize, h as usize, &format!("{what} {}", path.display()))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_SIDE as u32);
+    limits.max_image_height = Some(MAX_SIDE as u32);
+    let mut decoder = reader()?;
+    decoder.limits(limits);
+    decoder.decode().map_err(unreadable)
 }
 
 /// An 8-bit RGB image: (width, height, interleaved RGB).
@@ -30,6 +46,7 @@ pub fn read_depth(path: &Path, png_scale: f32) -> Result<(usize, usize, Vec<f32>
             if !ok {
                 return Err(Error::Input(format!("depth {} has shape {s:?}, expected H x W", path.display())));
             }
+            check_side(s[1], s[0], &format!("depth {}", path.display()))?;
             Ok((s[1], s[0], t.into_data()))
         }
         "tif" | "tiff" => read_tiff_depth(path),
@@ -56,6 +73,7 @@ fn read_tiff_depth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
         std::fs::File::open(path).map_err(|e| Error::Input(format!("cannot read depth {}: {e}", path.display())))?;
     let mut dec = tiff::decoder::Decoder::new(std::io::BufReader::new(file)).map_err(|e| bad(e.to_string()))?;
     let (w, h) = dec.dimensions().map_err(|e| bad(e.to_string()))?;
+    check_side(w as usize, h as usize, &format!("depth {}", path.display()))?;
     let data = match dec.read_image().map_err(|e| bad(e.to_string()))? {
         tiff::decoder::DecodingResult::F32(v) => v,
         tiff::decoder::DecodingResult::F64(v) => v.into_iter().map(|x| x as f32).collect(),

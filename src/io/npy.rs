@@ -65,8 +65,21 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<Tensor, String> {
         .filter(|s| !s.is_empty())
         .map(|s| s.parse().map_err(|_| format!("bad shape entry {s}")))
         .collect::<std::result::Result<_, _>>()?;
+    let n = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).ok_or("the shape's size overflows")?;
+    let item = match descr {
+        "<f8" | "<i8" => 8,
+        "<f4" | "<i4" | "<u4" => 4,
+        "<u2" | "<i2" => 2,
+        "|u1" | "|i1" | "|b1" => 1,
+        d => return Err(format!("unsupported npy dtype {d}")),
+    };
+    // The data must be in the file before anything is allocated for it.
     let raw = &bytes[start + hlen..];
-    let n: usize = shape.iter().product();
+    let have = raw.len() / item;
+    if have < n {
+        return Err(format!("truncated data: {have} of {n} values"));
+    }
+    let raw = &raw[..n * item];
     let data: Vec<f32> = match descr {
         "<f4" => bytemuck::pod_collect_to_vec(raw),
         "<f8" => raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as f32).collect(),
@@ -77,13 +90,9 @@ pub fn parse_npy(bytes: &[u8]) -> std::result::Result<Tensor, String> {
         "<i4" => raw.chunks_exact(4).map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32).collect(),
         "<u4" => raw.chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32).collect(),
         "<i8" => raw.chunks_exact(8).map(|b| i64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as f32).collect(),
-        "|b1" => raw.iter().map(|&b| (b != 0) as u8 as f32).collect(),
-        d => return Err(format!("unsupported npy dtype {d}")),
+        _ => raw.iter().map(|&b| (b != 0) as u8 as f32).collect(),
     };
-    if data.len() < n {
-        return Err(format!("truncated data: {} of {n} values", data.len()));
-    }
-    Tensor::new(&shape, data[..n].to_vec()).map_err(|e| e.to_string())
+    Tensor::new(&shape, data).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]

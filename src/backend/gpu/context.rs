@@ -136,7 +136,7 @@ impl GpuContext {
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
         }))
-        .map_err(|e| Error::Gpu(format!("device creation failed: {e}")))?;
+        .map_err(|e| Error::gpu("device creation failed", e))?;
         Ok(Self::assemble(device, queue, adapter.get_info()))
     }
 
@@ -151,7 +151,7 @@ impl GpuContext {
         let sink = errors.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
             if let Ok(mut v) = sink.lock() {
-                v.push(e.to_string());
+                v.push(crate::core::error::one_line(&e.to_string()));
             }
         }));
         let limits = device.limits();

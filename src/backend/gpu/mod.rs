@@ -21,7 +21,6 @@ use pipelines::{Kernel, PipelineCache, Shader};
 use pool::{BufferPool, PooledBuffer};
 use recorder::Recorder;
 use std::sync::{Arc, Mutex, MutexGuard};
-use wgpu::util::DeviceExt;
 
 /// A tensor resident in a GPU buffer. Cloning shares the buffer; the buffer returns to the
 /// pool when the last clone is dropped.
@@ -253,11 +252,20 @@ impl Backend for GpuBackend {
     fn upload(&self, t: &Tensor) -> Result<GpuTensor> {
         let out = self.alloc(t.shape())?;
         if !t.is_empty() {
-            let staging = self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            // Filled through a mapping made here (not wgpu's `create_buffer_init`, which panics when
+            // the device is lost): a lost device is an error for the caller.
+            let bytes: &[u8] = bytemuck::cast_slice(t.data());
+            let staging = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("ssgd upload"),
-                contents: bytemuck::cast_slice(t.data()),
+                size: bytes.len() as u64,
                 usage: wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: true,
             });
+            staging
+                .get_mapped_range_mut(..)
+                .map_err(|e| Error::gpu("cannot fill an upload buffer (device lost?)", e))?
+                .copy_from_slice(bytes);
+            staging.unmap();
             let mut rec = self.recorder();
             rec.encoder(&self.ctx).copy_buffer_to_buffer(&staging, 0, out.buffer(), 0, out.bytes());
         }

@@ -252,13 +252,13 @@ impl Recorder {
         }
         ctx.device
             .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Gpu(format!("waiting for the GPU failed: {e}")))?;
+            .map_err(|e| Error::gpu("waiting for the GPU failed", e))?;
         ctx.take_error()?;
         rx.recv()
             .map_err(|_| Error::Gpu("readback callback dropped".into()))?
-            .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
+            .map_err(|e| Error::gpu("readback failed", e))?;
         let out = {
-            let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("readback mapping failed: {e}")))?;
+            let view = slice.get_mapped_range().map_err(|e| Error::gpu("readback mapping failed", e))?;
             reads
                 .iter()
                 .zip(&offsets)
@@ -271,14 +271,14 @@ impl Recorder {
         if let (Some(t), true) = (&mut self.timestamps, timed > 0) {
             trx.recv()
                 .map_err(|_| Error::Gpu("timestamp readback callback dropped".into()))?
-                .map_err(|e| Error::Gpu(format!("timestamp readback failed: {e}")))?;
+                .map_err(|e| Error::gpu("timestamp readback failed", e))?;
             let period_ms = ctx.queue.get_timestamp_period() as f64 * 1e-6;
             {
                 let view = t
                     .read
                     .slice(..16 * timed)
                     .get_mapped_range()
-                    .map_err(|e| Error::Gpu(format!("timestamp mapping failed: {e}")))?;
+                    .map_err(|e| Error::gpu("timestamp mapping failed", e))?;
                 let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&view[..]);
                 for (i, label) in t.labels.drain(..).enumerate() {
                     t.done.push((label, ticks[2 * i + 1].saturating_sub(ticks[2 * i]) as f64 * period_ms));
