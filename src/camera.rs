@@ -63,12 +63,6 @@ impl Intrinsics {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Extrinsic(pub Isometry3<f64>);
 
-#[derive(Deserialize)]
-struct ExtrinsicFile {
-    #[serde(rename = "T_robot_camera")]
-    t: Vec<Vec<f64>>,
-}
-
 impl Default for Extrinsic {
     fn default() -> Self {
         Extrinsic(Isometry3::identity())
@@ -102,17 +96,79 @@ impl Extrinsic {
         Ok(Extrinsic(Isometry3::from_parts(Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]), rot)))
     }
 
-    /// Reads `{"T_robot_camera": [[...4], ...4]}` (row-major) and checks it.
+    /// A transform from a translation (metres) and a rotation quaternion `(x, y, z, w)`, as
+    /// hand-eye calibration tools and TF write them; the quaternion must be of unit length (to
+    /// 1e-3; it is normalised).
+    pub fn from_translation_quaternion(t: [f64; 3], q_xyzw: [f64; 4]) -> Result<Self> {
+        let norm = q_xyzw.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !t.iter().chain(&q_xyzw).all(|v| v.is_finite()) || (norm - 1.0).abs() > 1e-3 {
+            return Err(Error::Input(format!(
+                "the camera pose's quaternion {q_xyzw:?} (x, y, z, w) has length {norm:.4}, not 1 (or a value is not finite)"
+            )));
+        }
+        let [x, y, z, w] = q_xyzw;
+        let rot = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        Ok(Extrinsic(Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), rot)))
+    }
+
+    /// A transform from a 4 x 4 row-major matrix given as rows (see [`Extrinsic::from_matrix`]).
+    pub fn from_rows(rows: &[[f64; 4]; 4]) -> Result<Self> {
+        Self::from_matrix(&Matrix4::from_fn(|i, j| rows[i][j]))
+    }
+
+    /// The 4 x 4 row-major matrix.
+    pub fn matrix(&self) -> [[f64; 4]; 4] {
+        let m = self.0.to_homogeneous();
+        std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+    }
+
+    /// The translation (metres) and the rotation quaternion `(x, y, z, w)`, `w >= 0`.
+    pub fn translation_quaternion(&self) -> ([f64; 3], [f64; 4]) {
+        let t = self.0.translation.vector;
+        let c = self.0.rotation.coords;
+        let s = if c.w < 0.0 { -1.0 } else { 1.0 };
+        ([t.x, t.y, t.z], [s * c.x, s * c.y, s * c.z, s * c.w])
+    }
+
+    /// Parses the extrinsic JSON, in one of three forms:
+    /// `{"T_robot_camera": [[...4], ...4]}` (row-major), `{"translation": [x, y, z],
+    /// "quaternion_xyzw": [x, y, z, w]}`, or TF's `{"translation": {"x", "y", "z"},
+    /// "rotation": {"x", "y", "z", "w"}}` (ROS `geometry_msgs/Transform`).
+    pub fn parse(text: &str) -> Result<Self> {
+        let v: serde_json::Value = serde_json::from_str(text).map_err(|e| Error::Input(e.to_string()))?;
+        let numbers = |v: &serde_json::Value, keys: &[&str]| -> Option<Vec<f64>> {
+            match v {
+                serde_json::Value::Array(a) => a.iter().map(|x| x.as_f64()).collect(),
+                serde_json::Value::Object(o) => keys.iter().map(|k| o.get(*k).and_then(|x| x.as_f64())).collect(),
+                _ => None,
+            }
+        };
+        if let Some(t) = v.get("T_robot_camera") {
+            let rows: Option<Vec<Vec<f64>>> =
+                t.as_array().and_then(|r| r.iter().map(|row| numbers(row, &[])).collect());
+            let rows = rows.filter(|r| r.len() == 4 && r.iter().all(|row| row.len() == 4));
+            let rows = rows.ok_or_else(|| Error::Input("T_robot_camera must be 4 x 4 numbers".into()))?;
+            return Self::from_matrix(&Matrix4::from_fn(|i, j| rows[i][j]));
+        }
+        let translation = v.get("translation").and_then(|t| numbers(t, &["x", "y", "z"])).filter(|t| t.len() == 3);
+        let rotation = v
+            .get("quaternion_xyzw")
+            .or_else(|| v.get("rotation"))
+            .and_then(|q| numbers(q, &["x", "y", "z", "w"]))
+            .filter(|q| q.len() == 4);
+        match (translation, rotation) {
+            (Some(t), Some(q)) => Self::from_translation_quaternion([t[0], t[1], t[2]], [q[0], q[1], q[2], q[3]]),
+            _ => Err(Error::Input(
+                "expected {\"T_robot_camera\": 4 x 4}, {\"translation\": [x, y, z], \"quaternion_xyzw\": [x, y, z, w]} or TF's {\"translation\": {x, y, z}, \"rotation\": {x, y, z, w}}".into(),
+            )),
+        }
+    }
+
+    /// Reads and checks an extrinsic file (see [`Extrinsic::parse`] for its forms).
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| Error::Input(format!("cannot read extrinsic file {}: {e}", path.display())))?;
-        let f: ExtrinsicFile =
-            serde_json::from_str(&text).map_err(|e| Error::Input(format!("extrinsic file {}: {e}", path.display())))?;
-        if f.t.len() != 4 || f.t.iter().any(|r| r.len() != 4) {
-            return Err(Error::Input(format!("extrinsic file {}: T_robot_camera must be 4 x 4", path.display())));
-        }
-        let m = Matrix4::from_fn(|i, j| f.t[i][j]);
-        Self::from_matrix(&m).map_err(|e| Error::Input(format!("extrinsic file {}: {e}", path.display())))
+        Self::parse(&text).map_err(|e| Error::Input(format!("extrinsic file {}: {}", path.display(), e)))
     }
 
     /// A camera-frame point in robot coordinates.
@@ -143,6 +199,28 @@ mod tests {
         let mut mirror = Matrix4::identity();
         mirror[(2, 2)] = -1.0;
         assert!(Extrinsic::from_matrix(&mirror).is_err(), "a reflection is not a rotation");
+    }
+
+    #[test]
+    fn the_three_extrinsic_forms_agree_and_round_trip() {
+        let m = r#"{"T_robot_camera": [[0, -1, 0, 0.4], [-1, 0, 0, 0.1], [0, 0, -1, 0.9], [0, 0, 0, 1]]}"#;
+        let a = Extrinsic::parse(m).unwrap();
+        let (t, q) = a.translation_quaternion();
+        assert_eq!(t, [0.4, 0.1, 0.9]);
+        let b = Extrinsic::parse(&format!(r#"{{"translation": {t:?}, "quaternion_xyzw": {q:?}}}"#)).unwrap();
+        let tf = format!(
+            r#"{{"translation": {{"x": {}, "y": {}, "z": {}}}, "rotation": {{"x": {}, "y": {}, "z": {}, "w": {}}}}}"#,
+            t[0], t[1], t[2], q[0], q[1], q[2], q[3]
+        );
+        let c = Extrinsic::parse(&tf).unwrap();
+        for e in [&b, &c] {
+            let (x, y) = (a.matrix(), e.matrix());
+            assert!((0..4).all(|i| (0..4).all(|j| (x[i][j] - y[i][j]).abs() < 1e-12)), "{x:?} vs {y:?}");
+        }
+        let e = Extrinsic::parse(r#"{"translation": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, 2]}"#).unwrap_err();
+        assert!(e.to_string().contains("length 2.0000"), "{e}");
+        assert!(Extrinsic::parse(r#"{"translation": [0, 0]}"#).unwrap_err().to_string().contains("expected"));
+        assert!(Extrinsic::parse(r#"{"T_robot_camera": [[1, 0, 0], [0, 1, 0]]}"#).is_err());
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! encoder per forward pass. The modules, lowest layer first (each imports only from those
 //! above it in this list; `tests/architecture.rs` checks it, ARCHITECTURE.md explains it):
 //! [`core`], [`frame`] and [`camera`], [`io`], [`weights`], [`backend`], [`segmentation`],
-//! [`workspace`], [`nn`], [`models`], [`grasp`], [`pipeline`], [`eval`], [`overlay`], [`cli`].
+//! [`workspace`], [`nn`], [`models`], [`grasp`], [`pipeline`], [`output`], [`eval`], [`overlay`], [`cli`].
 
 pub mod backend;
 pub mod camera;
@@ -17,6 +17,7 @@ pub mod grasp;
 pub mod io;
 pub mod models;
 pub mod nn;
+pub mod output;
 pub mod overlay;
 pub mod pipeline;
 pub mod segmentation;

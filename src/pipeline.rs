@@ -32,6 +32,7 @@ use crate::core::shapes::{MaskD, SliceAxis};
 use crate::frame::{fill_depth_holes, RgbdFrame};
 use crate::grasp::decode::{object_grasp, DecodeParams};
 use crate::grasp::input::crops_tensor;
+use crate::grasp::pose::Pose;
 use crate::grasp::{ImageGrasp, DEFAULT_LAMBDA};
 use crate::models::segmentation::{Detection, SegConfig, SegmentationModel};
 use crate::models::{GraspArch, GraspNetwork};
@@ -64,8 +65,36 @@ pub struct DetectorOptions {
     pub duplicate_overlap: f32,
     /// The support-plane workspace prior (drops detections that are not objects on the table).
     pub workspace: WorkspacePrior,
+    /// Pre-grasp standoff, gripper width limit and frame names of the output poses.
+    pub pose: PoseOptions,
     /// Keep the intermediate tensors (for `--dump-dir`).
     pub keep_tensors: bool,
+}
+
+/// How the grasps' poses are given: the pre-grasp standoff, the gripper's width limit, and the
+/// names of the two frames (as a ROS user's TF tree has them).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PoseOptions {
+    /// Pre-grasp standoff along the approach axis, metres ([`RobotGrasp::pre_grasp_camera_xyz_m`]).
+    pub approach_offset_m: f64,
+    /// The gripper's largest opening, metres: grasps wider than this are dropped (and counted in
+    /// [`Detections::dropped_over_max_width`]). None: no limit.
+    pub max_width_m: Option<f64>,
+    /// The camera frame's name (OpenCV optical: x right, y down, z forward).
+    pub camera_frame_id: String,
+    /// The robot frame's name (the frame `T_robot_camera` maps into).
+    pub robot_frame_id: String,
+}
+
+impl Default for PoseOptions {
+    fn default() -> Self {
+        PoseOptions {
+            approach_offset_m: 0.1,
+            max_width_m: None,
+            camera_frame_id: "camera_color_optical_frame".into(),
+            robot_frame_id: "base_link".into(),
+        }
+    }
 }
 
 impl Default for DetectorOptions {
@@ -79,6 +108,7 @@ impl Default for DetectorOptions {
             extrinsic: Extrinsic::default(),
             duplicate_overlap: 0.6,
             workspace: WorkspacePrior::default(),
+            pose: PoseOptions::default(),
             keep_tensors: false,
         }
     }
@@ -108,6 +138,15 @@ pub struct RobotGrasp {
     pub width_open_m: f64,
     /// Closing width, metres.
     pub width_close_m: f64,
+    /// The gripper's full pose in the camera frame ([`crate::grasp::pose`]'s convention: z the
+    /// approach along the optical axis, y the closing axis, origin at the fingertip centre).
+    pub camera_pose: Pose,
+    /// The same pose in the robot frame.
+    pub robot_pose: Pose,
+    /// The pre-grasp position ([`PoseOptions::approach_offset_m`] back along the approach), camera frame.
+    pub pre_grasp_camera_xyz_m: [f64; 3],
+    /// The pre-grasp position, robot frame.
+    pub pre_grasp_robot_xyz_m: [f64; 3],
 }
 
 /// What [`Detector::detect`] returns.
@@ -130,6 +169,8 @@ pub struct Detections {
     pub timings_ms: Vec<(String, f64)>,
     /// Depth pixels filled.
     pub depth_holes_filled: usize,
+    /// Grasps dropped because they open wider than [`PoseOptions::max_width_m`].
+    pub dropped_over_max_width: usize,
     /// Named intermediate tensors (with [`DetectorOptions::keep_tensors`]).
     pub tensors: Vec<(String, Tensor)>,
 }
@@ -190,6 +231,22 @@ impl<B: Backend> Detector<B> {
         Ok(Detector { backend, seg: seg_model, grasp: grasp_net, opts })
     }
 
+    /// The options the detector runs with.
+    pub fn options(&self) -> &DetectorOptions {
+        &self.opts
+    }
+
+    /// Sets the camera of the next frames (None: [`Intrinsics::default_for`] their size), as a
+    /// live camera or a caller with per-frame intrinsics needs.
+    pub fn set_camera(&mut self, camera: Option<Intrinsics>) {
+        self.opts.camera = camera;
+    }
+
+    /// Sets the camera-to-robot transform of the next frames.
+    pub fn set_extrinsic(&mut self, extrinsic: Extrinsic) {
+        self.opts.extrinsic = extrinsic;
+    }
+
     /// The backend the detector runs on.
     pub fn backend(&self) -> &B {
         &self.backend
@@ -205,6 +262,13 @@ impl<B: Backend> Detector<B> {
         let b = &self.backend;
         let (w, h) = (frame.width, frame.height);
         frame.check_depth_units()?;
+        let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
+        if (intr.width, intr.height) != (w, h) {
+            return Err(Error::Input(format!(
+                "camera intrinsics are for {} x {}, the image is {w} x {h}",
+                intr.width, intr.height
+            )));
+        }
         let t_all = Instant::now();
         let mut timings = Vec::new();
         let t = Instant::now();
@@ -227,7 +291,6 @@ impl<B: Backend> Detector<B> {
                 tensors.push((format!("backbone.fpn.{}", ["0", "1", "2", "3", "pool"][i]), f.clone()));
             }
         }
-        let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
         let t = Instant::now();
         let (mut objects, mut device_masks, dropped, support) =
             self.workspace_filter(seg.detections, device_masks, &frame.depth, &intr, w, h)?;
@@ -264,6 +327,7 @@ impl<B: Backend> Detector<B> {
                 depth_objects,
                 timings_ms: timings,
                 depth_holes_filled: holes,
+                dropped_over_max_width: 0,
                 tensors,
             });
         };
@@ -333,6 +397,11 @@ impl<B: Backend> Detector<B> {
                 grasps.push(self.robot_grasp(i, &objects[i], g, &intr, &frame.depth, &depth, w, h));
             }
         }
+        let found = grasps.len();
+        if let Some(max) = self.opts.pose.max_width_m {
+            grasps.retain(|g| g.width_open_m <= max);
+        }
+        let dropped_over_max_width = found - grasps.len();
         if self.opts.extrinsic.is_identity() {
             // No hand-eye transform: the robot frame is the camera frame, whose z points into the
             // scene, so the highest object is the nearest to the camera.
@@ -358,6 +427,7 @@ impl<B: Backend> Detector<B> {
             depth_objects,
             timings_ms: timings,
             depth_holes_filled: holes,
+            dropped_over_max_width,
             tensors,
         })
     }
@@ -447,6 +517,9 @@ impl<B: Backend> Detector<B> {
             yaw += std::f64::consts::PI;
         }
         let metres_per_px = z * ((ct / intr.fx).powi(2) + (st / intr.fy).powi(2)).sqrt();
+        let camera_pose = Pose::in_camera(&pc, g.angle as f64, intr);
+        let robot_pose = camera_pose.transformed(&self.opts.extrinsic);
+        let offset = self.opts.pose.approach_offset_m;
         RobotGrasp {
             object,
             score: d.score,
@@ -457,6 +530,10 @@ impl<B: Backend> Detector<B> {
             robot_yaw_rad: yaw,
             width_open_m: g.width_open as f64 * metres_per_px,
             width_close_m: g.width_close as f64 * metres_per_px,
+            pre_grasp_camera_xyz_m: camera_pose.backed_off(offset),
+            pre_grasp_robot_xyz_m: robot_pose.backed_off(offset),
+            camera_pose,
+            robot_pose,
             image: g,
         }
     }

@@ -20,6 +20,7 @@ const LAYERS: &[&str] = &[
     "models",
     "grasp",
     "pipeline",
+    "output",
     "eval",
     "overlay",
     "cli",

@@ -71,9 +71,11 @@ fn detect(backend: &str) -> Value {
 
 /// `detect` on `backend` with `extra` arguments, its JSON.
 fn detect_with(backend: &str, extra: &[&str]) -> Value {
-    let out = tmp().join(format!("detect-{backend}{}.json", extra.len()));
+    // Named by the arguments, so that tests running at once do not share files.
+    let tag: String = extra.join("_").chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect();
+    let out = tmp().join(format!("detect-{backend}-{tag}.json"));
     let mut a = vec!["--backend", backend, "--json", out.to_str().unwrap()];
-    let overlay = tmp().join(format!("detect-{backend}{}.png", extra.len()));
+    let overlay = tmp().join(format!("detect-{backend}-{tag}.png"));
     a.extend(["--overlay", overlay.to_str().unwrap()]);
     a.extend(extra);
     let mut all = args(&a);
@@ -88,6 +90,36 @@ fn detect_with(backend: &str, extra: &[&str]) -> Value {
 
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap()
+}
+
+/// The rotation matrix (rows) of a JSON quaternion `[x, y, z, w]`.
+fn rotation(q: &Value) -> [[f64; 3]; 3] {
+    let (x, y, z, w) = (f(&q[0]), f(&q[1]), f(&q[2]), f(&q[3]));
+    assert!((x * x + y * y + z * z + w * w - 1.0).abs() < 1e-12 && w >= 0.0, "a unit quaternion, w >= 0: {q}");
+    [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+        [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+        [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)],
+    ]
+}
+
+#[test]
+fn max_width_drops_the_grasps_the_gripper_cannot_open() {
+    let all = detect_with("cpu", &["--approach-offset", "0.05"]);
+    let widths: Vec<f64> = all["grasps"].as_array().unwrap().iter().map(|g| f(&g["width_open_m"])).collect();
+    assert!(widths.len() >= 2, "{all}");
+    // Half the widest: at least that one is dropped.
+    let limit = widths.iter().cloned().fold(f64::MIN, f64::max) / 2.0;
+    assert!(limit > 0.0, "{widths:?}");
+    let wider = widths.iter().filter(|&&w| w > limit).count();
+    let max_width = format!("--max-width={limit}");
+    let limited = detect_with("cpu", &["--approach-offset", "0.05", &max_width]);
+    let kept = limited["grasps"].as_array().unwrap();
+    assert_eq!(kept.len(), widths.len() - wider, "{limited}");
+    assert!(kept.iter().all(|g| f(&g["width_open_m"]) <= limit));
+    assert_eq!(limited["dropped_over_max_width"], wider);
+    assert_eq!(f(&limited["max_width_m"]), limit);
+    assert_eq!(f(&kept[0]["pre_grasp"]["approach_offset_m"]), 0.05);
 }
 
 #[test]
@@ -115,6 +147,22 @@ fn grasps_are_equal_on_both_backends_and_in_the_robot_frame() {
             "{g}"
         );
         assert!((f(&g["width_close_m"]) - 0.4 * f(&g["width_open_m"])).abs() < 1e-9);
+        // The full poses: the camera's approach is its optical axis, the robot's straight down
+        // (this camera looks down), and the robot's closing axis lies at robot_yaw_rad.
+        let (pc, pr) = (&g["pose"]["camera"], &g["pose"]["robot"]);
+        assert_eq!(pc["position_m"], g["camera_xyz_m"]);
+        assert_eq!(pr["frame_id"], "base_link");
+        for k in 0..3 {
+            assert!((f(&pr["position_m"][k]) - f(&r[k])).abs() < 1e-12);
+        }
+        let (rc, rr) = (rotation(&pc["quaternion_xyzw"]), rotation(&pr["quaternion_xyzw"]));
+        assert!((rc[2][2] - 1.0).abs() < 1e-9 && (rr[2][2] + 1.0).abs() < 1e-9, "approach axes: {g}");
+        // The robot pose is the camera pose carried by T_robot_camera, so its closing axis may
+        // point either way along the line at robot_yaw_rad (a parallel gripper is symmetric).
+        let yaw = f(&g["robot_yaw_rad"]);
+        assert!((rr[0][1] * yaw.sin() - rr[1][1] * yaw.cos()).abs() < 1e-9, "closing axis: {g}");
+        // The pre-grasp point: 0.1 m back along the approach, i.e. 0.1 m above in the robot frame.
+        assert!((f(&g["pre_grasp"]["robot_xyz_m"][2]) - (f(&r[2]) + 0.1)).abs() < 1e-9);
         let bbox = &g["bbox"];
         assert!(
             u >= f(&bbox[0]) - 1.0 && u <= f(&bbox[2]) + 1.0 && v >= f(&bbox[1]) - 1.0 && v <= f(&bbox[3]) + 1.0,

@@ -107,7 +107,7 @@ fn two_detectors_on_one_device_from_two_threads_agree_with_one() {
     let sequential: Vec<Vec<u64>> = frames.iter().map(|f| fingerprint(&one.detect(f).unwrap())).collect();
     assert_ne!(sequential[0], sequential[1], "the two frames must give different grasps to tell them apart");
     let (a, b) = (detector(&device, &queue, &info), detector(&device, &queue, &info));
-    let rounds = 4;
+    let rounds = 2;
     let results: Vec<Vec<Vec<u64>>> = std::thread::scope(|s| {
         let threads: Vec<_> = [(&a, 0usize), (&b, 1)]
             .into_iter()

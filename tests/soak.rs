@@ -3,7 +3,8 @@
 //! no frame may fail, and the reference frame must give the same grasps at the start and the end.
 //!
 //! - `cargo test --release --test soak`: 1,000 frames on the CPU (`SSGD_SOAK_FRAMES` changes it).
-//! - `cargo test --release --test soak -- --ignored`: 100 frames on the GPU (lavapipe here).
+//! - `cargo test --release --test soak -- --ignored`: 100 frames on the GPU (lavapipe here); the
+//!   pool may only grow while new shapes come (the first of two passes over the same 50 frames).
 //!
 //! The detector is the small fixture cascade at a reduced internal resolution (segmentation input
 //! at most 96 pixels, 32-pixel grasp crops), so that 1,000 frames take about a minute; what is
@@ -125,19 +126,21 @@ fn fingerprint(d: &Detections) -> Vec<u64> {
         .collect()
 }
 
-/// Runs `frames` frames; returns (frame, resident MiB, pool bytes) at frames 1, 20, 100, every
-/// 250th and the last.
+/// Runs `frames` frames, two passes over the same `frames / 2` varied frames (so that the second
+/// pass meets no shape the first did not); returns (frame, resident MiB, pool bytes) at frames 1,
+/// 20, 100, every 250th, the end of the first pass and the last.
 fn soak<B: Backend>(det: &Detector<B>, frames: u64, pool: impl Fn(&B) -> u64) -> Vec<(u64, f64, u64)> {
     let base = scene();
     let reference = fingerprint(&det.detect(&base).unwrap());
     assert!(!reference.is_empty(), "the reference frame has grasps to compare");
     let mut samples = Vec::new();
     let (mut grasps, t0) = (0usize, std::time::Instant::now());
+    let pass = (frames / 2).max(1);
     for i in 1..=frames {
-        let f = varied(&base, i);
+        let f = varied(&base, (i - 1) % pass + 1);
         let d = det.detect(&f).unwrap_or_else(|e| panic!("frame {i} ({} x {}): {e}", f.width, f.height));
         grasps += d.grasps.len();
-        if [1, 20, 100, frames].contains(&i) || i % 250 == 0 {
+        if [1, 20, 100, pass, frames].contains(&i) || i % 250 == 0 {
             let s = (i, rss_mib(), pool(det.backend()));
             println!("frame {i}: resident {:.1} MiB, pool {} bytes, {:.1} s", s.1, s.2, t0.elapsed().as_secs_f64());
             samples.push(s);
@@ -173,9 +176,8 @@ fn a_hundred_gpu_frames_hold_memory_flat() {
     let Some(g) = common::gpu("GPU soak") else { return };
     let det = detector(g);
     let s = soak(&det, 100, |b| b.pool_bytes());
-    // Every size has been seen by frame 20; the pool keeps one set of buffers per shape after that.
-    let (warm, last) = (s[1], *s.last().unwrap());
-    assert_eq!(warm.0, 20);
-    assert!(last.2 <= warm.2, "the GPU pool grew from {} to {} bytes after warm-up: {s:?}", warm.2, last.2);
-    assert!(last.1 - warm.1 < 4.0 * GROWTH_MIB, "resident memory grew after warm-up: {s:?}");
+    // The second pass of 50 frames repeats the first: the pool holds what the first needed.
+    let (first_pass, last) = (s.iter().find(|x| x.0 == 50).copied().unwrap(), *s.last().unwrap());
+    assert_eq!(last.2, first_pass.2, "the GPU pool grew over a pass that repeats the first: {s:?}");
+    assert!(last.1 - first_pass.1 < GROWTH_MIB, "resident memory grew over the second pass: {s:?}");
 }

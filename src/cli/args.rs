@@ -8,7 +8,7 @@ use crate::core::error::{Error, Result};
 use crate::frame::RgbdFrame;
 use crate::io::image;
 use crate::models::segmentation::SegConfig;
-use crate::pipeline::{Detections, Detector, DetectorOptions};
+use crate::pipeline::{Detections, Detector, DetectorOptions, PoseOptions};
 use crate::weights::{Shipped, Weights};
 use crate::workspace::WorkspacePrior;
 use std::path::PathBuf;
@@ -46,6 +46,26 @@ fn positive(s: &str) -> std::result::Result<f32, String> {
         Ok(v)
     } else {
         Err(format!("{v} is not a positive number"))
+    }
+}
+
+/// A positive, finite number of metres (a clap value parser).
+fn positive_f64(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a positive number"))
+    }
+}
+
+/// A finite number at or above zero (a clap value parser).
+fn non_negative(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a number at or above 0"))
     }
 }
 
@@ -231,6 +251,36 @@ impl WorkspaceArgs {
             depth_objects: !self.no_depth_objects,
             ..WorkspacePrior::default()
         })
+    }
+}
+
+/// How `detect` gives the grasps' poses.
+#[derive(clap::Args, Clone)]
+pub struct PoseArgs {
+    /// Pre-grasp standoff along the approach axis, metres (each grasp's "pre_grasp" position).
+    #[arg(long, default_value_t = 0.1, value_parser = non_negative)]
+    pub approach_offset: f64,
+    /// The gripper's largest opening, metres: wider grasps are dropped (and counted in
+    /// "dropped_over_max_width"); default: no limit.
+    #[arg(long, value_parser = positive_f64)]
+    pub max_width: Option<f64>,
+    /// The camera frame's name in the poses (OpenCV optical frame: x right, y down, z forward).
+    #[arg(long, default_value = "camera_color_optical_frame")]
+    pub camera_frame_id: String,
+    /// The robot frame's name in the poses (the frame the extrinsic maps into).
+    #[arg(long, default_value = "base_link")]
+    pub robot_frame_id: String,
+}
+
+impl PoseArgs {
+    /// The pose options these arguments describe.
+    pub fn options(&self) -> PoseOptions {
+        PoseOptions {
+            approach_offset_m: self.approach_offset,
+            max_width_m: self.max_width,
+            camera_frame_id: self.camera_frame_id.clone(),
+            robot_frame_id: self.robot_frame_id.clone(),
+        }
     }
 }
 

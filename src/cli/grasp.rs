@@ -1,13 +1,14 @@
 //! `ssgd grasp`: the grasp stage alone on an RGB-D image, with optional object masks.
 
 use super::args::{BackendArgs, FrameArgs, GraspOptions, JsonArgs};
-use super::{backend_labels, dump, emit_json, timings_json, AnyBackend};
+use super::{backend_labels, dump, emit_json, AnyBackend};
 use crate::backend::Backend;
 use crate::core::error::Result;
 use crate::frame::{fill_depth_holes, Mask, RgbdFrame};
 use crate::grasp::stage::{GraspRun, GraspStage};
 use crate::io::image;
 use crate::models::{GraspArch, GraspNetwork};
+use crate::output::timings_json;
 use crate::weights::Weights;
 use crate::{overlay, with_backend};
 use clap::ValueEnum;

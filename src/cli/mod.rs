@@ -144,11 +144,6 @@ pub fn progress(label: &str, i: usize, n: usize) {
     }
 }
 
-/// The JSON object of `(step, ms)` timings.
-pub fn timings_json<K: ToString>(timings: &[(K, f64)]) -> serde_json::Value {
-    serde_json::Value::Object(timings.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect())
-}
-
 /// Parses the arguments and runs the command.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {

@@ -1,11 +1,12 @@
 //! `ssgd segment`: class-agnostic instance segmentation of an RGB image.
 
 use super::args::{BackendArgs, JsonArgs, SegOptions, SegWeightsArgs};
-use super::{backend_labels, dump, emit_json, timings_json, AnyBackend};
+use super::{backend_labels, dump, emit_json, AnyBackend};
 use crate::backend::Backend;
 use crate::core::error::Result;
 use crate::io::image;
 use crate::models::segmentation::{SegOutput, SegmentationModel};
+use crate::output::timings_json;
 use crate::weights::Weights;
 use crate::{overlay, with_backend, Tensor};
 use serde_json::json;

@@ -10,7 +10,7 @@
 //!    area), what the grasp stage returns.
 //! 4. [`crate::pipeline::RobotGrasp`]: an `ImageGrasp` deprojected through the intrinsics and the
 //!    hand-eye transform (`G_r`: position in camera and robot frames, yaw, widths in metres),
-//!    what the cascade returns.
+//!    what the cascade returns, with the full gripper pose of [`pose::Pose`] in both frames.
 //!
 //! Beside them, for evaluation: [`rectangle::Rect`] is GR-ConvNet's `Grasp` (centre, angle,
 //! length, width; `From<&ImageGrasp>`), and [`rectangle::GraspPolygon`] its four corners with the
@@ -18,6 +18,7 @@
 
 pub mod decode;
 pub mod input;
+pub mod pose;
 pub mod rectangle;
 pub mod stage;
 

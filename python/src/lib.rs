@@ -1,0 +1,373 @@
+//! `ssgd._ssgd`: the native half of the Python package. The cascade of the `ssgd` crate on numpy
+//! arrays, with the CLI's options, checks and messages, and its JSON; `python/ssgd/__init__.py`
+//! wraps it in documented classes (`ssgd.Detector`, `ssgd.Grasp`, ...). Inference runs with the
+//! GIL released.
+
+use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use ssgd::backend::cpu::CpuBackend;
+use ssgd::backend::gpu::GpuBackend;
+use ssgd::camera::{Extrinsic, Intrinsics};
+use ssgd::cli::args::{BackendArgs, CascadeArgs, GraspOptions, SegOptions, SegWeightsArgs, WorkspaceArgs};
+use ssgd::cli::{backend_labels, AnyBackend, BackendChoice};
+use ssgd::frame::RgbdFrame;
+use ssgd::pipeline::{Detections, DetectorOptions, PoseOptions};
+use ssgd::weights::Shipped;
+use std::path::PathBuf;
+use std::sync::{Mutex, TryLockError};
+
+/// ssgd's error as the Python exception a caller expects: `RuntimeError` for the GPU and for
+/// non-finite network outputs, `OSError` for files, `ValueError` for everything the caller gave.
+fn py_err(e: ssgd::Error) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        ssgd::Error::Gpu(_) | ssgd::Error::NonFinite { .. } => PyRuntimeError::new_err(msg),
+        ssgd::Error::Io { .. } => PyOSError::new_err(msg),
+        _ => PyValueError::new_err(msg),
+    }
+}
+
+/// The cascade on the backend that was chosen.
+#[allow(clippy::large_enum_variant)] // one per Python detector: the size does not matter
+enum Engine {
+    Cpu(ssgd::pipeline::Detector<CpuBackend>),
+    Gpu(ssgd::pipeline::Detector<GpuBackend>),
+}
+
+impl Engine {
+    fn detect(&mut self, frame: &RgbdFrame, camera: Intrinsics, extrinsic: Extrinsic) -> ssgd::Result<Detections> {
+        match self {
+            Engine::Cpu(d) => {
+                d.set_camera(Some(camera));
+                d.set_extrinsic(extrinsic);
+                d.detect(frame)
+            }
+            Engine::Gpu(d) => {
+                d.set_camera(Some(camera));
+                d.set_extrinsic(extrinsic);
+                d.detect(frame)
+            }
+        }
+    }
+
+    fn options(&self) -> &DetectorOptions {
+        match self {
+            Engine::Cpu(d) => d.options(),
+            Engine::Gpu(d) => d.options(),
+        }
+    }
+}
+
+/// The native detector (see `ssgd.Detector` for the documented interface).
+#[pyclass(module = "ssgd._ssgd")]
+struct Detector {
+    engine: Mutex<Engine>,
+    backend: &'static str,
+    adapter: String,
+}
+
+fn backend_choice(name: &str) -> PyResult<BackendChoice> {
+    match name {
+        "auto" => Ok(BackendChoice::Auto),
+        "gpu" => Ok(BackendChoice::Gpu),
+        "cpu" => Ok(BackendChoice::Cpu),
+        other => Err(PyValueError::new_err(format!("backend {other:?}: expected \"auto\", \"gpu\" or \"cpu\""))),
+    }
+}
+
+/// The intrinsics of a 3 x 3 camera matrix for `width x height` images.
+fn intrinsics(k: &PyReadonlyArray2<f64>, width: usize, height: usize) -> PyResult<Intrinsics> {
+    if k.shape() != [3, 3] {
+        return Err(PyValueError::new_err(format!("K has shape {:?}, expected 3 x 3", k.shape())));
+    }
+    let k = k.as_array();
+    let c = Intrinsics { fx: k[[0, 0]], fy: k[[1, 1]], cx: k[[0, 2]], cy: k[[1, 2]], width, height };
+    if ![c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite()) || c.fx <= 0.0 || c.fy <= 0.0 {
+        return Err(PyValueError::new_err(format!(
+            "K: fx, fy, cx, cy must be finite and fx, fy positive; got fx {}, fy {}, cx {}, cy {}",
+            c.fx, c.fy, c.cx, c.cy
+        )));
+    }
+    Ok(c)
+}
+
+fn extrinsic(t: Option<PyReadonlyArray2<f64>>) -> PyResult<Extrinsic> {
+    let Some(t) = t else { return Ok(Extrinsic::default()) };
+    if t.shape() != [4, 4] {
+        return Err(PyValueError::new_err(format!("T_robot_camera has shape {:?}, expected 4 x 4", t.shape())));
+    }
+    let t = t.as_array();
+    Extrinsic::from_rows(&std::array::from_fn(|i| std::array::from_fn(|j| t[[i, j]]))).map_err(py_err)
+}
+
+#[pymethods]
+impl Detector {
+    #[new]
+    #[pyo3(signature = (seg_weights=None, grasp_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5,
+        mask_thresh=0.5, detections=100, min_size=None, max_size=None, crop_size=224, lambda_=0.4,
+        duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, plane_tolerance=0.008, min_height=0.012,
+        approach_offset=0.1, max_width=None, camera_frame_id="camera_color_optical_frame".to_string(),
+        robot_frame_id="base_link".to_string()))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        seg_weights: Option<PathBuf>,
+        grasp_weights: Option<PathBuf>,
+        backend: &str,
+        score_thresh: Option<f32>,
+        nms_thresh: f32,
+        mask_thresh: f32,
+        detections: usize,
+        min_size: Option<usize>,
+        max_size: Option<usize>,
+        crop_size: usize,
+        lambda_: f32,
+        duplicate_overlap: f32,
+        workspace_prior: bool,
+        depth_objects: bool,
+        plane_tolerance: f64,
+        min_height: f64,
+        approach_offset: f64,
+        max_width: Option<f64>,
+        camera_frame_id: String,
+        robot_frame_id: String,
+    ) -> PyResult<Self> {
+        let choice = backend_choice(backend)?;
+        if detections == 0 {
+            return Err(PyValueError::new_err("detections must be at least 1"));
+        }
+        if !(duplicate_overlap > 0.0 && duplicate_overlap <= 1.0) {
+            return Err(PyValueError::new_err(format!("duplicate_overlap {duplicate_overlap} must be in (0, 1]")));
+        }
+        if !(approach_offset.is_finite() && approach_offset >= 0.0) {
+            return Err(PyValueError::new_err(format!("approach_offset {approach_offset} must be at or above 0 m")));
+        }
+        if let Some(m) = max_width.filter(|m| !(m.is_finite() && *m > 0.0)) {
+            return Err(PyValueError::new_err(format!("max_width {m} must be a positive number of metres")));
+        }
+        // The CLI's argument groups, so that the checks and their messages are the CLI's.
+        let cascade = CascadeArgs {
+            seg_weights: SegWeightsArgs { seg_weights },
+            seg: SegOptions { min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh },
+            grasp: GraspOptions { grasp_weights, crop_size, lambda: lambda_ },
+            workspace: WorkspaceArgs {
+                no_workspace_prior: !workspace_prior,
+                no_depth_objects: !depth_objects,
+                workspace: None,
+                plane_tolerance,
+                min_height,
+            },
+            backend: BackendArgs { backend: choice },
+        };
+        let pose =
+            PoseOptions { approach_offset_m: approach_offset, max_width_m: max_width, camera_frame_id, robot_frame_id };
+        py.allow_threads(|| {
+            let seg = cascade.seg_weights.open()?;
+            let grasp = cascade.grasp.open()?;
+            let opts = DetectorOptions { duplicate_overlap, pose, ..cascade.options(&seg, 0, 0, None)? };
+            let engine = match AnyBackend::select(choice)? {
+                AnyBackend::Cpu(b) => Engine::Cpu(ssgd::pipeline::Detector::new(b, &seg, &grasp, opts)?),
+                AnyBackend::Gpu(b) => Engine::Gpu(ssgd::pipeline::Detector::new(*b, &seg, &grasp, opts)?),
+            };
+            let (backend, adapter) = match &engine {
+                Engine::Cpu(d) => backend_labels(d.backend()),
+                Engine::Gpu(d) => backend_labels(d.backend()),
+            };
+            Ok(Detector { engine: Mutex::new(engine), backend, adapter })
+        })
+        .map_err(py_err)
+    }
+
+    /// "cpu" or "gpu".
+    #[getter]
+    fn backend(&self) -> &'static str {
+        self.backend
+    }
+
+    /// The adapter's name ("cpu" on the CPU).
+    #[getter]
+    fn adapter(&self) -> &str {
+        &self.adapter
+    }
+
+    /// Runs the cascade; returns the result (the CLI's JSON, the H x W uint16 label image).
+    /// Exactly one of `depth_u16` (units of `depth_scale` metres) and `depth_f32` (metres) is given.
+    #[pyo3(signature = (rgb, k, depth_u16=None, depth_f32=None, t_robot_camera=None, depth_scale=0.001))]
+    #[allow(clippy::too_many_arguments)]
+    fn detect<'py>(
+        &self,
+        py: Python<'py>,
+        rgb: PyReadonlyArray3<'py, u8>,
+        k: PyReadonlyArray2<'py, f64>,
+        depth_u16: Option<PyReadonlyArray2<'py, u16>>,
+        depth_f32: Option<PyReadonlyArray2<'py, f32>>,
+        t_robot_camera: Option<PyReadonlyArray2<'py, f64>>,
+        depth_scale: f64,
+    ) -> PyResult<NativeDetections> {
+        let [h, w, c] = rgb.shape() else { unreachable!("a 3-d array") };
+        let (h, w) = (*h, *w);
+        if *c != 3 {
+            return Err(PyValueError::new_err(format!("rgb has shape {:?}, expected H x W x 3", rgb.shape())));
+        }
+        let depth: Vec<f32> = match (&depth_u16, &depth_f32) {
+            (Some(d), None) => {
+                if !(depth_scale.is_finite() && depth_scale > 0.0) {
+                    return Err(PyValueError::new_err(format!(
+                        "depth_scale {depth_scale} must be a positive number of metres per unit"
+                    )));
+                }
+                check_depth_shape(d.shape(), h, w)?;
+                // As `ssgd detect` scales a PNG depth: in f32, so that both give the same metres.
+                let scale = depth_scale as f32;
+                d.as_array().iter().map(|&v| v as f32 * scale).collect()
+            }
+            (None, Some(d)) => {
+                check_depth_shape(d.shape(), h, w)?;
+                d.as_array().iter().copied().collect()
+            }
+            _ => return Err(PyValueError::new_err("give the depth as uint16 (with depth_scale) or as float32 metres")),
+        };
+        let camera = intrinsics(&k, w, h)?;
+        let extrinsic = extrinsic(t_robot_camera)?;
+        let frame = RgbdFrame::new(w, h, rgb.as_array().iter().copied().collect(), depth).map_err(py_err)?;
+        let mut guard = match self.engine.try_lock() {
+            Ok(g) => g,
+            Err(TryLockError::WouldBlock) => {
+                return Err(PyRuntimeError::new_err(
+                    "this Detector is running on another thread: a Detector is used from one thread at a time (make one per thread)",
+                ))
+            }
+            Err(TryLockError::Poisoned(_)) => return Err(PyRuntimeError::new_err("this Detector failed in another thread")),
+        };
+        let engine: &mut Engine = &mut guard;
+        let (backend, adapter) = (self.backend, self.adapter.as_str());
+        let (json, labels, mask_thresh, d) = py
+            .allow_threads(|| {
+                let d = engine.detect(&frame, camera, extrinsic)?;
+                let opts = engine.options();
+                let json = ssgd::output::detections_json(&d, &opts.pose, backend, adapter, w, h).to_string();
+                let labels = ssgd::output::label_image(&d, w, h, opts.seg.mask_thresh);
+                Ok((json, labels, opts.seg.mask_thresh, d))
+            })
+            .map_err(py_err)?;
+        let labels = labels.into_pyarray(py).reshape([h, w])?.unbind();
+        Ok(NativeDetections { json, labels, frame, detections: d, mask_thresh })
+    }
+}
+
+/// A detection result: its JSON, its label image, and what drawing its overlay takes.
+#[pyclass(module = "ssgd._ssgd")]
+struct NativeDetections {
+    json: String,
+    labels: Py<PyArray2<u16>>,
+    frame: RgbdFrame,
+    detections: Detections,
+    mask_thresh: f32,
+}
+
+#[pymethods]
+impl NativeDetections {
+    /// The result as the CLI's JSON text.
+    #[getter]
+    fn json(&self) -> &str {
+        &self.json
+    }
+
+    /// The H x W uint16 instance image.
+    #[getter]
+    fn labels(&self, py: Python<'_>) -> Py<PyArray2<u16>> {
+        self.labels.clone_ref(py)
+    }
+
+    /// The overlay (`ssgd detect --overlay`'s picture) as an H x W x 3 uint8 RGB array.
+    fn overlay<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
+        let img = py.allow_threads(|| ssgd::overlay::detections(&self.frame, &self.detections, self.mask_thresh));
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        img.into_raw().into_pyarray(py).reshape([h, w, 3])
+    }
+
+    /// Writes the overlay PNG (`ssgd detect --overlay`'s) to `path`, whole or not at all.
+    fn save_overlay(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        py.allow_threads(|| {
+            ssgd::io::image::write_png(
+                &path,
+                &ssgd::overlay::detections(&self.frame, &self.detections, self.mask_thresh),
+            )
+        })
+        .map_err(py_err)
+    }
+}
+
+/// An RGB image (H x W x 3 uint8) and a depth map (H x W float32 metres).
+type FrameArrays<'py> = (Bound<'py, numpy::PyArray3<u8>>, Bound<'py, PyArray2<f32>>);
+
+/// Reads an RGB image and a depth file as `ssgd detect` does: `(rgb uint8 H x W x 3, depth
+/// float32 H x W metres)`; a PNG depth is multiplied by `depth_scale`.
+#[pyfunction]
+#[pyo3(signature = (rgb, depth, depth_scale=0.001))]
+fn read_frame<'py>(py: Python<'py>, rgb: PathBuf, depth: PathBuf, depth_scale: f32) -> PyResult<FrameArrays<'py>> {
+    let f = py.allow_threads(|| ssgd::io::image::read_frame(&rgb, &depth, depth_scale)).map_err(py_err)?;
+    let (w, h) = (f.width, f.height);
+    Ok((f.rgb.into_pyarray(py).reshape([h, w, 3])?, f.depth.into_pyarray(py).reshape([h, w])?))
+}
+
+/// Reads a `camera.json` (`{"fx","fy","cx","cy","width","height"}`): `(fx, fy, cx, cy, width, height)`.
+#[pyfunction]
+fn read_camera(path: PathBuf) -> PyResult<(f64, f64, f64, f64, usize, usize)> {
+    let c = Intrinsics::load(&path).map_err(py_err)?;
+    Ok((c.fx, c.fy, c.cx, c.cy, c.width, c.height))
+}
+
+/// Reads an extrinsic file in any of its three forms: the 4 x 4 row-major matrix.
+#[pyfunction]
+fn read_extrinsic(path: PathBuf) -> PyResult<[[f64; 4]; 4]> {
+    Ok(Extrinsic::load(&path).map_err(py_err)?.matrix())
+}
+
+fn check_depth_shape(shape: &[usize], h: usize, w: usize) -> PyResult<()> {
+    if shape != [h, w] {
+        return Err(PyValueError::new_err(format!("depth has shape {shape:?}, the rgb is {h} x {w}: expected H x W")));
+    }
+    Ok(())
+}
+
+/// The GPU adapters wgpu finds, best first, as the JSON of `ssgd info`'s list.
+#[pyfunction]
+fn adapters_json(py: Python<'_>) -> PyResult<String> {
+    let list = py.allow_threads(ssgd::backend::gpu::adapters);
+    serde_json::to_string(&list).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// The 4 x 4 row-major matrix of a translation (metres) and a unit quaternion (x, y, z, w).
+#[pyfunction]
+fn matrix_from_translation_quaternion(translation: [f64; 3], quaternion_xyzw: [f64; 4]) -> PyResult<[[f64; 4]; 4]> {
+    Ok(Extrinsic::from_translation_quaternion(translation, quaternion_xyzw).map_err(py_err)?.matrix())
+}
+
+/// The translation and unit quaternion (x, y, z, w, w >= 0) of a rigid 4 x 4 matrix.
+#[pyfunction]
+fn translation_quaternion_from_matrix(matrix: [[f64; 4]; 4]) -> PyResult<([f64; 3], [f64; 4])> {
+    Ok(Extrinsic::from_rows(&matrix).map_err(py_err)?.translation_quaternion())
+}
+
+/// Where each shipped model is taken from (`ssgd info`'s weights lines).
+#[pyfunction]
+fn weights_origin() -> Vec<(String, String)> {
+    [Shipped::Segmentation, Shipped::Grasp].iter().map(|s| (s.file_name().to_string(), s.origin())).collect()
+}
+
+#[pymodule]
+fn _ssgd(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Detector>()?;
+    m.add_class::<NativeDetections>()?;
+    m.add_function(wrap_pyfunction!(read_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(read_camera, m)?)?;
+    m.add_function(wrap_pyfunction!(read_extrinsic, m)?)?;
+    m.add_function(wrap_pyfunction!(adapters_json, m)?)?;
+    m.add_function(wrap_pyfunction!(matrix_from_translation_quaternion, m)?)?;
+    m.add_function(wrap_pyfunction!(translation_quaternion_from_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(weights_origin, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,375 @@
+"""ssgd: SS-GD robot grasp detection on any GPU (wgpu) or the CPU, from numpy arrays.
+
+One grasp per object of an RGB-D frame, highest object first, each with its full gripper pose in
+the camera and the robot frame. No PyTorch, no CUDA: the engine is the ``ssgd`` Rust crate, and
+the shipped models are built into it.
+
+>>> import numpy as np, ssgd
+>>> det = ssgd.Detector()                                  # shipped weights, best backend
+>>> result = det.detect(rgb, depth, K)                     # uint8 HxWx3, uint16 mm HxW, 3x3
+>>> for g in result.grasps:
+...     print(g.object, g.robot_pose.position, g.width_open_m)
+
+Frames and units (every field):
+
+- camera frame: OpenCV's optical frame (x right, y down, z forward), metres;
+- robot frame: the camera frame carried by ``T_robot_camera`` (identity by default);
+- gripper pose: origin at the fingertip centre, z the approach direction (the camera's optical
+  axis), y the closing axis (the line between the fingers), x = y × z; quaternions are unit
+  ``(x, y, z, w)`` with ``w >= 0``;
+- angles in radians, widths in metres (``*_m``) or pixels (``*_px``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _ssgd
+
+__all__ = [
+    "Detector",
+    "Detections",
+    "Grasp",
+    "Pose",
+    "Intrinsics",
+    "adapters",
+    "read_frame",
+    "read_camera",
+    "read_extrinsic",
+    "weights_origin",
+    "matrix_from_translation_quaternion",
+    "translation_quaternion_from_matrix",
+    "__version__",
+]
+
+__version__: str = _ssgd.__version__
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of the colour camera, pixels (RealSense: ``rs.intrinsics``'s
+    ``fx``, ``fy``, ``ppx``, ``ppy``)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    def matrix(self) -> np.ndarray:
+        """The 3 x 3 camera matrix ``K``."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @classmethod
+    def from_matrix(cls, K: Any) -> "Intrinsics":
+        """The intrinsics of a 3 x 3 camera matrix."""
+        K = np.asarray(K, dtype=np.float64)
+        if K.shape != (3, 3):
+            raise ValueError(f"K has shape {K.shape}, expected 3 x 3")
+        return cls(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A gripper pose in a named frame: position (metres) and unit quaternion ``(x, y, z, w)``."""
+
+    frame_id: str
+    position: np.ndarray
+    quaternion_xyzw: np.ndarray
+
+    def matrix(self) -> np.ndarray:
+        """The pose as a 4 x 4 homogeneous matrix (gripper frame to ``frame_id``)."""
+        return np.array(matrix_from_translation_quaternion(self.position, self.quaternion_xyzw))
+
+    @classmethod
+    def _from_json(cls, v: Dict[str, Any]) -> "Pose":
+        return cls(v["frame_id"], np.array(v["position_m"]), np.array(v["quaternion_xyzw"]))
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """One object's grasp (every field of the CLI's JSON). ``object`` indexes the objects of the
+    frame; its pixels are ``object + 1`` in :attr:`Detections.labels`."""
+
+    object: int
+    source: str
+    """``"segmentation"``, or ``"depth"`` for a raised patch of the depth no detection covered."""
+    score: float
+    bbox: np.ndarray
+    """``[x1, y1, x2, y2]``, pixels."""
+    mask_area: int
+    pixel: np.ndarray
+    """The grasp centre ``[x, y]``, pixels."""
+    angle_rad: float
+    """The gripper's rotation in the image (GR-ConvNet's convention, counter-clockwise, rows down)."""
+    width_open_px: float
+    width_close_px: float
+    quality: float
+    camera_xyz_m: np.ndarray
+    robot_xyz_m: np.ndarray
+    robot_yaw_rad: float
+    """The closing axis's angle about the robot's z axis, in (-pi/2, pi/2]."""
+    width_open_m: float
+    width_close_m: float
+    """The closing width, lambda x the opening width (0.4 by default)."""
+    camera_pose: Pose
+    robot_pose: Pose
+    approach_offset_m: float
+    pre_grasp_camera_xyz_m: np.ndarray
+    """The pre-grasp position: ``approach_offset_m`` back along the approach axis."""
+    pre_grasp_robot_xyz_m: np.ndarray
+
+    @classmethod
+    def _from_json(cls, g: Dict[str, Any]) -> "Grasp":
+        a = np.array
+        return cls(
+            object=g["object"],
+            source=g["source"],
+            score=g["score"],
+            bbox=a(g["bbox"]),
+            mask_area=g["mask_area"],
+            pixel=a([g["pixel"]["x"], g["pixel"]["y"]]),
+            angle_rad=g["angle_rad"],
+            width_open_px=g["width_open_px"],
+            width_close_px=g["width_close_px"],
+            quality=g["quality"],
+            camera_xyz_m=a(g["camera_xyz_m"]),
+            robot_xyz_m=a(g["robot_xyz_m"]),
+            robot_yaw_rad=g["robot_yaw_rad"],
+            width_open_m=g["width_open_m"],
+            width_close_m=g["width_close_m"],
+            camera_pose=Pose._from_json(g["pose"]["camera"]),
+            robot_pose=Pose._from_json(g["pose"]["robot"]),
+            approach_offset_m=g["pre_grasp"]["approach_offset_m"],
+            pre_grasp_camera_xyz_m=a(g["pre_grasp"]["camera_xyz_m"]),
+            pre_grasp_robot_xyz_m=a(g["pre_grasp"]["robot_xyz_m"]),
+        )
+
+
+class Detections:
+    """What :meth:`Detector.detect` returns: the grasps (highest object first), the instance label
+    image, and the whole result as the CLI's JSON (:meth:`to_dict`)."""
+
+    grasps: List[Grasp]
+    labels: np.ndarray
+    """H x W uint16: 0 background, ``k + 1`` the pixels of object ``k``."""
+    timings_ms: Dict[str, float]
+
+    def __init__(self, native: Any):
+        self._native = native
+        self._dict: Dict[str, Any] = json.loads(native.json)
+        self.grasps = [Grasp._from_json(g) for g in self._dict["grasps"]]
+        self.labels = native.labels
+        self.timings_ms = dict(self._dict["timings_ms"])
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The result as ``ssgd detect`` writes it (a fresh copy)."""
+        return json.loads(self._native.json)
+
+    def overlay(self) -> np.ndarray:
+        """``ssgd detect --overlay``'s picture as an H x W x 3 uint8 RGB array (to show live)."""
+        return self._native.overlay()
+
+    def save_overlay(self, path: str) -> None:
+        """Writes ``ssgd detect --overlay``'s picture (masks, each grasp's box, closing line and
+        rank) as a PNG, whole or not at all."""
+        self._native.save_overlay(str(path))
+
+    def __len__(self) -> int:
+        return len(self.grasps)
+
+    def __repr__(self) -> str:
+        return f"Detections({len(self.grasps)} grasps, {self._dict['objects_detected']} objects)"
+
+
+def _camera_matrix(K: Union[Intrinsics, Any]) -> np.ndarray:
+    if isinstance(K, Intrinsics):
+        return K.matrix()
+    m = np.asarray(K, dtype=np.float64)
+    if m.shape != (3, 3):
+        raise ValueError(f"K has shape {m.shape}, expected a 3 x 3 matrix or an ssgd.Intrinsics")
+    return np.ascontiguousarray(m)
+
+
+def _extrinsic(T: Any) -> Optional[np.ndarray]:
+    if T is None:
+        return None
+    if isinstance(T, (tuple, list)) and len(T) == 2 and np.asarray(T[0]).shape == (3,):
+        translation, quaternion = T
+        return np.array(matrix_from_translation_quaternion(translation, quaternion))
+    m = np.asarray(T, dtype=np.float64)
+    if m.shape != (4, 4):
+        raise ValueError(
+            f"T_robot_camera has shape {m.shape}: expected a 4 x 4 matrix or (translation [x, y, z], quaternion [x, y, z, w])"
+        )
+    return np.ascontiguousarray(m)
+
+
+class Detector:
+    """The SS-GD cascade, loaded once and reused across frames.
+
+    ``seg_weights`` / ``grasp_weights``: safetensors files, or None for the shipped models (built
+    into the package). ``backend``: ``"auto"`` (a hardware GPU, else the CPU), ``"gpu"`` (any
+    adapter, a software one included) or ``"cpu"``. The options are the CLI's: ``score_thresh``
+    (None: the weights' own), ``nms_thresh``, ``mask_thresh``, ``detections``, ``min_size`` /
+    ``max_size`` (None: the weights' own), ``crop_size``, ``lambda_`` (closing / opening width),
+    ``duplicate_overlap``, ``workspace_prior`` and ``depth_objects`` (the support-plane prior),
+    ``plane_tolerance`` and ``min_height`` (metres), ``approach_offset`` (pre-grasp standoff,
+    metres), ``max_width`` (the gripper's largest opening, metres: wider grasps are dropped),
+    ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names).
+
+    A Detector is used from one thread at a time (a second thread calling :meth:`detect` while
+    one runs gets a RuntimeError; make one Detector per thread). The GIL is released while it
+    runs, so other Python threads go on.
+    """
+
+    def __init__(
+        self,
+        seg_weights: Optional[str] = None,
+        grasp_weights: Optional[str] = None,
+        backend: str = "auto",
+        *,
+        score_thresh: Optional[float] = None,
+        nms_thresh: float = 0.5,
+        mask_thresh: float = 0.5,
+        detections: int = 100,
+        min_size: Optional[int] = None,
+        max_size: Optional[int] = None,
+        crop_size: int = 224,
+        lambda_: float = 0.4,
+        duplicate_overlap: float = 0.6,
+        workspace_prior: bool = True,
+        depth_objects: bool = True,
+        plane_tolerance: float = 0.008,
+        min_height: float = 0.012,
+        approach_offset: float = 0.1,
+        max_width: Optional[float] = None,
+        camera_frame_id: str = "camera_color_optical_frame",
+        robot_frame_id: str = "base_link",
+    ):
+        self._native = _ssgd.Detector(
+            None if seg_weights is None else str(seg_weights),
+            None if grasp_weights is None else str(grasp_weights),
+            backend,
+            score_thresh=score_thresh,
+            nms_thresh=nms_thresh,
+            mask_thresh=mask_thresh,
+            detections=detections,
+            min_size=min_size,
+            max_size=max_size,
+            crop_size=crop_size,
+            lambda_=lambda_,
+            duplicate_overlap=duplicate_overlap,
+            workspace_prior=workspace_prior,
+            depth_objects=depth_objects,
+            plane_tolerance=plane_tolerance,
+            min_height=min_height,
+            approach_offset=approach_offset,
+            max_width=max_width,
+            camera_frame_id=camera_frame_id,
+            robot_frame_id=robot_frame_id,
+        )
+
+    @property
+    def backend(self) -> str:
+        """``"cpu"`` or ``"gpu"``."""
+        return self._native.backend
+
+    @property
+    def adapter(self) -> str:
+        """The GPU adapter's name, or ``"cpu"``."""
+        return self._native.adapter
+
+    def detect(
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray,
+        K: Union[Intrinsics, Any],
+        T_robot_camera: Any = None,
+        depth_scale: float = 0.001,
+    ) -> Detections:
+        """One grasp per object of an RGB-D frame.
+
+        ``rgb``: uint8 H x W x 3 (RGB order). ``depth``: registered to the colour image, H x W,
+        either uint16 in units of ``depth_scale`` metres (0.001: millimetres, as a RealSense gives
+        it) or float32 metres; 0 or NaN is a hole. ``K``: the 3 x 3 camera matrix or an
+        :class:`Intrinsics`. ``T_robot_camera``: the camera's pose in the robot frame, a 4 x 4
+        matrix or ``(translation, quaternion_xyzw)``; None: the robot frame is the camera frame.
+
+        Raises ValueError for bad arrays, shapes, dtypes, intrinsics, an implausible depth (median
+        outside 0.1 - 5 m: the likely unit mistake is named) or a non-rigid transform, and
+        RuntimeError for GPU errors.
+        """
+        rgb = np.asarray(rgb)
+        if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise ValueError(f"rgb must be uint8 H x W x 3, got {rgb.dtype} {rgb.shape}")
+        depth = np.asarray(depth)
+        if depth.ndim == 3 and depth.shape[2] == 1:
+            depth = depth[:, :, 0]
+        if depth.ndim != 2:
+            raise ValueError(f"depth must be H x W, got shape {depth.shape}")
+        kwargs: Dict[str, Any] = {}
+        if depth.dtype == np.uint16:
+            kwargs["depth_u16"] = np.ascontiguousarray(depth)
+        elif depth.dtype == np.float32:
+            kwargs["depth_f32"] = np.ascontiguousarray(depth)
+        else:
+            raise ValueError(
+                f"depth must be uint16 (units of depth_scale metres) or float32 (metres), got {depth.dtype}"
+            )
+        native = self._native.detect(
+            np.ascontiguousarray(rgb),
+            _camera_matrix(K),
+            t_robot_camera=_extrinsic(T_robot_camera),
+            depth_scale=float(depth_scale),
+            **kwargs,
+        )
+        return Detections(native)
+
+    def __repr__(self) -> str:
+        return f"ssgd.Detector(backend={self.backend!r}, adapter={self.adapter!r})"
+
+
+def read_frame(rgb: str, depth: str, depth_scale: float = 0.001) -> Tuple[np.ndarray, np.ndarray]:
+    """Reads an RGB image (PNG, JPEG) and a depth file (16-bit PNG in units of ``depth_scale``
+    metres, float32 TIFF or ``.npy`` in metres) as ``ssgd detect`` does: ``(rgb uint8 H x W x 3,
+    depth float32 H x W metres)``, holes left as 0."""
+    return _ssgd.read_frame(str(rgb), str(depth), float(depth_scale))
+
+
+def read_camera(path: str) -> Intrinsics:
+    """Reads a ``camera.json`` (``{"fx", "fy", "cx", "cy", "width", "height"}``)."""
+    fx, fy, cx, cy, _w, _h = _ssgd.read_camera(str(path))
+    return Intrinsics(fx, fy, cx, cy)
+
+
+def read_extrinsic(path: str) -> np.ndarray:
+    """Reads an extrinsic file (``{"T_robot_camera": 4x4}``, translation + ``quaternion_xyzw``, or
+    TF's translation + rotation): the 4 x 4 matrix ``T_robot_camera``."""
+    return np.array(_ssgd.read_extrinsic(str(path)))
+
+
+def adapters() -> List[Dict[str, Any]]:
+    """The GPU adapters wgpu finds, best first (what ``ssgd info`` lists)."""
+    return json.loads(_ssgd.adapters_json())
+
+
+def weights_origin() -> List[Tuple[str, str]]:
+    """Where each shipped model comes from: built into the package, or ``$SSGD_WEIGHTS_DIR``."""
+    return [tuple(x) for x in _ssgd.weights_origin()]
+
+
+def matrix_from_translation_quaternion(translation: Sequence[float], quaternion_xyzw: Sequence[float]) -> List[List[float]]:
+    """The 4 x 4 matrix of a translation (metres) and a unit quaternion ``(x, y, z, w)``."""
+    return _ssgd.matrix_from_translation_quaternion([float(v) for v in translation], [float(v) for v in quaternion_xyzw])
+
+
+def translation_quaternion_from_matrix(matrix: Any) -> Tuple[List[float], List[float]]:
+    """The translation and unit quaternion ``(x, y, z, w)``, ``w >= 0``, of a rigid 4 x 4 matrix."""
+    m = np.asarray(matrix, dtype=np.float64)
+    if m.shape != (4, 4):
+        raise ValueError(f"matrix has shape {m.shape}, expected 4 x 4")
+    return _ssgd.translation_quaternion_from_matrix(m.tolist())

@@ -1,0 +1,62 @@
+"""Type stubs of the native module (the documented interface is ``ssgd``'s own classes)."""
+
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+__version__: str
+
+class Detector:
+    def __init__(
+        self,
+        seg_weights: Optional[str] = None,
+        grasp_weights: Optional[str] = None,
+        backend: str = "auto",
+        score_thresh: Optional[float] = None,
+        nms_thresh: float = 0.5,
+        mask_thresh: float = 0.5,
+        detections: int = 100,
+        min_size: Optional[int] = None,
+        max_size: Optional[int] = None,
+        crop_size: int = 224,
+        lambda_: float = 0.4,
+        duplicate_overlap: float = 0.6,
+        workspace_prior: bool = True,
+        depth_objects: bool = True,
+        plane_tolerance: float = 0.008,
+        min_height: float = 0.012,
+        approach_offset: float = 0.1,
+        max_width: Optional[float] = None,
+        camera_frame_id: str = "camera_color_optical_frame",
+        robot_frame_id: str = "base_link",
+    ) -> None: ...
+    @property
+    def backend(self) -> str: ...
+    @property
+    def adapter(self) -> str: ...
+    def detect(
+        self,
+        rgb: np.ndarray,
+        k: np.ndarray,
+        depth_u16: Optional[np.ndarray] = None,
+        depth_f32: Optional[np.ndarray] = None,
+        t_robot_camera: Optional[np.ndarray] = None,
+        depth_scale: float = 0.001,
+    ) -> NativeDetections: ...
+
+class NativeDetections:
+    @property
+    def json(self) -> str: ...
+    @property
+    def labels(self) -> np.ndarray: ...
+    def overlay(self) -> np.ndarray: ...
+    def save_overlay(self, path: str) -> None: ...
+
+def read_frame(rgb: str, depth: str, depth_scale: float = 0.001) -> Tuple[np.ndarray, np.ndarray]: ...
+def read_camera(path: str) -> Tuple[float, float, float, float, int, int]: ...
+def read_extrinsic(path: str) -> List[List[float]]: ...
+
+def adapters_json() -> str: ...
+def matrix_from_translation_quaternion(translation: List[float], quaternion_xyzw: List[float]) -> List[List[float]]: ...
+def translation_quaternion_from_matrix(matrix: List[List[float]]) -> Tuple[List[float], List[float]]: ...
+def weights_origin() -> List[Tuple[str, str]]: ...

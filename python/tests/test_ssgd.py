@@ -1,0 +1,264 @@
+"""The Python package: the same result as the CLI, frames and units of the poses, the extrinsic's
+two forms, errors as Python exceptions, the GIL released, flat memory, the RealSense conversion,
+and the example script."""
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import ssgd
+from ssgd.realsense import frame_arrays
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+EX = os.path.join(ROOT, "examples", "scene_pile")
+SSGD_BIN = os.environ.get("SSGD_BIN", os.path.join(ROOT, "target", "release", "ssgd"))
+
+
+@pytest.fixture(scope="module")
+def frame():
+    rgb, depth = ssgd.read_frame(os.path.join(EX, "rgb.png"), os.path.join(EX, "depth.png"))
+    return rgb, depth, ssgd.read_camera(os.path.join(EX, "camera.json"))
+
+
+@pytest.fixture(scope="module")
+def detector():
+    return ssgd.Detector(backend="cpu")
+
+
+def strip_timings(d):
+    d = dict(d)
+    d.pop("timings_ms")
+    return d
+
+
+def test_the_result_is_the_clis(tmp_path, frame, detector):
+    assert os.path.isfile(SSGD_BIN), f"build the CLI first (cargo build --release): {SSGD_BIN}"
+    out = tmp_path / "cli.json"
+    subprocess.run(
+        [SSGD_BIN, "detect", "--rgb", os.path.join(EX, "rgb.png"), "--depth", os.path.join(EX, "depth.png"),
+         "--camera", os.path.join(EX, "camera.json"), "--backend", "cpu", "--json", str(out)],
+        check=True, capture_output=True,
+    )
+    cli = json.loads(out.read_text())
+    rgb, depth, K = frame
+    py = detector.detect(rgb, depth, K).to_dict()
+    assert strip_timings(py) == strip_timings(cli)
+    # uint16 millimetres with the depth scale give the same metres as the CLI's PNG reading.
+    mm = np.round(depth * 1000).astype(np.uint16)
+    assert strip_timings(detector.detect(rgb, mm, K.matrix(), depth_scale=0.001).to_dict()) == strip_timings(cli)
+    assert len(cli["grasps"]) == 10
+
+
+def test_grasps_labels_and_overlay(tmp_path, frame, detector):
+    rgb, depth, K = frame
+    r = detector.detect(rgb, depth, K)
+    assert r.labels.shape == depth.shape and r.labels.dtype == np.uint16
+    for g in r.grasps:
+        x, y = np.round(g.pixel).astype(int)
+        assert isinstance(g.camera_xyz_m, np.ndarray) and g.camera_xyz_m.shape == (3,)
+        assert r.labels[y, x] in (0, g.object + 1) or g.source == "depth"
+        # lambda is applied to the pixel width in f32: equal to f32 precision.
+        assert abs(g.width_close_m - 0.4 * g.width_open_m) <= 1e-6 * g.width_open_m
+    heights = [g.camera_xyz_m[2] for g in r.grasps]
+    assert heights == sorted(heights), "highest object (nearest the camera) first"
+    overlay = r.overlay()
+    assert overlay.shape == rgb.shape and overlay.dtype == np.uint8 and (overlay != rgb).any()
+    r.save_overlay(str(tmp_path / "o.png"))
+    assert (tmp_path / "o.png").stat().st_size > 1000
+
+
+def rotation(q):
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def test_pose_frames_and_units(frame, detector):
+    rgb, depth, K = frame
+    # A camera looking down from 0.9 m, rotated about the vertical: given as (translation, quaternion).
+    a = 0.7
+    q = [np.sin(np.pi / 2) * np.cos(a), np.sin(np.pi / 2) * np.sin(a), 0.0, np.cos(np.pi / 2)]
+    q = list(np.array(q) / np.linalg.norm(q))
+    T = np.array(ssgd.matrix_from_translation_quaternion([0.4, -0.1, 0.9], q))
+    r_tq = detector.detect(rgb, depth, K, T_robot_camera=([0.4, -0.1, 0.9], q))
+    r_m = detector.detect(rgb, depth, K, T_robot_camera=T)
+    assert strip_timings(r_tq.to_dict()) == strip_timings(r_m.to_dict())
+    for g in r_m.grasps:
+        Rc = rotation(g.camera_pose.quaternion_xyzw)
+        assert np.allclose(Rc.T @ Rc, np.eye(3), atol=1e-9) and g.camera_pose.quaternion_xyzw[3] >= 0
+        assert np.allclose(Rc[:, 2], [0, 0, 1], atol=1e-9), "z is the approach: the optical axis"
+        # y, the closing axis, projects onto the image grasp line (cos θ, -sin θ).
+        p = g.camera_pose.position
+        ends = [p, p + 0.01 * Rc[:, 1]]
+        uv = [np.array([K.fx * e[0] / e[2] + K.cx, K.fy * e[1] / e[2] + K.cy]) for e in ends]
+        d = (uv[1] - uv[0]) / np.linalg.norm(uv[1] - uv[0])
+        assert np.allclose(d, [np.cos(g.angle_rad), -np.sin(g.angle_rad)], atol=1e-6)
+        assert np.allclose(p, g.camera_xyz_m) and np.allclose(g.pixel, uv[0], atol=0.51)
+        # The robot pose is T_robot_camera times the camera pose.
+        Mc, Mr = g.camera_pose.matrix(), g.robot_pose.matrix()
+        assert np.allclose(T @ Mc, Mr, atol=1e-9)
+        assert g.camera_pose.frame_id == "camera_color_optical_frame" and g.robot_pose.frame_id == "base_link"
+        assert np.allclose(g.pre_grasp_camera_xyz_m, p - 0.1 * Rc[:, 2])
+
+
+def test_extrinsic_round_trip():
+    t, q = [0.3, -0.2, 1.1], [0.1, -0.7, 0.2, 0.677]
+    q = list(np.array(q) / np.linalg.norm(q))
+    M = ssgd.matrix_from_translation_quaternion(t, q)
+    t2, q2 = ssgd.translation_quaternion_from_matrix(M)
+    assert np.allclose(t, t2) and np.allclose(q, q2, atol=1e-12)
+    with pytest.raises(ValueError, match="length"):
+        ssgd.matrix_from_translation_quaternion(t, [0, 0, 0, 3])
+
+
+def test_bad_input_is_a_python_exception(frame, detector):
+    rgb, depth, K = frame
+    cases = [
+        ((rgb.astype(np.float32), depth, K), "uint8"),
+        ((rgb[:, :, :2], depth, K), "H x W x 3"),
+        ((rgb, depth[:100], K), "depth has shape"),
+        ((rgb, depth.astype(np.float64), K), "float32"),
+        ((rgb, depth, np.eye(2)), "3 x 3"),
+        ((rgb, depth, np.full((3, 3), np.nan)), "finite"),
+        ((rgb, np.ones_like(depth, dtype=np.uint16), K), "metres read as millimetres"),
+        ((rgb, depth * 1000, K), "millimetres given as metres"),
+        ((rgb, np.zeros_like(depth), K), "no valid pixel"),
+    ]
+    for args, message in cases:
+        with pytest.raises(ValueError, match=message):
+            detector.detect(*args)
+    with pytest.raises(ValueError, match="not a rigid transform"):
+        detector.detect(rgb, depth, K, T_robot_camera=np.diag([2.0, 1, 1, 1]))
+    with pytest.raises(ValueError, match="backend"):
+        ssgd.Detector(backend="tpu")
+    with pytest.raises(ValueError, match="--lambda"):
+        ssgd.Detector(backend="cpu", lambda_=1.5)
+    with pytest.raises(ValueError, match="not found"):
+        ssgd.Detector(seg_weights="/no/such/file.safetensors", backend="cpu")
+
+
+def small(frame):
+    rgb, depth, K = frame
+    return np.ascontiguousarray(rgb[160:320, 240:400]), np.ascontiguousarray(depth[160:320, 240:400]), \
+        ssgd.Intrinsics(K.fx, K.fy, K.cx - 240, K.cy - 160)
+
+
+def test_the_gil_is_released_during_detect(frame, detector):
+    rgb, depth, K = frame
+    ticks, stop = [0], threading.Event()
+
+    def count():
+        while not stop.is_set():
+            ticks[0] += 1
+            time.sleep(0.001)
+
+    t = threading.Thread(target=count)
+    t.start()
+    start = time.perf_counter()
+    detector.detect(rgb, depth, K)
+    elapsed = time.perf_counter() - start
+    during = ticks[0]
+    stop.set()
+    t.join()
+    # A thread that sleeps 1 ms per tick reaches at least a fifth of elapsed / 1 ms while the GIL
+    # is free; held for the whole call, it would not tick at all.
+    assert during > 0.2 * elapsed / 0.001, f"{during} ticks in {elapsed:.2f} s"
+
+
+def test_one_thread_at_a_time(frame, detector):
+    rgb, depth, K = frame
+    errors = []
+    t = threading.Thread(target=lambda: detector.detect(rgb, depth, K))
+    t.start()
+    time.sleep(0.2)
+    try:
+        detector.detect(*small(frame))
+    except RuntimeError as e:
+        errors.append(str(e))
+    t.join()
+    assert errors and "one thread at a time" in errors[0]
+
+
+def rss_mib():
+    with open("/proc/self/status") as f:
+        return next(int(l.split()[1]) for l in f if l.startswith("VmRSS:")) / 1024
+
+
+def test_memory_is_flat_over_100_calls(frame):
+    det = ssgd.Detector(backend="cpu", min_size=128, max_size=160, crop_size=64)
+    args = small(frame)
+    first = det.detect(*args).to_dict()
+    for i in range(100):
+        r = det.detect(*args)
+        if i == 9:
+            warm = rss_mib()
+    grown = rss_mib() - warm
+    assert strip_timings(r.to_dict()) == strip_timings(first)
+    assert grown < 16, f"resident memory grew {grown:.1f} MiB over 90 calls"
+
+
+class FakeIntrinsics:
+    fx, fy, ppx, ppy = 615.0, 614.0, 319.5, 239.5
+
+
+class FakeProfile:
+    def __init__(self, fmt):
+        self.fmt = fmt
+
+    def as_video_stream_profile(self):
+        return self
+
+    def get_intrinsics(self):
+        return FakeIntrinsics()
+
+    def format(self):
+        return self.fmt
+
+
+class FakeFrame:
+    """What pyrealsense2's frames offer: get_data() (a buffer) and get_profile()."""
+
+    def __init__(self, data, fmt):
+        self.data, self.profile = data, FakeProfile(fmt)
+
+    def get_data(self):
+        return memoryview(self.data)
+
+    def get_profile(self):
+        return self.profile
+
+
+def test_realsense_frames_convert(frame, detector):
+    rgb, depth, _ = frame
+    mm = np.round(depth * 1000).astype(np.uint16)
+    bgr = np.ascontiguousarray(rgb[:, :, ::-1])
+    got_rgb, got_depth, K = frame_arrays(FakeFrame(bgr, "format.bgr8"), FakeFrame(mm, "format.z16"))
+    assert (got_rgb == rgb).all() and (got_depth == mm).all() and got_depth.dtype == np.uint16
+    assert K == ssgd.Intrinsics(615.0, 614.0, 319.5, 239.5)
+    assert len(detector.detect(got_rgb, got_depth, K, depth_scale=0.001).grasps) > 0
+    with pytest.raises(ValueError, match="align the depth"):
+        frame_arrays(FakeFrame(rgb, "format.rgb8"), FakeFrame(mm[:100], "format.z16"))
+
+
+def test_info():
+    names = [a["name"] for a in ssgd.adapters()]
+    print("adapters:", names)
+    origin = dict(ssgd.weights_origin())
+    assert set(origin) == {"ssgd_seg.safetensors", "ssgd_grasp.safetensors"}
+
+
+def test_the_example_script_runs(tmp_path):
+    out = tmp_path / "overlay.png"
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "examples", "python", "detect_files.py"), "--backend", "cpu",
+                        "--overlay", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "10 grasps" in r.stdout and out.stat().st_size > 1000
