@@ -2,6 +2,9 @@
 //! CLI, the library and the Python package, and the instance label image.
 
 use crate::grasp::pose::Pose;
+use crate::grasp::stage::{GraspRun, ObjectGrasp};
+use crate::models::segmentation::{Detection, SegOutput};
+use crate::models::GraspArch;
 use crate::pipeline::{Detections, PoseOptions};
 use serde_json::{json, Value};
 
@@ -70,12 +73,61 @@ pub fn detections_json(d: &Detections, pose: &PoseOptions, backend: &str, adapte
     })
 }
 
-/// The instance image of a detection, `width x height` row-major: 0 is background, `k + 1` the
-/// pixels of object `k` ([`crate::pipeline::RobotGrasp::object`]) whose mask probability passes
-/// `mask_thresh`; where masks overlap the earlier (higher-scored) object keeps the pixel.
-pub fn label_image(d: &Detections, width: usize, height: usize, mask_thresh: f32) -> Vec<u16> {
+/// `ssgd segment`'s JSON: each detection's box, score and mask area.
+pub fn segmentation_json(out: &SegOutput, mask_thresh: f32, backend: &str, adapter: &str, w: usize, h: usize) -> Value {
+    let objects: Vec<Value> = out
+        .detections
+        .iter()
+        .enumerate()
+        .map(|(i, d)| json!({ "object": i, "bbox": d.bbox, "score": d.score, "mask_area": d.mask_prob.iter().filter(|&&p| p > mask_thresh).count() }))
+        .collect();
+    json!({ "backend": backend, "adapter": adapter, "image": { "width": w, "height": h }, "timings_ms": timings_json(&out.timings_ms), "objects": objects })
+}
+
+/// The JSON record of one grasp of the grasp stage alone.
+pub fn stage_grasp_json(g: &ObjectGrasp) -> Value {
+    let i = &g.grasp;
+    json!({
+        "object": g.object,
+        "bbox": g.bbox,
+        "mask_area": g.mask_area,
+        "pixel": { "x": i.x, "y": i.y },
+        "angle_rad": i.angle,
+        "width_open_px": i.width_open,
+        "width_close_px": i.width_close,
+        "jaw_px": i.jaw,
+        "quality": i.quality,
+        "rectangle": i.rectangle(),
+    })
+}
+
+/// `ssgd grasp`'s JSON: the network, the depth holes filled and the grasps in pixels.
+pub fn grasp_stage_json(
+    run: &GraspRun,
+    arch: GraspArch,
+    holes: usize,
+    backend: &str,
+    adapter: &str,
+    w: usize,
+    h: usize,
+) -> Value {
+    json!({
+        "backend": backend,
+        "adapter": adapter,
+        "model": arch,
+        "image": { "width": w, "height": h },
+        "depth_holes_filled": holes,
+        "timings_ms": timings_json(&run.timings_ms),
+        "grasps": run.grasps.iter().map(stage_grasp_json).collect::<Vec<_>>(),
+    })
+}
+
+/// The instance image of detections, `width x height` row-major: 0 is background, `k + 1` the
+/// pixels of object `k` (for the cascade [`crate::pipeline::RobotGrasp::object`]) whose mask
+/// probability passes `mask_thresh`; where masks overlap the earlier (higher-scored) keeps the pixel.
+pub fn label_image(objects: &[Detection], width: usize, height: usize, mask_thresh: f32) -> Vec<u16> {
     let mut labels = vec![0u16; width * height];
-    for (k, o) in d.objects.iter().enumerate().take(u16::MAX as usize - 1) {
+    for (k, o) in objects.iter().enumerate().take(u16::MAX as usize - 1) {
         for (l, &p) in labels.iter_mut().zip(&o.mask_prob) {
             if *l == 0 && p > mask_thresh {
                 *l = k as u16 + 1;

@@ -257,10 +257,11 @@ impl<B: Backend> Detector<B> {
         self.grasp.arch()
     }
 
-    /// Runs the cascade on one frame.
+    /// Runs the cascade on one frame. Its `timings_ms` end with `total`: the whole call, the
+    /// release of its intermediate tensors included.
     pub fn detect(&self, frame: &RgbdFrame) -> Result<Detections> {
-        let b = &self.backend;
         let (w, h) = (frame.width, frame.height);
+        let t_all = Instant::now();
         frame.check_depth_units()?;
         let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
         if (intr.width, intr.height) != (w, h) {
@@ -269,7 +270,15 @@ impl<B: Backend> Detector<B> {
                 intr.width, intr.height
             )));
         }
-        let t_all = Instant::now();
+        let mut d = self.cascade(frame, &intr)?;
+        d.timings_ms.push(("total".to_string(), ms(t_all)));
+        Ok(d)
+    }
+
+    /// The cascade's stages (the intermediate tensors are freed when it returns).
+    fn cascade(&self, frame: &RgbdFrame, intr: &Intrinsics) -> Result<Detections> {
+        let b = &self.backend;
+        let (w, h) = (frame.width, frame.height);
         let mut timings = Vec::new();
         let t = Instant::now();
         let mut depth = frame.depth.clone();
@@ -293,13 +302,13 @@ impl<B: Backend> Detector<B> {
         }
         let t = Instant::now();
         let (mut objects, mut device_masks, dropped, support) =
-            self.workspace_filter(seg.detections, device_masks, &frame.depth, &intr, w, h)?;
+            self.workspace_filter(seg.detections, device_masks, &frame.depth, intr, w, h)?;
         let mut depth_objects = 0;
         if let (Some(plane), true) = (&support, self.opts.workspace.depth_objects) {
             let masks: Vec<Vec<bool>> =
                 objects.iter().map(|o| o.mask_prob.iter().map(|&p| p > self.opts.seg.mask_thresh).collect()).collect();
             let min_area = (self.opts.workspace.min_object_px * (w * h) as f64 / (640.0 * 480.0)).ceil() as usize;
-            let found = self.opts.workspace.uncovered_objects(&frame.depth, w, &intr, plane, &masks, min_area.max(1));
+            let found = self.opts.workspace.uncovered_objects(&frame.depth, w, intr, plane, &masks, min_area.max(1));
             if !found.is_empty() {
                 let m = 28;
                 let host = Tensor::new(&[found.len(), m, m], found.iter().flat_map(|o| o.box_mask(w, m)).collect())?;
@@ -318,7 +327,6 @@ impl<B: Backend> Detector<B> {
         }
         timings.push(("workspace_prior".to_string(), ms(t)));
         let Some(device_masks) = device_masks else {
-            timings.push(("total".to_string(), ms(t_all)));
             return Ok(Detections {
                 grasps: Vec::new(),
                 objects,
@@ -394,7 +402,7 @@ impl<B: Backend> Detector<B> {
         let mut grasps = Vec::new();
         for (i, g) in image_grasps.into_iter().enumerate() {
             if let Some(g) = g {
-                grasps.push(self.robot_grasp(i, &objects[i], g, &intr, &frame.depth, &depth, w, h));
+                grasps.push(self.robot_grasp(i, &objects[i], g, intr, &frame.depth, &depth, w, h));
             }
         }
         let found = grasps.len();
@@ -410,7 +418,6 @@ impl<B: Backend> Detector<B> {
             grasps.sort_by(|a, b| b.robot_xyz_m[2].total_cmp(&a.robot_xyz_m[2]));
         }
         timings.push(("decode_and_transform".to_string(), ms(t)));
-        timings.push(("total".to_string(), ms(t_all)));
         if self.opts.keep_tensors {
             for (k, name) in ["grasp.pos", "grasp.cos", "grasp.sin", "grasp.width", "grasp.crop_mask", "grasp.input"]
                 .iter()

@@ -12,6 +12,7 @@ use ssgd::camera::{Extrinsic, Intrinsics};
 use ssgd::cli::args::{BackendArgs, CascadeArgs, GraspOptions, SegOptions, SegWeightsArgs, WorkspaceArgs};
 use ssgd::cli::{backend_labels, AnyBackend, BackendChoice};
 use ssgd::frame::RgbdFrame;
+use ssgd::models::segmentation::SegmentationModel;
 use ssgd::pipeline::{Detections, DetectorOptions, PoseOptions};
 use ssgd::weights::Shipped;
 use std::path::PathBuf;
@@ -205,32 +206,10 @@ impl Detector {
         t_robot_camera: Option<PyReadonlyArray2<'py, f64>>,
         depth_scale: f64,
     ) -> PyResult<NativeDetections> {
-        let [h, w, c] = rgb.shape() else { unreachable!("a 3-d array") };
-        let (h, w) = (*h, *w);
-        if *c != 3 {
-            return Err(PyValueError::new_err(format!("rgb has shape {:?}, expected H x W x 3", rgb.shape())));
-        }
-        let depth: Vec<f32> = match (&depth_u16, &depth_f32) {
-            (Some(d), None) => {
-                if !(depth_scale.is_finite() && depth_scale > 0.0) {
-                    return Err(PyValueError::new_err(format!(
-                        "depth_scale {depth_scale} must be a positive number of metres per unit"
-                    )));
-                }
-                check_depth_shape(d.shape(), h, w)?;
-                // As `ssgd detect` scales a PNG depth: in f32, so that both give the same metres.
-                let scale = depth_scale as f32;
-                d.as_array().iter().map(|&v| v as f32 * scale).collect()
-            }
-            (None, Some(d)) => {
-                check_depth_shape(d.shape(), h, w)?;
-                d.as_array().iter().copied().collect()
-            }
-            _ => return Err(PyValueError::new_err("give the depth as uint16 (with depth_scale) or as float32 metres")),
-        };
+        let frame = frame_from_arrays(&rgb, depth_u16.as_ref(), depth_f32.as_ref(), depth_scale)?;
+        let (w, h) = (frame.width, frame.height);
         let camera = intrinsics(&k, w, h)?;
         let extrinsic = extrinsic(t_robot_camera)?;
-        let frame = RgbdFrame::new(w, h, rgb.as_array().iter().copied().collect(), depth).map_err(py_err)?;
         let mut guard = match self.engine.try_lock() {
             Ok(g) => g,
             Err(TryLockError::WouldBlock) => {
@@ -247,7 +226,7 @@ impl Detector {
                 let d = engine.detect(&frame, camera, extrinsic)?;
                 let opts = engine.options();
                 let json = ssgd::output::detections_json(&d, &opts.pose, backend, adapter, w, h).to_string();
-                let labels = ssgd::output::label_image(&d, w, h, opts.seg.mask_thresh);
+                let labels = ssgd::output::label_image(&d.objects, w, h, opts.seg.mask_thresh);
                 Ok((json, labels, opts.seg.mask_thresh, d))
             })
             .map_err(py_err)?;
@@ -299,6 +278,105 @@ impl NativeDetections {
     }
 }
 
+/// The segmentation alone on an RGB image: `ssgd segment`'s JSON and the H x W uint16 label image.
+#[pyfunction]
+#[pyo3(signature = (rgb, seg_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5, mask_thresh=0.5,
+    detections=100, min_size=None, max_size=None))]
+#[allow(clippy::too_many_arguments)]
+fn segment<'py>(
+    py: Python<'py>,
+    rgb: PyReadonlyArray3<'py, u8>,
+    seg_weights: Option<PathBuf>,
+    backend: &str,
+    score_thresh: Option<f32>,
+    nms_thresh: f32,
+    mask_thresh: f32,
+    detections: usize,
+    min_size: Option<usize>,
+    max_size: Option<usize>,
+) -> PyResult<(String, Bound<'py, PyArray2<u16>>)> {
+    let choice = backend_choice(backend)?;
+    if detections == 0 {
+        return Err(PyValueError::new_err("detections must be at least 1"));
+    }
+    let [h, w, c] = rgb.shape() else { unreachable!("a 3-d array") };
+    let (h, w) = (*h, *w);
+    if *c != 3 {
+        return Err(PyValueError::new_err(format!("rgb has shape {:?}, expected H x W x 3", rgb.shape())));
+    }
+    ssgd::frame::check_side(w, h, "rgb").map_err(py_err)?;
+    let image = ssgd::frame::image_tensor(w, h, &rgb.as_array().iter().copied().collect::<Vec<u8>>());
+    let seg = SegOptions { min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh };
+    let weights = SegWeightsArgs { seg_weights };
+    let (json, labels) = py
+        .allow_threads(|| -> ssgd::Result<(String, Vec<u16>)> {
+            let weights = weights.open()?;
+            let config = seg.config(&weights)?;
+            let any = AnyBackend::select(choice)?;
+            ssgd::with_backend!(&any, b => {
+                let model = SegmentationModel::load(b, &weights, config)?;
+                let out = model.forward(b, &image, false)?;
+                let (backend, adapter) = backend_labels(b);
+                let json = ssgd::output::segmentation_json(&out, mask_thresh, backend, &adapter, w, h).to_string();
+                Ok((json, ssgd::output::label_image(&out.detections, w, h, mask_thresh)))
+            })
+        })
+        .map_err(py_err)?;
+    Ok((json, labels.into_pyarray(py).reshape([h, w])?))
+}
+
+/// The grasp stage alone: one grasp per mask (H x W bool arrays), or without masks GR-ConvNet's
+/// peaks on the whole image; `ssgd grasp`'s JSON.
+#[pyfunction]
+#[pyo3(signature = (rgb, masks, depth_u16=None, depth_f32=None, depth_scale=0.001, grasp_weights=None,
+    backend="auto", crop_size=224, lambda_=0.4, max_grasps=1))]
+#[allow(clippy::too_many_arguments)]
+fn grasp<'py>(
+    py: Python<'py>,
+    rgb: PyReadonlyArray3<'py, u8>,
+    masks: Vec<PyReadonlyArray2<'py, bool>>,
+    depth_u16: Option<PyReadonlyArray2<'py, u16>>,
+    depth_f32: Option<PyReadonlyArray2<'py, f32>>,
+    depth_scale: f64,
+    grasp_weights: Option<PathBuf>,
+    backend: &str,
+    crop_size: usize,
+    lambda_: f32,
+    max_grasps: usize,
+) -> PyResult<String> {
+    let choice = backend_choice(backend)?;
+    let mut frame = frame_from_arrays(&rgb, depth_u16.as_ref(), depth_f32.as_ref(), depth_scale)?;
+    let (w, h) = (frame.width, frame.height);
+    let masks: Vec<ssgd::frame::Mask> = masks
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            if m.shape() != [h, w] {
+                return Err(PyValueError::new_err(format!("mask {i} has shape {:?}, the rgb is {h} x {w}", m.shape())));
+            }
+            ssgd::frame::Mask::new(w, h, m.as_array().iter().copied().collect()).map_err(py_err)
+        })
+        .collect::<PyResult<_>>()?;
+    let options = GraspOptions { grasp_weights, crop_size, lambda: lambda_ };
+    py.allow_threads(|| -> ssgd::Result<String> {
+        frame.check_depth_units()?;
+        let holes = ssgd::frame::fill_depth_holes(&mut frame.depth, w, h)?;
+        let weights = options.open()?;
+        let any = AnyBackend::select(choice)?;
+        ssgd::with_backend!(&any, b => {
+            let net = ssgd::models::GraspNetwork::load(b, &weights, None)?;
+            let arch = net.arch();
+            let mut stage = ssgd::grasp::stage::GraspStage::new(net);
+            stage.crop_size = crop_size;
+            stage.lambda = lambda_;
+            let run = if masks.is_empty() { stage.whole_image(b, &frame, max_grasps)? } else { stage.per_object(b, &frame, &masks)? };
+            let (backend, adapter) = backend_labels(b);
+            Ok(ssgd::output::grasp_stage_json(&run, arch, holes, backend, &adapter, w, h).to_string())
+        })
+    })
+    .map_err(py_err)
+}
+
 /// An RGB image (H x W x 3 uint8) and a depth map (H x W float32 metres).
 type FrameArrays<'py> = (Bound<'py, numpy::PyArray3<u8>>, Bound<'py, PyArray2<f32>>);
 
@@ -323,6 +401,43 @@ fn read_camera(path: PathBuf) -> PyResult<(f64, f64, f64, f64, usize, usize)> {
 #[pyfunction]
 fn read_extrinsic(path: PathBuf) -> PyResult<[[f64; 4]; 4]> {
     Ok(Extrinsic::load(&path).map_err(py_err)?.matrix())
+}
+
+/// A frame of an H x W x 3 uint8 RGB array and an H x W depth: uint16 in units of `depth_scale`
+/// metres (scaled in f32, as `ssgd detect` scales a PNG) or float32 metres.
+fn frame_from_arrays(
+    rgb: &PyReadonlyArray3<'_, u8>,
+    depth_u16: Option<&PyReadonlyArray2<'_, u16>>,
+    depth_f32: Option<&PyReadonlyArray2<'_, f32>>,
+    depth_scale: f64,
+) -> PyResult<RgbdFrame> {
+    let [h, w, c] = rgb.shape() else { unreachable!("a 3-d array") };
+    let (h, w) = (*h, *w);
+    if *c != 3 {
+        return Err(PyValueError::new_err(format!("rgb has shape {:?}, expected H x W x 3", rgb.shape())));
+    }
+    let depth: Vec<f32> = match (depth_u16, depth_f32) {
+        (Some(d), None) => {
+            if !(depth_scale.is_finite() && depth_scale > 0.0) {
+                return Err(PyValueError::new_err(format!(
+                    "depth_scale {depth_scale} must be a positive number of metres per unit"
+                )));
+            }
+            check_depth_shape(d.shape(), h, w)?;
+            let scale = depth_scale as f32;
+            match d.as_slice() {
+                Ok(v) => v.iter().map(|&v| v as f32 * scale).collect(),
+                Err(_) => d.as_array().iter().map(|&v| v as f32 * scale).collect(),
+            }
+        }
+        (None, Some(d)) => {
+            check_depth_shape(d.shape(), h, w)?;
+            d.as_slice().map_or_else(|_| d.as_array().iter().copied().collect(), <[f32]>::to_vec)
+        }
+        _ => return Err(PyValueError::new_err("give the depth as uint16 (with depth_scale) or as float32 metres")),
+    };
+    let rgb = rgb.as_slice().map_or_else(|_| rgb.as_array().iter().copied().collect(), <[u8]>::to_vec);
+    RgbdFrame::new(w, h, rgb, depth).map_err(py_err)
 }
 
 fn check_depth_shape(shape: &[usize], h: usize, w: usize) -> PyResult<()> {
@@ -362,6 +477,8 @@ fn _ssgd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Detector>()?;
     m.add_class::<NativeDetections>()?;
     m.add_function(wrap_pyfunction!(read_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(segment, m)?)?;
+    m.add_function(wrap_pyfunction!(grasp, m)?)?;
     m.add_function(wrap_pyfunction!(read_camera, m)?)?;
     m.add_function(wrap_pyfunction!(read_extrinsic, m)?)?;
     m.add_function(wrap_pyfunction!(adapters_json, m)?)?;

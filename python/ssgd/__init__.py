@@ -36,6 +36,9 @@ __all__ = [
     "Grasp",
     "Pose",
     "Intrinsics",
+    "segment",
+    "grasp",
+    "StageResult",
     "adapters",
     "read_frame",
     "read_camera",
@@ -185,6 +188,26 @@ class Detections:
         return f"Detections({len(self.grasps)} grasps, {self._dict['objects_detected']} objects)"
 
 
+def _rgb_array(rgb: Any) -> np.ndarray:
+    rgb = np.asarray(rgb)
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"rgb must be uint8 H x W x 3, got {rgb.dtype} {rgb.shape}")
+    return np.ascontiguousarray(rgb)
+
+
+def _depth_kwargs(depth: Any) -> Dict[str, Any]:
+    depth = np.asarray(depth)
+    if depth.ndim == 3 and depth.shape[2] == 1:
+        depth = depth[:, :, 0]
+    if depth.ndim != 2:
+        raise ValueError(f"depth must be H x W, got shape {depth.shape}")
+    if depth.dtype == np.uint16:
+        return {"depth_u16": np.ascontiguousarray(depth)}
+    if depth.dtype == np.float32:
+        return {"depth_f32": np.ascontiguousarray(depth)}
+    raise ValueError(f"depth must be uint16 (units of depth_scale metres) or float32 (metres), got {depth.dtype}")
+
+
 def _camera_matrix(K: Union[Intrinsics, Any]) -> np.ndarray:
     if isinstance(K, Intrinsics):
         return K.matrix()
@@ -303,25 +326,10 @@ class Detector:
         outside 0.1 - 5 m: the likely unit mistake is named) or a non-rigid transform, and
         RuntimeError for GPU errors.
         """
-        rgb = np.asarray(rgb)
-        if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
-            raise ValueError(f"rgb must be uint8 H x W x 3, got {rgb.dtype} {rgb.shape}")
-        depth = np.asarray(depth)
-        if depth.ndim == 3 and depth.shape[2] == 1:
-            depth = depth[:, :, 0]
-        if depth.ndim != 2:
-            raise ValueError(f"depth must be H x W, got shape {depth.shape}")
-        kwargs: Dict[str, Any] = {}
-        if depth.dtype == np.uint16:
-            kwargs["depth_u16"] = np.ascontiguousarray(depth)
-        elif depth.dtype == np.float32:
-            kwargs["depth_f32"] = np.ascontiguousarray(depth)
-        else:
-            raise ValueError(
-                f"depth must be uint16 (units of depth_scale metres) or float32 (metres), got {depth.dtype}"
-            )
+        rgb = _rgb_array(rgb)
+        kwargs = _depth_kwargs(depth)
         native = self._native.detect(
-            np.ascontiguousarray(rgb),
+            rgb,
             _camera_matrix(K),
             t_robot_camera=_extrinsic(T_robot_camera),
             depth_scale=float(depth_scale),
@@ -331,6 +339,80 @@ class Detector:
 
     def __repr__(self) -> str:
         return f"ssgd.Detector(backend={self.backend!r}, adapter={self.adapter!r})"
+
+
+class StageResult:
+    """What :func:`segment` and :func:`grasp` return: the CLI command's JSON (:meth:`to_dict`),
+    its ``objects`` or ``grasps`` list, and for :func:`segment` the label image."""
+
+    def __init__(self, text: str, labels: Optional[np.ndarray] = None):
+        self._text = text
+        d = json.loads(text)
+        self.objects: List[Dict[str, Any]] = d.get("objects", [])
+        self.grasps: List[Dict[str, Any]] = d.get("grasps", [])
+        self.labels = labels
+        """H x W uint16 (``segment``): 0 background, ``k + 1`` the pixels of object ``k``."""
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The result as the CLI command writes it."""
+        return json.loads(self._text)
+
+
+def segment(
+    rgb: np.ndarray,
+    seg_weights: Optional[str] = None,
+    backend: str = "auto",
+    *,
+    score_thresh: Optional[float] = None,
+    nms_thresh: float = 0.5,
+    mask_thresh: float = 0.5,
+    detections: int = 100,
+    min_size: Optional[int] = None,
+    max_size: Optional[int] = None,
+) -> StageResult:
+    """The segmentation alone (``ssgd segment``): every object's box, score and mask area, and
+    the label image. Loads the model on each call: for frames in a loop, use a :class:`Detector`."""
+    text, labels = _ssgd.segment(
+        _rgb_array(rgb),
+        None if seg_weights is None else str(seg_weights),
+        backend,
+        score_thresh=score_thresh,
+        nms_thresh=nms_thresh,
+        mask_thresh=mask_thresh,
+        detections=detections,
+        min_size=min_size,
+        max_size=max_size,
+    )
+    return StageResult(text, labels)
+
+
+def grasp(
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    masks: Optional[Sequence[np.ndarray]] = None,
+    grasp_weights: Optional[str] = None,
+    backend: str = "auto",
+    *,
+    depth_scale: float = 0.001,
+    crop_size: int = 224,
+    lambda_: float = 0.4,
+    max_grasps: int = 1,
+) -> StageResult:
+    """The grasp stage alone (``ssgd grasp``): one grasp per mask (H x W, non-zero = object), in
+    pixels; without masks, GR-ConvNet's peaks on the whole image (``max_grasps`` of them)."""
+    ms = [np.ascontiguousarray(np.asarray(m) != 0) for m in (masks or [])]
+    text = _ssgd.grasp(
+        _rgb_array(rgb),
+        ms,
+        depth_scale=float(depth_scale),
+        grasp_weights=None if grasp_weights is None else str(grasp_weights),
+        backend=backend,
+        crop_size=crop_size,
+        lambda_=lambda_,
+        max_grasps=max_grasps,
+        **_depth_kwargs(depth),
+    )
+    return StageResult(text)
 
 
 def read_frame(rgb: str, depth: str, depth_scale: float = 0.001) -> Tuple[np.ndarray, np.ndarray]:

@@ -60,3 +60,26 @@ def adapters_json() -> str: ...
 def matrix_from_translation_quaternion(translation: List[float], quaternion_xyzw: List[float]) -> List[List[float]]: ...
 def translation_quaternion_from_matrix(matrix: List[List[float]]) -> Tuple[List[float], List[float]]: ...
 def weights_origin() -> List[Tuple[str, str]]: ...
+def segment(
+    rgb: np.ndarray,
+    seg_weights: Optional[str] = None,
+    backend: str = "auto",
+    score_thresh: Optional[float] = None,
+    nms_thresh: float = 0.5,
+    mask_thresh: float = 0.5,
+    detections: int = 100,
+    min_size: Optional[int] = None,
+    max_size: Optional[int] = None,
+) -> Tuple[str, np.ndarray]: ...
+def grasp(
+    rgb: np.ndarray,
+    masks: List[np.ndarray],
+    depth_u16: Optional[np.ndarray] = None,
+    depth_f32: Optional[np.ndarray] = None,
+    depth_scale: float = 0.001,
+    grasp_weights: Optional[str] = None,
+    backend: str = "auto",
+    crop_size: int = 224,
+    lambda_: float = 0.4,
+    max_grasps: int = 1,
+) -> str: ...

@@ -249,6 +249,33 @@ def test_realsense_frames_convert(frame, detector):
         frame_arrays(FakeFrame(rgb, "format.rgb8"), FakeFrame(mm[:100], "format.z16"))
 
 
+def cli_json(tmp_path, *args):
+    out = tmp_path / "cli.json"
+    subprocess.run([SSGD_BIN, *args, "--backend", "cpu", "--json", str(out)], check=True, capture_output=True)
+    return json.loads(out.read_text())
+
+
+def test_the_stages_alone_are_the_clis(tmp_path, frame):
+    rgb, depth, _ = frame
+    seg = ssgd.segment(rgb, backend="cpu")
+    cli = cli_json(tmp_path, "segment", "--rgb", os.path.join(EX, "rgb.png"))
+    assert strip_timings(seg.to_dict()) == strip_timings(cli) and len(seg.objects) >= 10
+    assert seg.labels.shape == depth.shape and seg.labels.max() == len(seg.objects)
+    # One grasp per mask: the first two objects' masks from the label image, each grasp on its mask.
+    masks = [seg.labels == k + 1 for k in range(2)]
+    g = ssgd.grasp(rgb, depth, masks, backend="cpu")
+    assert len(g.grasps) == 2
+    for k, gr in enumerate(g.grasps):
+        x, y = round(gr["pixel"]["x"]), round(gr["pixel"]["y"])
+        assert gr["object"] == k and masks[k][y, x]
+    whole = ssgd.grasp(rgb, depth, backend="cpu", max_grasps=3)
+    cli = cli_json(tmp_path, "grasp", "--rgb", os.path.join(EX, "rgb.png"), "--depth", os.path.join(EX, "depth.png"),
+                   "--max-grasps", "3")
+    assert strip_timings(whole.to_dict()) == strip_timings(cli) and len(whole.grasps) == 3
+    with pytest.raises(ValueError, match="mask 0 has shape"):
+        ssgd.grasp(rgb, depth, [masks[0][:10]], backend="cpu")
+
+
 def test_info():
     names = [a["name"] for a in ssgd.adapters()]
     print("adapters:", names)

@@ -8,11 +8,10 @@ use crate::frame::{fill_depth_holes, Mask, RgbdFrame};
 use crate::grasp::stage::{GraspRun, GraspStage};
 use crate::io::image;
 use crate::models::{GraspArch, GraspNetwork};
-use crate::output::timings_json;
+use crate::output::grasp_stage_json;
 use crate::weights::Weights;
 use crate::{overlay, with_backend};
 use clap::ValueEnum;
-use serde_json::json;
 use std::path::PathBuf;
 
 /// Grasp network architecture named on the command line.
@@ -55,23 +54,6 @@ pub struct GraspArgs {
     /// Write the network input, raw maps and decoded maps as .npy files in this folder.
     #[arg(long)]
     pub dump_dir: Option<PathBuf>,
-}
-
-/// The JSON record of one grasp.
-pub fn grasp_json(g: &crate::grasp::stage::ObjectGrasp) -> serde_json::Value {
-    let i = &g.grasp;
-    json!({
-        "object": g.object,
-        "bbox": g.bbox,
-        "mask_area": g.mask_area,
-        "pixel": { "x": i.x, "y": i.y },
-        "angle_rad": i.angle,
-        "width_open_px": i.width_open,
-        "width_close_px": i.width_close,
-        "jaw_px": i.jaw,
-        "quality": i.quality,
-        "rectangle": i.rectangle(),
-    })
 }
 
 fn run_on<B: Backend>(
@@ -133,14 +115,6 @@ pub fn run(a: &GraspArgs) -> Result<()> {
         }
         image::write_png(path, &img)?;
     }
-    let v = json!({
-        "backend": backend,
-        "adapter": adapter,
-        "model": arch,
-        "image": { "width": frame.width, "height": frame.height },
-        "depth_holes_filled": holes,
-        "timings_ms": timings_json(&run.timings_ms),
-        "grasps": run.grasps.iter().map(grasp_json).collect::<Vec<_>>(),
-    });
+    let v = grasp_stage_json(&run, arch, holes, backend, &adapter, frame.width, frame.height);
     emit_json(&v, a.out.json.as_deref())
 }

@@ -6,10 +6,9 @@ use crate::backend::Backend;
 use crate::core::error::Result;
 use crate::io::image;
 use crate::models::segmentation::{SegOutput, SegmentationModel};
-use crate::output::timings_json;
+use crate::output::segmentation_json;
 use crate::weights::Weights;
 use crate::{overlay, with_backend, Tensor};
-use serde_json::json;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `ssgd segment`.
@@ -83,14 +82,5 @@ pub fn run(a: &SegmentArgs) -> Result<()> {
         }
         image::write_png(path, &img)?;
     }
-    let objects: Vec<serde_json::Value> = out
-        .detections
-        .iter()
-        .enumerate()
-        .map(|(i, d)| json!({ "object": i, "bbox": d.bbox, "score": d.score, "mask_area": d.mask_prob.iter().filter(|&&p| p > thresh).count() }))
-        .collect();
-    emit_json(
-        &json!({ "backend": backend, "adapter": adapter, "image": { "width": w, "height": h }, "timings_ms": timings_json(&out.timings_ms), "objects": objects }),
-        a.out.json.as_deref(),
-    )
+    emit_json(&segmentation_json(&out, thresh, backend, &adapter, w, h), a.out.json.as_deref())
 }
