@@ -276,6 +276,22 @@ def test_the_stages_alone_are_the_clis(tmp_path, frame):
         ssgd.grasp(rgb, depth, [masks[0][:10]], backend="cpu")
 
 
+def test_the_rerun_example_deprojects_into_the_robot_frame(frame):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rerun_view", os.path.join(ROOT, "examples", "python", "rerun_view.py"))
+    view = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(view)  # rerun itself is imported only in main()
+    _, depth, K = frame
+    T = np.array(ssgd.matrix_from_translation_quaternion([0.4, 0.1, 0.9], [1.0, 0.0, 0.0, 0.0]))
+    points, (u, v) = view.point_cloud(depth, K, T, step=4)
+    # Back through T and K, every point lands on its pixel at its depth.
+    cam = (np.c_[points, np.ones(len(points))] @ np.linalg.inv(T).T)[:, :3]
+    assert np.allclose(cam[:, 2], depth[v, u], atol=1e-6)
+    assert np.allclose(K.fx * cam[:, 0] / cam[:, 2] + K.cx, u, atol=1e-3)
+    assert np.allclose(K.fy * cam[:, 1] / cam[:, 2] + K.cy, v, atol=1e-3)
+
+
 def test_info():
     names = [a["name"] for a in ssgd.adapters()]
     print("adapters:", names)
