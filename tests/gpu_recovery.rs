@@ -147,3 +147,29 @@ fn a_lost_device_is_an_error_not_a_hang() {
     println!("after destroy ({:.2} s): {e}", t0.elapsed().as_secs_f64());
     assert!(e.starts_with("gpu: ") && !e.contains('\n'), "a one-line GPU error: {e}");
 }
+
+/// A wgpu validation error goes to the context that was working on the thread (wgpu keeps one
+/// error handler per device, so the second context's handler would otherwise take them all).
+#[test]
+fn errors_reach_the_context_that_caused_them() {
+    use ssgd::backend::gpu::GpuContext;
+    let Some((device, queue, info)) = callers_device("error routing") else { return };
+    let a = GpuContext::from_device(device.clone(), queue.clone(), info.clone());
+    let b = GpuContext::from_device(device.clone(), queue, info);
+    // A mappable storage buffer is invalid without MAPPABLE_PRIMARY_BUFFERS: a validation error.
+    let invalid = || {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("invalid on purpose"),
+            size: 256,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        })
+    };
+    for (working, idle) in [(&a, &b), (&b, &a)] {
+        working.activate();
+        let _buffer = invalid();
+        let e = working.take_error().expect_err("the working context reports the error");
+        println!("routed: {e}");
+        assert!(idle.take_error().is_ok(), "the idle context must not get the other's error");
+    }
+}

@@ -3,7 +3,19 @@
 
 use crate::core::error::{Error, Result};
 use serde::Serialize;
-use std::sync::{Arc, Mutex};
+use std::cell::RefCell;
+use std::sync::{Arc, Mutex, Weak};
+
+/// A context's list of wgpu errors not yet reported.
+type Sink = Arc<Mutex<Vec<String>>>;
+
+thread_local! {
+    /// The sink of the context this thread last worked through ([`GpuContext::activate`]). wgpu
+    /// has one uncaptured-error handler per device and calls it on the thread whose call failed,
+    /// so with several contexts on one device (two detectors on a caller's device) the handler
+    /// routes each error to the context that was working on that thread.
+    static ACTIVE_SINK: RefCell<Weak<Mutex<Vec<String>>>> = const { RefCell::new(Weak::new()) };
+}
 
 /// A wgpu device and queue with what ssgd needs to know about them.
 pub struct GpuContext {
@@ -17,7 +29,7 @@ pub struct GpuContext {
     pub limits: wgpu::Limits,
     /// Features enabled on the device.
     pub features: wgpu::Features,
-    errors: Arc<Mutex<Vec<String>>>,
+    errors: Sink,
 }
 
 /// What [`adapters`] reports of one adapter.
@@ -147,16 +159,30 @@ impl GpuContext {
     }
 
     fn assemble(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo) -> Self {
-        let errors = Arc::new(Mutex::new(Vec::new()));
-        let sink = errors.clone();
+        let errors: Sink = Arc::new(Mutex::new(Vec::new()));
+        let own = Arc::downgrade(&errors);
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
-            if let Ok(mut v) = sink.lock() {
-                v.push(crate::core::error::one_line(&e.to_string()));
+            if let Some(sink) = ACTIVE_SINK.with(|a| a.borrow().upgrade()).or_else(|| own.upgrade()) {
+                if let Ok(mut v) = sink.lock() {
+                    v.push(crate::core::error::one_line(&e.to_string()));
+                }
             }
         }));
         let limits = device.limits();
         let features = device.features();
         GpuContext { device, queue, info, limits, features, errors }
+    }
+
+    /// Routes the wgpu errors raised on this thread from now on to this context (ssgd's GPU
+    /// backend calls it whenever it records or allocates; a caller sharing the device may call it
+    /// before its own wgpu calls to have their errors reported here).
+    pub fn activate(&self) {
+        ACTIVE_SINK.with(|a| {
+            let mut a = a.borrow_mut();
+            if !std::ptr::eq(a.as_ptr(), Arc::as_ptr(&self.errors)) {
+                *a = Arc::downgrade(&self.errors);
+            }
+        });
     }
 
     /// Fails with the first wgpu error raised since the last call, if any.

@@ -89,6 +89,7 @@ impl GpuBackend {
 
     /// A backend on an existing context, e.g. one built from the caller's device and queue.
     pub fn with_context(ctx: Arc<GpuContext>) -> Self {
+        ctx.activate();
         let placeholder = ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("ssgd unused binding"),
             size: 16,
@@ -131,11 +132,13 @@ impl GpuBackend {
     }
 
     fn recorder(&self) -> MutexGuard<'_, Recorder> {
+        self.ctx.activate();
         self.recorder.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// A new uninitialised tensor of `shape`, or an error when it exceeds the adapter's limits.
     fn alloc(&self, shape: &[usize]) -> Result<GpuTensor> {
+        self.ctx.activate();
         let bytes = shape.iter().product::<usize>() as u64 * 4;
         let class = pool::size_class(bytes);
         let max = self.ctx.max_binding_bytes();
