@@ -263,10 +263,12 @@ fn targets(root: &Path) -> Vec<Target> {
 
     let d = dir("extrinsic");
     t.push(Target {
-        name: "extrinsic (T_robot_camera)",
+        name: "extrinsic (matrix, translation + quaternion, TF)",
         seeds: vec![
             fixture("scene_small/extrinsic.json"),
             br#"{"T_robot_camera": [[0, -1, 0, 0.4], [-1, 0, 0, 0.1], [0, 0, -1, 0.9], [0, 0, 0, 1]]}"#.to_vec(),
+            br#"{"translation": [0.4, 0.1, 0.9], "quaternion_xyzw": [0.7071068, -0.7071068, 0, 0]}"#.to_vec(),
+            br#"{"translation": {"x": 0.4, "y": 0.1, "z": 0.9}, "rotation": {"x": 0.7071068, "y": -0.7071068, "z": 0, "w": 0}}"#.to_vec(),
         ],
         focus: 256,
         run: Box::new(move |b| {
