@@ -39,34 +39,34 @@ pub struct JsonArgs {
     pub json: Option<PathBuf>,
 }
 
-/// A positive, finite number (a clap value parser).
-fn positive(s: &str) -> std::result::Result<f32, String> {
-    let v: f32 = s.parse().map_err(|e| format!("{e}"))?;
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("{v} is not a positive number"))
+/// A finite number above `min` (at or above with `inclusive`), parsed as `T` (clap value parsers).
+fn bounded<T>(s: &str, min: f64, inclusive: bool) -> std::result::Result<T, String>
+where
+    T: std::str::FromStr + Copy + Into<f64>,
+    T::Err: std::fmt::Display,
+{
+    let v: T = s.parse().map_err(|e| format!("{e}"))?;
+    let x: f64 = v.into();
+    match (x.is_finite(), inclusive) {
+        (true, false) if x > min => Ok(v),
+        (true, true) if x >= min => Ok(v),
+        _ if inclusive => Err(format!("{x} is not a number at or above {min}")),
+        _ => Err(format!("{x} is not a positive number")),
     }
 }
 
-/// A positive, finite number of metres (a clap value parser).
-fn positive_f64(s: &str) -> std::result::Result<f64, String> {
-    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("{v} is not a positive number"))
-    }
+/// A positive, finite number.
+fn positive<T>(s: &str) -> std::result::Result<T, String>
+where
+    T: std::str::FromStr + Copy + Into<f64>,
+    T::Err: std::fmt::Display,
+{
+    bounded(s, 0.0, false)
 }
 
-/// A finite number at or above zero (a clap value parser).
+/// A finite number at or above zero.
 fn non_negative(s: &str) -> std::result::Result<f64, String> {
-    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
-    if v.is_finite() && v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("{v} is not a number at or above 0"))
-    }
+    bounded(s, 0.0, true)
 }
 
 /// The RGB-D input files of `grasp` and `detect`.
@@ -79,7 +79,7 @@ pub struct FrameArgs {
     #[arg(long)]
     pub depth: PathBuf,
     /// Metres per unit of a PNG depth map (0.001: millimetres, as RealSense writes them).
-    #[arg(long, default_value_t = 0.001, value_parser = positive)]
+    #[arg(long, default_value_t = 0.001, value_parser = positive::<f32>)]
     pub depth_scale: f32,
 }
 
@@ -262,7 +262,7 @@ pub struct PoseArgs {
     pub approach_offset: f64,
     /// The gripper's largest opening, metres: wider grasps are dropped (and counted in
     /// "dropped_over_max_width"); default: no limit.
-    #[arg(long, value_parser = positive_f64)]
+    #[arg(long, value_parser = positive::<f64>)]
     pub max_width: Option<f64>,
     /// The camera frame's name in the poses (OpenCV optical frame: x right, y down, z forward).
     #[arg(long, default_value = "camera_color_optical_frame")]
