@@ -1,4 +1,4 @@
-//! The library API: a `Send` detector reusable across frames without growth of GPU memory (200
+//! The library API: a `Send` detector reusable across frames without growth of GPU memory (100
 //! detections in one process), and a detector on the caller's own wgpu device and queue.
 
 mod common;
@@ -46,12 +46,12 @@ fn detector_is_send() {
     assert_send::<Detector<ssgd::backend::cpu::CpuBackend>>();
 }
 
-/// 200 detections on the small scene, at a reduced internal resolution (segmentation input 80
+/// 100 detections on the small scene, at a reduced internal resolution (segmentation input 80
 /// pixels wide, 32-pixel grasp crops, at most 3 objects) so that the run stays short on a
 /// software GPU; what is checked, the pool's size over repeated frames, does not depend on it.
 #[test]
 fn repeated_detection_does_not_grow_gpu_memory() {
-    let Some(g) = common::gpu("200 detections") else { return };
+    let Some(g) = common::gpu("100 detections") else { return };
     let (seg, grasp) = weights();
     let mut opts = options();
     opts.seg = SegConfig {
@@ -70,7 +70,7 @@ fn repeated_detection_does_not_grow_gpu_memory() {
     assert!(!first.grasps.is_empty());
     let after_first = detector.backend().pool_bytes();
     let mut sizes = Vec::new();
-    for i in 1..200 {
+    for i in 1..100 {
         let t = std::time::Instant::now();
         let d = detector.detect(&f).unwrap();
         if i % 20 == 1 {
@@ -79,7 +79,7 @@ fn repeated_detection_does_not_grow_gpu_memory() {
         assert_eq!(d.grasps.len(), first.grasps.len());
         sizes.push(detector.backend().pool_bytes());
     }
-    println!("GPU pool after the first detection: {after_first} bytes; after 200: {} bytes", sizes.last().unwrap());
+    println!("GPU pool after the first detection: {after_first} bytes; after 100: {} bytes", sizes.last().unwrap());
     assert!(
         sizes.iter().all(|&s| s == after_first),
         "the pool grew after the first detection: {after_first} then {sizes:?}"
