@@ -6,11 +6,11 @@
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use ssgd::backend::choice::{backend_labels, AnyBackend, BackendChoice};
 use ssgd::backend::cpu::CpuBackend;
 use ssgd::backend::gpu::GpuBackend;
 use ssgd::camera::{Extrinsic, Intrinsics};
 use ssgd::cli::args::{BackendArgs, CascadeArgs, GraspOptions, SegOptions, SegWeightsArgs, WorkspaceArgs};
-use ssgd::cli::{backend_labels, AnyBackend, BackendChoice};
 use ssgd::frame::RgbdFrame;
 use ssgd::models::segmentation::SegmentationModel;
 use ssgd::pipeline::{Detections, DetectorOptions, PoseOptions};

@@ -4,6 +4,7 @@
 //! host memory ([`cpu::CpuBackend`]) or in GPU buffers ([`gpu::GpuBackend`], where ops are
 //! recorded into one command encoder and only [`Backend::download`] submits and reads back).
 
+pub mod choice;
 pub mod counting;
 pub mod cpu;
 pub mod gpu;

@@ -1,7 +1,7 @@
 //! The argument groups the commands share, each declared once and flattened into the commands
 //! that take it (`#[command(flatten)]`), and the default weight files.
 
-use super::{backend_labels, AnyBackend, BackendChoice};
+use crate::backend::choice::{backend_labels, AnyBackend, BackendChoice};
 use crate::backend::Backend;
 use crate::camera::Intrinsics;
 use crate::core::error::{Error, Result};

@@ -2,7 +2,8 @@
 //! parity tool: `tools/compare_swin.py` compares the dumps with torchvision).
 
 use super::args::BackendArgs;
-use super::{backend_labels, emit_json, AnyBackend};
+use super::emit_json;
+use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
 use crate::core::error::{Error, Result};
 use crate::models::swin::SwinBackbone;

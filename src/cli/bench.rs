@@ -3,8 +3,9 @@
 //! `TIMESTAMP_QUERY`, GPU time per kernel, on either backend.
 
 use super::args::{weights_or_shipped, BackendArgs, JsonArgs, SegOptions};
+use super::emit_json;
 use super::grasp::ModelChoice;
-use super::{backend_labels, emit_json, AnyBackend};
+use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::counting::FlopCounter;
 use crate::backend::cpu::CpuBackend;
 use crate::backend::gpu::GpuBackend;

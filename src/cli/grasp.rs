@@ -1,7 +1,8 @@
 //! `ssgd grasp`: the grasp stage alone on an RGB-D image, with optional object masks.
 
 use super::args::{BackendArgs, FrameArgs, GraspOptions, JsonArgs};
-use super::{backend_labels, dump, emit_json, AnyBackend};
+use super::{dump, emit_json};
+use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
 use crate::core::error::Result;
 use crate::frame::{fill_depth_holes, Mask, RgbdFrame};

@@ -1,7 +1,8 @@
 //! `ssgd segment`: class-agnostic instance segmentation of an RGB image.
 
 use super::args::{BackendArgs, JsonArgs, SegOptions, SegWeightsArgs};
-use super::{backend_labels, dump, emit_json, AnyBackend};
+use super::{dump, emit_json};
+use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
 use crate::core::error::Result;
 use crate::io::image;

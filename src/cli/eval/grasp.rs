@@ -1,9 +1,10 @@
 //! `ssgd eval grasp`: the rectangle metric of the grasp network, one grasp per ground-truth
 //! object of generated scenes, or GR-ConvNet's protocol on Cornell and Jacquard.
 
+use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
 use crate::cli::args::{BackendArgs, GraspOptions, JsonArgs};
-use crate::cli::{backend_labels, emit_json, progress, AnyBackend};
+use crate::cli::{emit_json, progress};
 use crate::core::error::{Error, Result};
 use crate::eval::datasets::{self, read_scene_labels, scene_dirs, GraspSample};
 use crate::eval::metrics::grasp_correct;

@@ -1,9 +1,10 @@
 //! `ssgd eval seg`: mask AP50 and mean IoU of the segmentation against COCO annotations or
 //! GraspNet-1Billion's instance labels.
 
+use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
 use crate::cli::args::{BackendArgs, JsonArgs, SegOptions, SegWeightsArgs};
-use crate::cli::{backend_labels, emit_json, progress, AnyBackend};
+use crate::cli::{emit_json, progress};
 use crate::core::error::{Error, Result};
 use crate::eval::datasets::{self, SegImages};
 use crate::eval::metrics::MaskMetrics;
