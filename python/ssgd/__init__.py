@@ -75,7 +75,7 @@ class Intrinsics:
         return cls(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # numpy fields: compare them with np.allclose, not ==
 class Pose:
     """A gripper pose in a named frame: position (metres) and unit quaternion ``(x, y, z, w)``."""
 
@@ -92,7 +92,7 @@ class Pose:
         return cls(v["frame_id"], np.array(v["position_m"]), np.array(v["quaternion_xyzw"]))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # numpy fields: compare to_dict() entries or use np.allclose
 class Grasp:
     """One object's grasp (every field of the CLI's JSON). ``object`` indexes the objects of the
     frame; its pixels are ``object + 1`` in :attr:`Detections.labels`."""
