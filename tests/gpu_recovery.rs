@@ -8,16 +8,12 @@
 
 mod common;
 
+use common::{fingerprint, fixtures, scene_small};
 use ssgd::frame::RgbdFrame;
 use ssgd::models::segmentation::SegConfig;
-use ssgd::pipeline::{Detections, Detector, DetectorOptions};
+use ssgd::pipeline::{Detector, DetectorOptions};
 use ssgd::weights::Weights;
-use std::path::Path;
 use std::time::{Duration, Instant};
-
-fn fixtures() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures"))
-}
 
 /// A device and queue of the first adapter, default limits, or None (with a loud skip) without one.
 fn callers_device(test: &str) -> Option<(wgpu::Device, wgpu::Queue, wgpu::AdapterInfo)> {
@@ -45,16 +41,9 @@ fn detector(
     Detector::with_device(device.clone(), queue.clone(), info.clone(), &seg, &grasp, opts).unwrap()
 }
 
-fn scene() -> RgbdFrame {
-    let dir = fixtures().join("scene_small");
-    let (w, h, rgb) = ssgd::io::image::read_rgb(&dir.join("rgb.png")).unwrap();
-    let (_, _, depth) = ssgd::io::image::read_depth(&dir.join("depth.png"), 0.001).unwrap();
-    RgbdFrame::new(w, h, rgb, depth).unwrap()
-}
-
 /// The scene mirrored left to right: a second frame with other grasps.
 fn mirrored() -> RgbdFrame {
-    let f = scene();
+    let f = scene_small();
     let (w, h) = (f.width, f.height);
     let (mut rgb, mut depth) = (vec![0; w * h * 3], vec![0.0; w * h]);
     for y in 0..h {
@@ -67,25 +56,11 @@ fn mirrored() -> RgbdFrame {
     RgbdFrame::new(w, h, rgb, depth).unwrap()
 }
 
-/// Every number of every grasp, bit for bit.
-fn fingerprint(d: &Detections) -> Vec<u64> {
-    d.grasps
-        .iter()
-        .flat_map(|g| {
-            let mut v = vec![g.object as u64, g.score.to_bits() as u64, g.mask_area as u64];
-            v.extend(g.bbox.iter().map(|b| b.to_bits() as u64));
-            v.extend(g.camera_xyz_m.iter().chain(&g.robot_xyz_m).map(|c| c.to_bits()));
-            v.extend([g.robot_yaw_rad, g.width_open_m, g.width_close_m].map(f64::to_bits));
-            v
-        })
-        .collect()
-}
-
 #[test]
 fn a_refused_frame_leaves_the_detector_working() {
     let Some((device, queue, info)) = callers_device("refused frame") else { return };
     let det = detector(&device, &queue, &info);
-    let f = scene();
+    let f = scene_small();
     let before = fingerprint(&det.detect(&f).unwrap());
     assert!(!before.is_empty());
     // 4200 x 4200 RGB as f32 is 212 MB, over the 128 MiB binding limit of the default device.
@@ -102,7 +77,7 @@ fn a_refused_frame_leaves_the_detector_working() {
 #[test]
 fn two_detectors_on_one_device_from_two_threads_agree_with_one() {
     let Some((device, queue, info)) = callers_device("two detectors, two threads") else { return };
-    let frames = [scene(), mirrored()];
+    let frames = [scene_small(), mirrored()];
     let one = detector(&device, &queue, &info);
     let sequential: Vec<Vec<u64>> = frames.iter().map(|f| fingerprint(&one.detect(f).unwrap())).collect();
     assert_ne!(sequential[0], sequential[1], "the two frames must give different grasps to tell them apart");
@@ -132,13 +107,13 @@ fn two_detectors_on_one_device_from_two_threads_agree_with_one() {
 fn a_lost_device_is_an_error_not_a_hang() {
     let Some((device, queue, info)) = callers_device("lost device") else { return };
     let det = detector(&device, &queue, &info);
-    assert!(det.detect(&scene()).is_ok());
+    assert!(det.detect(&scene_small()).is_ok());
     device.destroy();
     // The detection runs on a thread of its own, so that a hang fails the test instead of stalling it.
     let (tx, rx) = std::sync::mpsc::channel();
     let t0 = Instant::now();
     std::thread::spawn(move || {
-        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| det.detect(&scene()).map(|_| ())));
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| det.detect(&scene_small()).map(|_| ())));
         let _ = tx.send(r.map_err(|_| "panicked"));
     });
     let outcome = rx.recv_timeout(Duration::from_secs(120)).expect("detection on a destroyed device hung for 120 s");

@@ -3,25 +3,13 @@
 
 mod common;
 
+use common::{fixtures, scene_small};
 use ssgd::backend::gpu::GpuBackend;
 use ssgd::backend::Backend;
 use ssgd::camera::Intrinsics;
-use ssgd::frame::RgbdFrame;
 use ssgd::models::segmentation::SegConfig;
 use ssgd::pipeline::{Detector, DetectorOptions};
 use ssgd::weights::Weights;
-use std::path::Path;
-
-fn fixtures() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures"))
-}
-
-fn frame() -> RgbdFrame {
-    let dir = fixtures().join("scene_small");
-    let (w, h, rgb) = ssgd::io::image::read_rgb(&dir.join("rgb.png")).unwrap();
-    let (_, _, depth) = ssgd::io::image::read_depth(&dir.join("depth.png"), 0.001).unwrap();
-    RgbdFrame::new(w, h, rgb, depth).unwrap()
-}
 
 fn options() -> DetectorOptions {
     DetectorOptions {
@@ -65,7 +53,7 @@ fn repeated_detection_does_not_grow_gpu_memory() {
     };
     opts.crop_size = 32;
     let detector = Detector::new(g, &seg, &grasp, opts).unwrap();
-    let f = frame();
+    let f = scene_small();
     let first = detector.detect(&f).unwrap();
     assert!(!first.grasps.is_empty());
     let after_first = detector.backend().pool_bytes();
@@ -100,7 +88,7 @@ fn detector_on_the_callers_device() {
     let on_callers = Detector::with_device(device, queue, adapter.get_info(), &seg, &grasp, options()).unwrap();
     println!("caller's device: {}", on_callers.backend().name());
     let ours = Detector::new(ssgd::backend::cpu::CpuBackend, &seg, &grasp, options()).unwrap();
-    let (a, b) = (on_callers.detect(&frame()).unwrap(), ours.detect(&frame()).unwrap());
+    let (a, b) = (on_callers.detect(&scene_small()).unwrap(), ours.detect(&scene_small()).unwrap());
     assert_eq!(a.grasps.len(), b.grasps.len());
     for (x, y) in a.grasps.iter().zip(&b.grasps) {
         assert_eq!(x.object, y.object);

@@ -12,16 +12,12 @@
 
 mod common;
 
+use common::{fingerprint, fixtures, scene_small};
 use ssgd::backend::Backend;
 use ssgd::frame::RgbdFrame;
 use ssgd::models::segmentation::SegConfig;
-use ssgd::pipeline::{Detections, Detector, DetectorOptions};
+use ssgd::pipeline::{Detector, DetectorOptions};
 use ssgd::weights::Weights;
-use std::path::Path;
-
-fn fixtures() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures"))
-}
 
 fn detector<B: Backend>(backend: B) -> Detector<B> {
     let seg = Weights::open(fixtures().join("seg_small.safetensors")).unwrap();
@@ -40,14 +36,6 @@ fn detector<B: Backend>(backend: B) -> Detector<B> {
         ..DetectorOptions::default()
     };
     Detector::new(backend, &seg, &grasp, opts).unwrap()
-}
-
-/// The small example scene (152 x 120).
-fn scene() -> RgbdFrame {
-    let dir = fixtures().join("scene_small");
-    let (w, h, rgb) = ssgd::io::image::read_rgb(&dir.join("rgb.png")).unwrap();
-    let (_, _, depth) = ssgd::io::image::read_depth(&dir.join("depth.png"), 0.001).unwrap();
-    RgbdFrame::new(w, h, rgb, depth).unwrap()
 }
 
 /// A deterministic stream of values in [0, 1).
@@ -112,25 +100,11 @@ fn rss_mib() -> f64 {
     kb / 1024.0
 }
 
-/// The grasps of a detection as exact numbers (bits of every field), for equality.
-fn fingerprint(d: &Detections) -> Vec<u64> {
-    d.grasps
-        .iter()
-        .flat_map(|g| {
-            let mut v = vec![g.object as u64, g.score.to_bits() as u64, g.mask_area as u64];
-            v.extend(g.bbox.iter().map(|b| b.to_bits() as u64));
-            v.extend(g.camera_xyz_m.iter().chain(&g.robot_xyz_m).map(|c| c.to_bits()));
-            v.extend([g.robot_yaw_rad, g.width_open_m, g.width_close_m].map(f64::to_bits));
-            v
-        })
-        .collect()
-}
-
 /// Runs `frames` frames, two passes over the same `frames / 2` varied frames (so that the second
 /// pass meets no shape the first did not); returns (frame, resident MiB, pool bytes) at frames 1,
 /// 20, 100, every 250th, the end of the first pass and the last.
 fn soak<B: Backend>(det: &Detector<B>, frames: u64, pool: impl Fn(&B) -> u64) -> Vec<(u64, f64, u64)> {
-    let base = scene();
+    let base = scene_small();
     let reference = fingerprint(&det.detect(&base).unwrap());
     assert!(!reference.is_empty(), "the reference frame has grasps to compare");
     let mut samples = Vec::new();

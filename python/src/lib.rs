@@ -135,9 +135,6 @@ impl Detector {
         robot_frame_id: String,
     ) -> PyResult<Self> {
         let choice = backend_choice(backend)?;
-        if detections == 0 {
-            return Err(PyValueError::new_err("detections must be at least 1"));
-        }
         if !(duplicate_overlap > 0.0 && duplicate_overlap <= 1.0) {
             return Err(PyValueError::new_err(format!("duplicate_overlap {duplicate_overlap} must be in (0, 1]")));
         }
@@ -296,16 +293,9 @@ fn segment<'py>(
     max_size: Option<usize>,
 ) -> PyResult<(String, Bound<'py, PyArray2<u16>>)> {
     let choice = backend_choice(backend)?;
-    if detections == 0 {
-        return Err(PyValueError::new_err("detections must be at least 1"));
-    }
-    let [h, w, c] = rgb.shape() else { unreachable!("a 3-d array") };
-    let (h, w) = (*h, *w);
-    if *c != 3 {
-        return Err(PyValueError::new_err(format!("rgb has shape {:?}, expected H x W x 3", rgb.shape())));
-    }
+    let (w, h, pixels) = rgb_pixels(&rgb)?;
     ssgd::frame::check_side(w, h, "rgb").map_err(py_err)?;
-    let image = ssgd::frame::image_tensor(w, h, &rgb.as_array().iter().copied().collect::<Vec<u8>>());
+    let image = ssgd::frame::image_tensor(w, h, &pixels);
     let seg = SegOptions { min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh };
     let weights = SegWeightsArgs { seg_weights };
     let (json, labels) = py
@@ -403,6 +393,16 @@ fn read_extrinsic(path: PathBuf) -> PyResult<[[f64; 4]; 4]> {
     Ok(Extrinsic::load(&path).map_err(py_err)?.matrix())
 }
 
+/// The width, height and interleaved pixels of an H x W x 3 uint8 RGB array.
+fn rgb_pixels(rgb: &PyReadonlyArray3<'_, u8>) -> PyResult<(usize, usize, Vec<u8>)> {
+    let [h, w, c] = rgb.shape() else { unreachable!("a 3-d array") };
+    if *c != 3 {
+        return Err(PyValueError::new_err(format!("rgb has shape {:?}, expected H x W x 3", rgb.shape())));
+    }
+    let pixels = rgb.as_slice().map_or_else(|_| rgb.as_array().iter().copied().collect(), <[u8]>::to_vec);
+    Ok((*w, *h, pixels))
+}
+
 /// A frame of an H x W x 3 uint8 RGB array and an H x W depth: uint16 in units of `depth_scale`
 /// metres (scaled in f32, as `ssgd detect` scales a PNG) or float32 metres.
 fn frame_from_arrays(
@@ -411,11 +411,7 @@ fn frame_from_arrays(
     depth_f32: Option<&PyReadonlyArray2<'_, f32>>,
     depth_scale: f64,
 ) -> PyResult<RgbdFrame> {
-    let [h, w, c] = rgb.shape() else { unreachable!("a 3-d array") };
-    let (h, w) = (*h, *w);
-    if *c != 3 {
-        return Err(PyValueError::new_err(format!("rgb has shape {:?}, expected H x W x 3", rgb.shape())));
-    }
+    let (w, h, pixels) = rgb_pixels(rgb)?;
     let depth: Vec<f32> = match (depth_u16, depth_f32) {
         (Some(d), None) => {
             if !(depth_scale.is_finite() && depth_scale > 0.0) {
@@ -436,8 +432,7 @@ fn frame_from_arrays(
         }
         _ => return Err(PyValueError::new_err("give the depth as uint16 (with depth_scale) or as float32 metres")),
     };
-    let rgb = rgb.as_slice().map_or_else(|_| rgb.as_array().iter().copied().collect(), <[u8]>::to_vec);
-    RgbdFrame::new(w, h, rgb, depth).map_err(py_err)
+    RgbdFrame::new(w, h, pixels, depth).map_err(py_err)
 }
 
 fn check_depth_shape(shape: &[usize], h: usize, w: usize) -> PyResult<()> {

@@ -125,7 +125,7 @@ pub struct SegOptions {
     #[arg(long, default_value_t = 0.5)]
     pub nms_thresh: f32,
     /// Maximum detections per image (at least 1).
-    #[arg(long, default_value_t = 100, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    #[arg(long, default_value_t = 100)]
     pub detections: usize,
     /// Mask probability threshold.
     #[arg(long, default_value_t = 0.5)]
@@ -165,6 +165,9 @@ impl SegOptions {
             .unwrap_or(0.05);
         if min_size == 0 || max_size == 0 {
             return Err(Error::Input("--min-size and --max-size must be positive".into()));
+        }
+        if self.detections == 0 {
+            return Err(Error::Input("--detections 0: at least 1 detection per image".into()));
         }
         for (name, v) in
             [("--score-thresh", score_thresh), ("--nms-thresh", self.nms_thresh), ("--mask-thresh", self.mask_thresh)]

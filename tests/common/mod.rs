@@ -4,7 +4,10 @@
 
 use ssgd::backend::gpu::GpuBackend;
 use ssgd::core::tensor::max_abs_diff;
+use ssgd::frame::RgbdFrame;
+use ssgd::pipeline::Detections;
 use ssgd::Tensor;
+use std::path::Path;
 
 /// A tensor of `shape` with values uniform in [-1, 1), from a SplitMix64 stream seeded by `seed`.
 pub fn random(shape: &[usize], seed: u64) -> Tensor {
@@ -84,4 +87,29 @@ impl ErrorTable {
             println!("  {op:<18} {n:>3} cases  max rel err {e:.2e}");
         }
     }
+}
+
+/// The committed test fixtures (`tests/fixtures`).
+pub fn fixtures() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures"))
+}
+
+/// The small example scene (152 x 120, `tests/fixtures/scene_small`), depth holes kept.
+pub fn scene_small() -> RgbdFrame {
+    let dir = fixtures().join("scene_small");
+    ssgd::io::image::read_frame(&dir.join("rgb.png"), &dir.join("depth.png"), 0.001).unwrap()
+}
+
+/// Every number of every grasp of a detection, bit for bit, for exact comparisons.
+pub fn fingerprint(d: &Detections) -> Vec<u64> {
+    d.grasps
+        .iter()
+        .flat_map(|g| {
+            let mut v = vec![g.object as u64, g.score.to_bits() as u64, g.mask_area as u64];
+            v.extend(g.bbox.iter().map(|b| b.to_bits() as u64));
+            v.extend(g.camera_xyz_m.iter().chain(&g.robot_xyz_m).map(|c| c.to_bits()));
+            v.extend([g.robot_yaw_rad, g.width_open_m, g.width_close_m].map(f64::to_bits));
+            v
+        })
+        .collect()
 }
