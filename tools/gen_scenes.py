@@ -313,6 +313,10 @@ def scene_real(idx, args, rng, coco, world):
     """One scene of the `real` style (tools/real_world.py, real_sensor.py)."""
     bodies, cam, light = real_world.build_scene(rng, *world)
     rgb, depth, seg = real_world.render(cam, light)
+    empty = float((seg < 0).mean())
+    if empty > 0.05:
+        # Floor and walls fill every view: empty pixels mean the renderer dropped shapes.
+        sys.exit(f"scene {idx}: {empty:.0%} of the image shows no body (the EGL renderer dropped shapes); not written")
     depth_noisy = real_sensor.realsense_depth(depth, rgb, cam.fx, rng)
     rgb = real_sensor.augment_rgb(rgb, rng)
     return write_scene(args.out, idx, rgb, depth_noisy, seg, bodies, cam.intrinsics(), coco)
@@ -370,13 +374,27 @@ def save_coco(coco, root):
     os.replace(tmp, os.path.join(root, "annotations.json"))
 
 
+# pybullet's EGL renderer never frees a visual shape (removeBody leaves it in the renderer): after
+# some 55 scenes it stops drawing new ones, and the scenes come out as a few floating objects
+# before an empty background. A fresh connection every REAL_RECONNECT scenes starts it anew.
+REAL_RECONNECT = 20
+
+
+def real_connect():
+    """A new pybullet connection with the EGL renderer, warmed up (see real_world.warm_up)."""
+    if p.isConnected():
+        p.disconnect()
+    p.connect(p.DIRECT)
+    p.loadPlugin(pkgutil.get_loader("eglRenderer").get_filename(), "_eglRendererPlugin")
+    p.setGravity(0, 0, -9.81)
+    real_world.warm_up()
+
+
 def real_setup(args, rng):
     """The `real` style's EGL renderer (one llvmpipe thread on a CPU) and its texture, object and
     mesh sources."""
     os.environ.setdefault("LP_NUM_THREADS", "1")
-    p.loadPlugin(pkgutil.get_loader("eglRenderer").get_filename(), "_eglRendererPlugin")
-    p.setGravity(0, 0, -9.81)
-    real_world.warm_up()
+    real_connect()
     meshes = real_meshes.MeshDir()
     textures = real_textures.Textures(args.split, rng, tempfile.mkdtemp(prefix="ssgd_textures_"))
     return textures, real_objects.Objects(args.split, HELD_OUT_YCB, textures, meshes), meshes
@@ -408,6 +426,8 @@ def main():
     checked = held = 0
     for i in range(args.count):
         t0 = time.time()
+        if world and i and i % REAL_RECONNECT == 0:
+            real_connect()
         k = scene_real(i, args, rng, coco, world) if world else scene(i, args, rng, coco)
         line = f"scene {i + 1}/{args.count}: {k} visible objects"
         if args.check_grasps:
