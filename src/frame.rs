@@ -126,6 +126,24 @@ pub fn image_tensor(width: usize, height: usize, rgb: &[u8]) -> crate::Tensor {
     crate::Tensor::from_fn(&[1, 3, height, width], |i| rgb[(i % n) * 3 + i / n] as f32 / 255.0)
 }
 
+/// The segmentation's depth input (RGB-D weights): `clip(d - mean(d), -1, 1)` over the whole
+/// hole-filled frame, metres, the grasp network's normalisation (`seg_reference.depth_channel`).
+pub fn depth_channel(filled_depth: &[f32]) -> Vec<f32> {
+    let mean = (filled_depth.iter().map(|&d| d as f64).sum::<f64>() / filled_depth.len().max(1) as f64) as f32;
+    filled_depth.iter().map(|&d| (d - mean).clamp(-1.0, 1.0)).collect()
+}
+
+/// Interleaved 8-bit RGB and a hole-filled depth map as a `[1, 4, H, W]` tensor: RGB in [0, 1],
+/// then [`depth_channel`].
+pub fn rgbd_image_tensor(width: usize, height: usize, rgb: &[u8], filled_depth: &[f32]) -> crate::Tensor {
+    let n = width * height;
+    let d = depth_channel(filled_depth);
+    crate::Tensor::from_fn(&[1, 4, height, width], |i| match i / n {
+        3 => d[i % n],
+        c => rgb[(i % n) * 3 + c] as f32 / 255.0,
+    })
+}
+
 /// Fills depth holes (0, NaN or infinite) from their nearest valid neighbours, in breadth-first
 /// order from the valid pixels (each hole takes the mean of its already-known 4-neighbours).
 /// Returns the number of pixels filled; fails when the map has no valid depth at all.

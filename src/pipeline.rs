@@ -286,7 +286,7 @@ impl<B: Backend> Detector<B> {
         timings.push(("depth_fill".to_string(), ms(t)));
 
         let t = Instant::now();
-        let image = crate::frame::image_tensor(w, h, &frame.rgb);
+        let image = self.seg.image(w, h, &frame.rgb, Some(&depth))?;
         let (seg, device_masks) = self.seg.forward_keeping_masks(b, &image, self.opts.keep_tensors)?;
         timings.push(("segmentation".to_string(), ms(t)));
         for (k, v) in &seg.timings_ms {

@@ -414,3 +414,37 @@ fn nan_weights_are_an_error_naming_the_stage() {
     fails(&["--grasp-weights", &poisoned("grasp_net_trained.safetensors")], "grasp network: ");
     fails(&["--seg-weights", &poisoned("seg_small.safetensors")], "segmentation: ");
 }
+
+/// RGB-D segmentation weights (`"input": "rgbd"`): `detect` feeds them the frame's depth;
+/// `segment` needs `--depth` for them and says so, writing nothing, when it is missing.
+#[test]
+fn rgbd_segmentation_weights_read_the_depth() {
+    let rgbd = model("seg_small_rgbd.safetensors");
+    let out = tmp().join("detect-rgbd.json");
+    let mut a = args(&["--backend", "cpu", "--json", out.to_str().unwrap()]);
+    let i = a.iter().position(|x| x == "--seg-weights").unwrap();
+    a[i + 1] = rgbd.clone();
+    let o = ssgd(&a);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert!(v["grasps"].as_array().is_some_and(|g| !g.is_empty()), "{v}");
+    let out = tmp().join("segment-rgbd.json");
+    let seg = |depth: bool| {
+        let mut a: Vec<String> = ["segment", "--rgb", &scene("rgb.png"), "--seg-weights", &rgbd, "--backend", "cpu"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.extend(["--min-size", "128", "--max-size", "160", "--json", out.to_str().unwrap()].map(String::from));
+        if depth {
+            a.extend(["--depth".to_string(), scene("depth.png")]);
+        }
+        ssgd(&a)
+    };
+    let o = seg(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("read RGB-D") && !out.exists(), "{err}");
+    let o = seg(true);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert!(v["objects"].as_array().is_some_and(|d| !d.is_empty()), "{v}");
+}

@@ -2,7 +2,10 @@
 //! trained shrunken fixture of `tools/make_seg_fixture.py`: FPN maps within 1e-4 relative; the
 //! same proposals (box IoU > 0.999 after matching); the same detections (count equal, box IoU >
 //! 0.99, score within 1e-3); pasted masks agreeing on > 99.5 % of pixels; an empty image gives
-//! no detections and no error.
+//! no detections and no error. The same for the RGB-D variant (`--rgbd` fixture), whose
+//! 4-channel input ssgd builds from the 8-bit RGB and the depth with holes
+//! (`SegmentationModel::image`) within 1e-6 of the reference's (`depth_channel(fill_depth_holes)`:
+//! the same operations in f32, the mean in f64).
 
 mod common;
 
@@ -14,8 +17,8 @@ use ssgd::segmentation::boxes::iou;
 use ssgd::weights::Weights;
 use ssgd::Tensor;
 
-fn fixture() -> Weights {
-    Weights::open(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/seg_small.safetensors")).unwrap()
+fn fixture(name: &str) -> Weights {
+    Weights::open(format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
 }
 
 fn config(w: &Weights) -> SegConfig {
@@ -31,12 +34,31 @@ fn boxes(t: &Tensor) -> Vec<[f32; 4]> {
     t.data().chunks(4).map(|c| [c[0], c[1], c[2], c[3]]).collect()
 }
 
-fn check<B: Backend>(b: &B, label: &str) {
-    let w = fixture();
+/// The RGB-D fixture's input as ssgd builds it from `input.rgb` and `input.depth`.
+fn rgbd_image<B: Backend>(model: &SegmentationModel<B>, w: &Weights) -> Tensor {
+    let (rgb, depth) = (w.get("input.rgb").unwrap(), w.get("input.depth").unwrap());
+    let (h, wd) = (depth.shape()[0], depth.shape()[1]);
+    let rgb: Vec<u8> = rgb.data().iter().map(|&v| v as u8).collect();
+    let mut filled = depth.data().to_vec();
+    ssgd::frame::fill_depth_holes(&mut filled, wd, h).unwrap();
+    assert!(model.image(wd, h, &rgb, None).is_err(), "RGB-D weights without depth must be refused");
+    model.image(wd, h, &rgb, Some(&filled)).unwrap()
+}
+
+fn check<B: Backend>(b: &B, label: &str, name: &str) {
+    let w = fixture(name);
     let model = SegmentationModel::load(b, &w, config(&w)).unwrap();
     let image = w.get("input.image").unwrap();
-    let (h, wd) = (image.shape()[1], image.shape()[2]);
-    let out = model.forward(b, &image.reshape(&[1, 3, h, wd]).unwrap(), true).unwrap();
+    let (c, h, wd) = (image.shape()[0], image.shape()[1], image.shape()[2]);
+    assert_eq!(model.input().channels(), c, "{label}: the input the weights declare");
+    let image = image.reshape(&[1, c, h, wd]).unwrap();
+    if c == 4 {
+        let ours = rgbd_image(&model, &w);
+        let err = ours.data().iter().zip(image.data()).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        println!("{label}: RGB-D input built from RGB and depth with holes: max abs err {err:.2e}");
+        assert!(err <= 1e-6, "{label}: the RGB-D input differs from the reference's by {err}");
+    }
+    let out = model.forward(b, &image, true).unwrap();
     for (i, name) in ["0", "1", "2", "3", "pool"].iter().enumerate() {
         let e = w.get(&format!("out.fpn.{name}")).unwrap();
         let err = rel_err(&out.fpn[i], &e);
@@ -63,17 +85,47 @@ fn check<B: Backend>(b: &B, label: &str) {
     assert!(worst_iou > 0.99 && worst_score <= 1e-3 && worst_mask > 0.995, "{label}: detections differ");
     let empty = w.get("input.empty").unwrap();
     assert_eq!(w.get("out.empty_scores").unwrap().len(), 0, "fixture: torchvision finds nothing on the empty image");
-    let none = model.forward(b, &empty.reshape(&[1, 3, h, wd]).unwrap(), false).unwrap();
+    let none = model.forward(b, &empty.reshape(&[1, c, h, wd]).unwrap(), false).unwrap();
     assert!(none.detections.is_empty(), "{label}: the empty image gave {} detections", none.detections.len());
 }
 
 #[test]
 fn cpu_segmentation_matches_torchvision() {
-    check(&CpuBackend, "CPU");
+    check(&CpuBackend, "CPU", "seg_small.safetensors");
 }
 
 #[test]
 fn gpu_segmentation_matches_torchvision() {
     let Some(g) = gpu("segmentation vs torchvision") else { return };
-    check(&g, "GPU");
+    check(&g, "GPU", "seg_small.safetensors");
+}
+
+#[test]
+fn cpu_rgbd_segmentation_matches_torchvision() {
+    check(&CpuBackend, "CPU RGB-D", "seg_small_rgbd.safetensors");
+}
+
+#[test]
+fn gpu_rgbd_segmentation_matches_torchvision() {
+    let Some(g) = gpu("RGB-D segmentation vs torchvision") else { return };
+    check(&g, "GPU RGB-D", "seg_small_rgbd.safetensors");
+}
+
+#[test]
+fn weights_must_declare_what_their_patch_embedding_reads() {
+    // The RGB-D fixture's tensors under RGB metadata (and the other way round) are refused.
+    let dir = std::env::temp_dir().join(format!("ssgd_seg_input_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, input) in [("seg_small_rgbd.safetensors", "rgb"), ("seg_small.safetensors", "rgbd")] {
+        let w = fixture(name);
+        let tensors: Vec<(String, Tensor)> = w.names().into_iter().map(|k| (k.clone(), w.get(&k).unwrap())).collect();
+        let path = dir.join(format!("{input}_{name}"));
+        let meta = format!("{{\"min_size\": 128, \"max_size\": 160, \"input\": \"{input}\"}}");
+        let meta = std::collections::HashMap::from([("ssgd.config".to_string(), meta)]);
+        ssgd::weights::save(&path, &tensors, Some(meta)).unwrap();
+        let err = SegmentationModel::load(&CpuBackend, &Weights::open(&path).unwrap(), SegConfig::default()).err();
+        let msg = err.map(|e| e.to_string()).unwrap_or_default();
+        assert!(msg.contains("patch embedding takes"), "{name} declared {input}: {msg:?}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -25,6 +25,7 @@ from safetensors.torch import load_file, save_file
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from seg_reference import build  # noqa: E402
+from train_seg import load_scene  # noqa: E402
 
 
 def main():
@@ -49,7 +50,7 @@ def main():
     records, truth_total = [], 0
     with torch.inference_mode():
         for i, d in enumerate(dirs):
-            rgb = torch.tensor(np.asarray(Image.open(os.path.join(d, "rgb.png")).convert("RGB")), dtype=torch.float32).permute(2, 0, 1) / 255
+            rgb, _ = load_scene(d, depth=cfg.get("input") == "rgbd")
             inst = np.asarray(Image.open(os.path.join(d, "mask.png")))
             truth = [inst == k for k in range(1, int(inst.max()) + 1) if (inst == k).any()]
             truth_total += len(truth)

@@ -9,12 +9,14 @@ trains on this 2-core CPU in well under an hour) and `swin_t` (the full model of
 
 Usage: .venv/bin/python tools/train_seg.py --train data/train --test data/test --out weights/ssgd_seg.safetensors
        [--config small|swin_t] [--minutes 25] [--resume ckpt.pt | --init W.safetensors] [--device cpu|cuda]
-       [--flip | --hflip] [--jitter] [--balance]
+       [--flip | --hflip] [--jitter] [--balance] [--depth]
 
 `--init` starts from exported weights (a fresh optimiser); the training folders are listed again
 at every checkpoint, so scenes a generator writes meanwhile join the training. `--train
 data/real_a,data/real_b data/top --balance` draws the two groups (comma-joined folders) equally
-often, whatever their sizes.
+often, whatever their sizes. `--depth` trains the RGB-D model (`"input": "rgbd"` in its
+`ssgd.config`: the hole-filled depth, `seg_reference.depth_channel`, as a fourth channel); with
+`--init` from RGB weights its depth kernel starts at zero.
 """
 import argparse
 import json
@@ -28,7 +30,7 @@ from PIL import Image
 from safetensors.torch import save_file
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from seg_reference import build, export  # noqa: E402
+from seg_reference import build, depth_channel, export, fill_depth_holes, widen_patch_embedding  # noqa: E402
 
 CONFIGS = {
     "small": dict(embed_dim=32, depths=(2, 2, 2, 2), heads=(1, 2, 4, 8), window=7, fpn_channels=64, representation=256,
@@ -38,8 +40,13 @@ CONFIGS = {
 }
 
 
-def load_scene(d):
+def load_scene(d, depth=False):
+    """A scene's image (3 x H x W in [0, 1], with `depth` a fourth channel: its hole-filled depth
+    normalised as ssgd does) and its targets."""
     rgb = torch.tensor(np.asarray(Image.open(os.path.join(d, "rgb.png")).convert("RGB")), dtype=torch.float32).permute(2, 0, 1) / 255
+    if depth:
+        mm = np.asarray(Image.open(os.path.join(d, "depth.png"))).astype(np.float32)
+        rgb = torch.cat([rgb, depth_channel(fill_depth_holes(mm / 1000))], 0)
     inst = np.asarray(Image.open(os.path.join(d, "mask.png")))
     masks, boxes = [], []
     for k in range(1, int(inst.max()) + 1):
@@ -74,11 +81,12 @@ def flipped(img, t, rng, vertical=True):
 
 def jittered(img, rng):
     """Random brightness, contrast and saturation (factors 0.75-1.25, 0.75-1.25, 0.7-1.3), as a
-    camera's exposure and white balance vary."""
+    camera's exposure and white balance vary. A depth channel (the fourth) is left as it is."""
+    img, extra = img[:3], img[3:]
     grey = img.mean(0, keepdim=True)
     img = grey + (img - grey) * float(rng.uniform(0.7, 1.3))
     img = img.mean() + (img - img.mean()) * float(rng.uniform(0.75, 1.25))
-    return (img * float(rng.uniform(0.75, 1.25))).clamp(0, 1)
+    return torch.cat([(img * float(rng.uniform(0.75, 1.25))).clamp(0, 1), extra], 0)
 
 
 def scenes(root):
@@ -88,13 +96,13 @@ def scenes(root):
     return sorted(os.path.join(root, d) for d in os.listdir(root) if d.startswith("scene_"))
 
 
-def evaluate(model, root, device):
+def evaluate(model, root, device, depth=False):
     """Mask AP at IoU 0.5 (all-point interpolation) and the mean IoU of best-matched objects."""
     model.eval()
     records, n_gt, ious = [], 0, []
     with torch.no_grad():
         for d in scenes(root):
-            img, t = load_scene(d)
+            img, t = load_scene(d, depth)
             out = model([img.to(device)])[0]
             gt = t["masks"].bool()
             n_gt += len(gt)
@@ -150,10 +158,11 @@ def main():
     ap.add_argument("--hflip", action="store_true", help="random horizontal flips only (oblique views stay upright)")
     ap.add_argument("--init", help="start from these exported weights (safetensors) with a fresh optimiser")
     ap.add_argument("--jitter", action="store_true", help="random brightness / contrast / saturation of the training scenes")
+    ap.add_argument("--depth", action="store_true", help="train the RGB-D model (depth as a fourth input channel)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    cfg = CONFIGS[args.config]
+    cfg = dict(CONFIGS[args.config], input="rgbd" if args.depth else "rgb")
     model = build(**cfg).to(args.device)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     step, rng = 0, np.random.default_rng(args.seed)
@@ -167,7 +176,8 @@ def main():
         print(f"resumed at step {step}")
     elif args.init:
         from safetensors.torch import load_file
-        missing, unexpected = model.load_state_dict(load_file(args.init), strict=False)
+        state = load_file(args.init)
+        missing, unexpected = model.load_state_dict(widen_patch_embedding(state) if args.depth else state, strict=False)
         if unexpected or any(not k.endswith("relative_position_index") for k in missing):
             sys.exit(f"{args.init} does not fit the {args.config} configuration: missing {missing}, unexpected {unexpected}")
         print(f"initialised from {args.init}")
@@ -190,7 +200,7 @@ def main():
     model.train()
     t0 = time.time()
     while time.time() - t0 < args.minutes * 60:
-        batch = [load_scene(d) for d in drawn(train)]
+        batch = [load_scene(d, args.depth) for d in drawn(train)]
         batch = [(img, t) for img, t in batch if len(t["boxes"])]
         if args.flip or args.hflip:
             batch = [flipped(img, t, rng, vertical=args.flip) for img, t in batch]
@@ -211,10 +221,10 @@ def main():
             torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step}, args.checkpoint)
             train = listed()
     torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step}, args.checkpoint)
-    metrics = evaluate(model, args.test, args.device)
+    metrics = evaluate(model, args.test, args.device, args.depth)
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
     meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()}),
-            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter, "balance": args.balance,
+            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter, "balance": args.balance, "depth": args.depth,
                                          "resumed_from": args.resume, "train": args.train,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     model.cpu()

@@ -275,10 +275,12 @@ impl NativeDetections {
     }
 }
 
-/// The segmentation alone on an RGB image: `ssgd segment`'s JSON and the H x W uint16 label image.
+/// The segmentation alone on an RGB image (with its depth for RGB-D weights: `depth_u16` in units
+/// of `depth_scale` metres or `depth_f32` in metres): `ssgd segment`'s JSON and the H x W uint16
+/// label image.
 #[pyfunction]
 #[pyo3(signature = (rgb, seg_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5, mask_thresh=0.5,
-    detections=100, min_size=None, max_size=None))]
+    detections=100, min_size=None, max_size=None, depth_u16=None, depth_f32=None, depth_scale=0.001))]
 #[allow(clippy::too_many_arguments)]
 fn segment<'py>(
     py: Python<'py>,
@@ -291,11 +293,20 @@ fn segment<'py>(
     detections: usize,
     min_size: Option<usize>,
     max_size: Option<usize>,
+    depth_u16: Option<PyReadonlyArray2<'py, u16>>,
+    depth_f32: Option<PyReadonlyArray2<'py, f32>>,
+    depth_scale: f64,
 ) -> PyResult<(String, Bound<'py, PyArray2<u16>>)> {
     let choice = backend_choice(backend)?;
     let (w, h, pixels) = rgb_pixels(&rgb)?;
     ssgd::frame::check_side(w, h, "rgb").map_err(py_err)?;
-    let image = ssgd::frame::image_tensor(w, h, &pixels);
+    let depth = if depth_u16.is_some() || depth_f32.is_some() {
+        let mut d = frame_from_arrays(&rgb, depth_u16.as_ref(), depth_f32.as_ref(), depth_scale)?.depth;
+        ssgd::frame::fill_depth_holes(&mut d, w, h).map_err(py_err)?;
+        Some(d)
+    } else {
+        None
+    };
     let seg = SegOptions { min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh };
     let weights = SegWeightsArgs { seg_weights };
     let (json, labels) = py
@@ -305,6 +316,7 @@ fn segment<'py>(
             let any = AnyBackend::select(choice)?;
             ssgd::with_backend!(&any, b => {
                 let model = SegmentationModel::load(b, &weights, config)?;
+                let image = model.image(w, h, &pixels, depth.as_deref())?;
                 let out = model.forward(b, &image, false)?;
                 let (backend, adapter) = backend_labels(b);
                 let json = ssgd::output::segmentation_json(&out, mask_thresh, backend, &adapter, w, h).to_string();

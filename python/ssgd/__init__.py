@@ -369,9 +369,13 @@ def segment(
     detections: int = 100,
     min_size: Optional[int] = None,
     max_size: Optional[int] = None,
+    depth: Optional[np.ndarray] = None,
+    depth_scale: float = 0.001,
 ) -> StageResult:
     """The segmentation alone (``ssgd segment``): every object's box, score and mask area, and
-    the label image. Loads the model on each call: for frames in a loop, use a :class:`Detector`."""
+    the label image. RGB-D weights (``"input": "rgbd"``) also need the ``depth`` (uint16 in units
+    of ``depth_scale`` metres, or float32 metres). Loads the model on each call: for frames in a
+    loop, use a :class:`Detector`."""
     text, labels = _ssgd.segment(
         _rgb_array(rgb),
         None if seg_weights is None else str(seg_weights),
@@ -382,6 +386,8 @@ def segment(
         detections=detections,
         min_size=min_size,
         max_size=max_size,
+        depth_scale=float(depth_scale),
+        **({} if depth is None else _depth_kwargs(depth)),
     )
     return StageResult(text, labels)
 

@@ -70,6 +70,9 @@ def segment(
     detections: int = 100,
     min_size: Optional[int] = None,
     max_size: Optional[int] = None,
+    depth_u16: Optional[np.ndarray] = None,
+    depth_f32: Optional[np.ndarray] = None,
+    depth_scale: float = 0.001,
 ) -> Tuple[str, np.ndarray]: ...
 def grasp(
     rgb: np.ndarray,

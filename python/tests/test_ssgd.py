@@ -276,6 +276,19 @@ def test_the_stages_alone_are_the_clis(tmp_path, frame):
         ssgd.grasp(rgb, depth, [masks[0][:10]], backend="cpu")
 
 
+def test_rgbd_segmentation_takes_the_depth(tmp_path):
+    fx = os.path.join(ROOT, "tests", "fixtures")
+    rgb, depth = ssgd.read_frame(os.path.join(fx, "scene_small", "rgb.png"), os.path.join(fx, "scene_small", "depth.png"))
+    weights = os.path.join(fx, "seg_small_rgbd.safetensors")
+    with pytest.raises(ValueError, match="read RGB-D"):
+        ssgd.segment(rgb, weights, backend="cpu", min_size=128, max_size=160)
+    seg = ssgd.segment(rgb, weights, backend="cpu", min_size=128, max_size=160, depth=depth)
+    cli = cli_json(tmp_path, "segment", "--rgb", os.path.join(fx, "scene_small", "rgb.png"), "--depth",
+                   os.path.join(fx, "scene_small", "depth.png"), "--seg-weights", weights, "--min-size", "128",
+                   "--max-size", "160")
+    assert strip_timings(seg.to_dict()) == strip_timings(cli) and len(seg.objects) >= 1
+
+
 def test_the_rerun_example_deprojects_into_the_robot_frame(frame):
     import importlib.util
 

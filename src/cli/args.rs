@@ -78,6 +78,14 @@ pub struct FrameArgs {
     /// Depth: 16-bit PNG (units of --depth-scale metres), float32 TIFF or .npy in metres.
     #[arg(long)]
     pub depth: PathBuf,
+    /// Metres per unit of a PNG depth map.
+    #[command(flatten)]
+    pub depth_scale: DepthScaleArg,
+}
+
+/// `--depth-scale`, wherever a depth file is read.
+#[derive(clap::Args, Clone, Copy)]
+pub struct DepthScaleArg {
     /// Metres per unit of a PNG depth map (0.001: millimetres, as RealSense writes them).
     #[arg(long, default_value_t = 0.001, value_parser = positive::<f32>)]
     pub depth_scale: f32,
@@ -86,7 +94,7 @@ pub struct FrameArgs {
 impl FrameArgs {
     /// The frame these files hold (see [`image::read_frame`]).
     pub fn load(&self) -> Result<RgbdFrame> {
-        image::read_frame(&self.rgb, &self.depth, self.depth_scale)
+        image::read_frame(&self.rgb, &self.depth, self.depth_scale.depth_scale)
     }
 }
 

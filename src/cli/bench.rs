@@ -255,7 +255,8 @@ fn time_grasp<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights) -> Re
 fn time_swin<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights, prefix: &str) -> Result<serde_json::Value> {
     let net = SwinBackbone::load(b, w, prefix)?;
     let (width, height) = a.size;
-    let x = Tensor::from_fn(&[1, 3, height, width], |i| ((i * 7919) % 2000) as f32 / 1000.0 - 1.0);
+    let c = net.config().in_channels;
+    let x = Tensor::from_fn(&[1, c, height, width], |i| ((i * 7919) % 2000) as f32 / 1000.0 - 1.0);
     let mut run = || {
         let out = net.forward(b, &b.upload(&x)?)?;
         b.download(&out.stages.iter().collect::<Vec<_>>()).map(|_| ())
@@ -264,7 +265,7 @@ fn time_swin<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights, prefix
     let gpu = pass_times(b, &mut run)?;
     let counter = FlopCounter::new(CpuBackend);
     SwinBackbone::load(&counter, w, prefix)?.forward(&counter, &counter.upload(&x)?)?;
-    let extra = json!({ "config": net.config(), "input_shape": [1, 3, height, width] });
+    let extra = json!({ "config": net.config(), "input_shape": [1, c, height, width] });
     Ok(report(b, a, "swin", times, counter.flops(), gpu, ("images", 1.0), extra))
 }
 
@@ -272,7 +273,8 @@ fn time_segment<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights) -> 
     let opts = SegOptions::evaluation();
     let model = SegmentationModel::load(b, w, opts.config(w)?)?;
     let (width, height) = a.size;
-    let image = Tensor::from_fn(&[1, 3, height, width], |i| ((i * 7919) % 1000) as f32 / 1000.0);
+    let c = model.input().channels();
+    let image = Tensor::from_fn(&[1, c, height, width], |i| ((i * 7919) % 1000) as f32 / 1000.0);
     let mut detections = 0;
     let mut run = || {
         detections = model.forward(b, &image, false)?.detections.len();
@@ -282,7 +284,7 @@ fn time_segment<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights) -> 
     let gpu = pass_times(b, &mut run)?;
     let counter = FlopCounter::new(CpuBackend);
     SegmentationModel::load(&counter, w, opts.config(w)?)?.forward(&counter, &image, false)?;
-    let extra = json!({ "input_shape": [1, 3, height, width], "resize": { "min_size": model.config.min_size, "max_size": model.config.max_size }, "detections": detections });
+    let extra = json!({ "input_shape": [1, c, height, width], "resize": { "min_size": model.config.min_size, "max_size": model.config.max_size }, "detections": detections });
     Ok(report(b, a, "segment", times, counter.flops(), gpu, ("images", 1.0), extra))
 }
 

@@ -1,10 +1,12 @@
-//! `ssgd segment`: class-agnostic instance segmentation of an RGB image.
+//! `ssgd segment`: class-agnostic instance segmentation of an RGB image (and its depth, for
+//! RGB-D weights).
 
-use super::args::{BackendArgs, JsonArgs, SegOptions, SegWeightsArgs};
+use super::args::{BackendArgs, DepthScaleArg, JsonArgs, SegOptions, SegWeightsArgs};
 use super::{dump, emit_json};
 use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
 use crate::core::error::Result;
+use crate::frame::{fill_depth_holes, RgbdFrame};
 use crate::io::image;
 use crate::models::segmentation::{SegOutput, SegmentationModel};
 use crate::output::segmentation_json;
@@ -18,6 +20,13 @@ pub struct SegmentArgs {
     /// RGB image (PNG or JPEG).
     #[arg(long)]
     pub rgb: PathBuf,
+    /// Depth of the same view, for RGB-D segmentation weights (`"input": "rgbd"`; RGB weights
+    /// ignore it): 16-bit PNG (units of --depth-scale metres), float32 TIFF or .npy in metres.
+    #[arg(long)]
+    pub depth: Option<PathBuf>,
+    /// Metres per unit of a PNG depth map.
+    #[command(flatten)]
+    pub depth_scale: DepthScaleArg,
     /// Segmentation weights.
     #[command(flatten)]
     pub seg_weights: SegWeightsArgs,
@@ -58,24 +67,42 @@ pub fn dump_segmentation(dir: &Path, out: &SegOutput, h: usize, w: usize) -> Res
     dump(dir, &refs)
 }
 
-fn run_on<B: Backend>(b: &B, a: &SegmentArgs, w: &Weights, image: &Tensor) -> Result<SegOutput> {
+fn run_on<B: Backend>(
+    b: &B,
+    a: &SegmentArgs,
+    w: &Weights,
+    frame: &RgbdFrame,
+    depth: Option<&[f32]>,
+) -> Result<SegOutput> {
     let model = SegmentationModel::load(b, w, a.seg.config(w)?)?;
-    model.forward(b, image, a.dump_dir.is_some())
+    let image = model.image(frame.width, frame.height, &frame.rgb, depth)?;
+    model.forward(b, &image, a.dump_dir.is_some())
 }
 
 /// Runs `ssgd segment`.
 pub fn run(a: &SegmentArgs) -> Result<()> {
-    let (w, h, rgb) = image::read_rgb(&a.rgb)?;
     let weights = a.seg_weights.open()?;
-    let image = crate::frame::image_tensor(w, h, &rgb);
+    let (frame, depth) = match &a.depth {
+        Some(path) => {
+            let frame = image::read_frame(&a.rgb, path, a.depth_scale.depth_scale)?;
+            let mut filled = frame.depth.clone();
+            fill_depth_holes(&mut filled, frame.width, frame.height)?;
+            (frame, Some(filled))
+        }
+        None => {
+            let (w, h, rgb) = image::read_rgb(&a.rgb)?;
+            (RgbdFrame::new(w, h, rgb, vec![1.0; w * h])?, None)
+        }
+    };
+    let (w, h) = (frame.width, frame.height);
     let any = AnyBackend::select(a.backend.backend)?;
-    let (out, (backend, adapter)) = with_backend!(&any, b => (run_on(b, a, &weights, &image)?, backend_labels(b)));
+    let (out, (backend, adapter)) =
+        with_backend!(&any, b => (run_on(b, a, &weights, &frame, depth.as_deref())?, backend_labels(b)));
     if let Some(dir) = &a.dump_dir {
         dump_segmentation(dir, &out, h, w)?;
     }
     let thresh = a.seg.mask_thresh;
     if let Some(path) = &a.overlay {
-        let frame = crate::frame::RgbdFrame::new(w, h, rgb.clone(), vec![1.0; w * h])?;
         let mut img = overlay::base(&frame);
         for (i, d) in out.detections.iter().enumerate() {
             let m: Vec<bool> = d.mask_prob.iter().map(|&p| p > thresh).collect();

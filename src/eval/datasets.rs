@@ -365,6 +365,26 @@ impl SegImages {
         }
     }
 
+    /// The depth file beside image `i` (for RGB-D weights): the RGB file's name with `rgb`
+    /// replaced by `depth` (`scene_N/rgb.png` -> `scene_N/depth.png`, `frameN-rgb.png` ->
+    /// `frameN-depth.png`), GraspNet's `CAMERA/depth/NNNN.png` for its `CAMERA/rgb/NNNN.png`.
+    pub fn depth_path(&self, i: usize) -> Result<PathBuf> {
+        let rgb = match self {
+            SegImages::Coco { root, images, .. } => root.join(images[i]["file_name"].as_str().unwrap_or("")),
+            SegImages::GraspNet(v) => v[i].rgb.clone(),
+        };
+        let name = rgb.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        let depth = match self {
+            SegImages::GraspNet(_) => rgb.parent().and_then(Path::parent).map(|c| c.join("depth").join(name)),
+            SegImages::Coco { .. } => {
+                name.contains("rgb").then(|| rgb.with_file_name(name.replacen("rgb", "depth", 1)))
+            }
+        };
+        depth.ok_or_else(|| {
+            Error::Input(format!("{}: no depth file name follows from it (RGB-D weights need one)", rgb.display()))
+        })
+    }
+
     /// Image `i`: width, height, RGB and ground-truth masks.
     pub fn get(&self, i: usize) -> Result<SegImage> {
         match self {

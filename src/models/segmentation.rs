@@ -55,6 +55,27 @@ impl Default for SegConfig {
     }
 }
 
+/// What the segmentation reads, as its weights declare: RGB, or RGB with the frame's depth as a
+/// fourth channel (`"input": "rgbd"` in `ssgd.config`, a patch embedding of 4 input channels).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SegInput {
+    /// `[1, 3, H, W]`, RGB in [0, 1].
+    Rgb,
+    /// `[1, 4, H, W]`: RGB in [0, 1], then the hole-filled depth as [`crate::frame::depth_channel`]
+    /// normalises it.
+    Rgbd,
+}
+
+impl SegInput {
+    /// Channels of the input image.
+    pub fn channels(self) -> usize {
+        match self {
+            SegInput::Rgb => 3,
+            SegInput::Rgbd => 4,
+        }
+    }
+}
+
 /// One detected object, in original image coordinates.
 #[derive(Clone, Debug)]
 pub struct Detection {
@@ -104,6 +125,7 @@ pub struct SegmentationModel<B: Backend> {
     mask_logits: Conv<B>,
     /// Thresholds and sizes.
     pub config: SegConfig,
+    input: SegInput,
 }
 
 const SIZES: [f32; 5] = [32.0, 64.0, 128.0, 256.0, 512.0];
@@ -121,6 +143,19 @@ impl<B: Backend> SegmentationModel<B> {
     pub fn load(b: &B, w: &Weights, config: SegConfig) -> Result<Self> {
         let backbone = SwinBackbone::load(b, w, "backbone.body.")?;
         Self::check_shapes(w, backbone.out_channels())?;
+        let declared = w.config().and_then(|c| c["input"].as_str().map(str::to_string));
+        let input = match (backbone.config().in_channels, declared.as_deref()) {
+            (3, None | Some("rgb")) => SegInput::Rgb,
+            (4, Some("rgbd")) => SegInput::Rgbd,
+            (c, d) => {
+                return Err(Error::Weights(format!(
+                    "{}: the patch embedding takes {c} channels but ssgd.config declares input {}: \
+                     RGB weights take 3 (input \"rgb\" or none), RGB-D weights 4 (input \"rgbd\")",
+                    w.source(),
+                    d.map_or("none".to_string(), |d| format!("{d:?}"))
+                )))
+            }
+        };
         let c1 = Conv2d::new(1, 0);
         let c3 = Conv2d::new(1, 1);
         let fpn = Fpn {
@@ -182,6 +217,7 @@ impl<B: Backend> SegmentationModel<B> {
             )?,
             mask_logits: Conv::load(b, w, "roi_heads.mask_predictor.mask_fcn_logits", None, c1)?,
             config,
+            input,
         })
     }
 
@@ -217,8 +253,27 @@ impl<B: Backend> SegmentationModel<B> {
         w.expect_shape("roi_heads.mask_predictor.mask_fcn_logits.weight", &[2, up, 1, 1])
     }
 
-    /// `GeneralizedRCNNTransform` on the backend: `[1, 3, H, W]` in [0, 1] to the normalised,
-    /// resized, zero-padded batch; returns it with the resized (unpadded) size.
+    /// What the model reads.
+    pub fn input(&self) -> SegInput {
+        self.input
+    }
+
+    /// The model's input image from a frame's interleaved RGB and its hole-filled depth
+    /// (metres; needed by RGB-D weights only).
+    pub fn image(&self, width: usize, height: usize, rgb: &[u8], filled_depth: Option<&[f32]>) -> Result<Tensor> {
+        match (self.input, filled_depth) {
+            (SegInput::Rgb, _) => Ok(crate::frame::image_tensor(width, height, rgb)),
+            (SegInput::Rgbd, Some(d)) => Ok(crate::frame::rgbd_image_tensor(width, height, rgb, d)),
+            (SegInput::Rgbd, None) => Err(Error::Input(
+                "these segmentation weights read RGB-D (input \"rgbd\" in their ssgd.config): give the depth too"
+                    .into(),
+            )),
+        }
+    }
+
+    /// `GeneralizedRCNNTransform` on the backend: `[1, C, H, W]` (RGB in [0, 1], then a
+    /// normalised depth channel that the transform leaves alone) to the normalised, resized,
+    /// zero-padded batch; returns it with the resized (unpadded) size.
     fn transform(&self, b: &B, image: &Tensor) -> Result<(B::Tensor, (usize, usize))> {
         let (h, w) = (image.shape()[2], image.shape()[3]);
         let scale = (self.config.min_size as f64 / h.min(w) as f64).min(self.config.max_size as f64 / h.max(w) as f64);
@@ -226,8 +281,9 @@ impl<B: Backend> SegmentationModel<B> {
         if rh == 0 || rw == 0 {
             return Err(Error::Input(format!("image {w} x {h} is too small to resize (scale {scale})")));
         }
-        let scale_t = Tensor::new(&[3], STD.iter().map(|s| 1.0 / s).collect())?;
-        let shift_t = Tensor::new(&[3], MEAN.iter().zip(STD).map(|(m, s)| -m / s).collect())?;
+        let c = self.input.channels();
+        let scale_t = Tensor::new(&[c], STD.iter().map(|s| 1.0 / s).chain([1.0]).take(c).collect())?;
+        let shift_t = Tensor::new(&[c], MEAN.iter().zip(STD).map(|(m, s)| -m / s).chain([0.0]).take(c).collect())?;
         let x = b.batch_norm(&b.upload(image)?, &b.upload(&scale_t)?, &b.upload(&shift_t)?)?;
         let x = if (rh, rw) == (h, w) { x } else { b.resize(&x, (rh, rw), ResizeMode::Bilinear)? };
         let (ph, pw) = (rh.div_ceil(32) * 32, rw.div_ceil(32) * 32);
@@ -249,8 +305,8 @@ impl<B: Backend> SegmentationModel<B> {
         Ok(results)
     }
 
-    /// Runs the model on one `[1, 3, H, W]` image with values in [0, 1]. `keep_fpn` also
-    /// returns the FPN maps (read back with the RPN outputs).
+    /// Runs the model on one `[1, C, H, W]` image ([`Self::image`]). `keep_fpn` also returns the
+    /// FPN maps (read back with the RPN outputs).
     pub fn forward(&self, b: &B, image: &Tensor, keep_fpn: bool) -> Result<SegOutput> {
         Ok(self.forward_keeping_masks(b, image, keep_fpn)?.0)
     }
@@ -264,8 +320,9 @@ impl<B: Backend> SegmentationModel<B> {
         keep_fpn: bool,
     ) -> Result<(SegOutput, Option<B::Tensor>)> {
         let s = image.shape();
-        if s.len() != 4 || s[0] != 1 || s[1] != 3 {
-            return Err(Error::shape("segmentation", format!("input must be [1, 3, H, W], got {s:?}")));
+        let c = self.input.channels();
+        if s.len() != 4 || s[0] != 1 || s[1] != c {
+            return Err(Error::shape("segmentation", format!("input must be [1, {c}, H, W], got {s:?}")));
         }
         let (oh, ow) = (s[2], s[3]);
         let t0 = std::time::Instant::now();

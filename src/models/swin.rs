@@ -142,6 +142,8 @@ pub struct SwinConfig {
     pub window: usize,
     /// Patch side.
     pub patch: usize,
+    /// Input channels: 3 (RGB), or 4 for a backbone that also reads depth.
+    pub in_channels: usize,
 }
 
 /// The Swin backbone on backend `B`.
@@ -171,17 +173,17 @@ impl<B: Backend> SwinBackbone<B> {
         let pe = w
             .shape_of(&f("0.0.weight"))
             .ok_or_else(|| Error::Weights(format!("{}: missing tensor {}", w.source(), f("0.0.weight"))))?;
-        if pe.len() != 4 || pe[1] != 3 || pe[2] != pe[3] {
+        if pe.len() != 4 || !(3..=4).contains(&pe[1]) || pe[2] != pe[3] {
             return Err(Error::Weights(format!(
-                "{}: {} has shape {pe:?}, expected [C, 3, p, p]",
+                "{}: {} has shape {pe:?}, expected [C, 3, p, p] (RGB) or [C, 4, p, p] (RGB-D)",
                 w.source(),
                 f("0.0.weight")
             )));
         }
-        let (mut dim, patch) = (pe[0], pe[2]);
+        let (mut dim, patch, in_channels) = (pe[0], pe[2], pe[1]);
         let patch_embed = Conv::load(b, w, &f("0.0"), None, Conv2d::new(patch, 0))?;
         let patch_norm = LayerNorm::load(b, w, &f("0.2"), dim)?;
-        let mut config = SwinConfig { embed_dim: dim, depths: vec![], heads: vec![], window: 0, patch };
+        let mut config = SwinConfig { embed_dim: dim, depths: vec![], heads: vec![], window: 0, patch, in_channels };
         let mut stages = Vec::new();
         let mut merges = Vec::new();
         for s in 0..4 {
@@ -235,14 +237,12 @@ impl<B: Backend> SwinBackbone<B> {
         [c, 2 * c, 4 * c, 8 * c]
     }
 
-    /// Runs the backbone on `[B, 3, H, W]` (normalised) images.
+    /// Runs the backbone on `[B, C, H, W]` (normalised) images, C its input channels.
     pub fn forward(&self, b: &B, x: &B::Tensor) -> Result<SwinOutputs<B::Tensor>> {
         let s = b.shape(x);
-        if s.len() != 4 || s[1] != 3 || s[2] < self.config.patch || s[3] < self.config.patch {
-            return Err(Error::shape(
-                "swin",
-                format!("input must be [B, 3, H, W] with H, W >= {}, got {s:?}", self.config.patch),
-            ));
+        let (c, p) = (self.config.in_channels, self.config.patch);
+        if s.len() != 4 || s[1] != c || s[2] < p || s[3] < p {
+            return Err(Error::shape("swin", format!("input must be [B, {c}, H, W] with H, W >= {p}, got {s:?}")));
         }
         let e = self.patch_embed.forward(b, x, None)?;
         let mut h = self.patch_norm.forward(b, &b.permute(&e, &[0, 2, 3, 1])?)?;

@@ -1,5 +1,6 @@
 //! `ssgd eval seg`: mask AP50 and mean IoU of the segmentation against COCO annotations or
-//! GraspNet-1Billion's instance labels.
+//! GraspNet-1Billion's instance labels (RGB-D weights read the depth file beside each image, in
+//! millimetres).
 
 use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
@@ -8,7 +9,8 @@ use crate::cli::{emit_json, progress};
 use crate::core::error::{Error, Result};
 use crate::eval::datasets::{self, SegImages};
 use crate::eval::metrics::MaskMetrics;
-use crate::models::segmentation::SegmentationModel;
+use crate::frame::fill_depth_holes;
+use crate::models::segmentation::{SegInput, SegmentationModel};
 use crate::weights::Weights;
 use crate::with_backend;
 use serde_json::json;
@@ -52,7 +54,19 @@ fn eval_seg_on<B: Backend>(b: &B, a: &SegEvalArgs, w: &Weights) -> Result<serde_
     let mut m = MaskMetrics::default();
     for i in 0..set.len() {
         let (wd, h, rgb, truth) = set.get(i)?;
-        let out = model.forward(b, &crate::frame::image_tensor(wd, h, &rgb), false)?;
+        let depth = match model.input() {
+            SegInput::Rgb => None,
+            SegInput::Rgbd => {
+                let path = set.depth_path(i)?;
+                let (dw, dh, mut d) = crate::io::image::read_depth(&path, 0.001)?;
+                if (dw, dh) != (wd, h) {
+                    return Err(Error::Input(format!("{}: {dw} x {dh}, its RGB image {wd} x {h}", path.display())));
+                }
+                fill_depth_holes(&mut d, wd, h)?;
+                Some(d)
+            }
+        };
+        let out = model.forward(b, &model.image(wd, h, &rgb, depth.as_deref())?, false)?;
         let preds: Vec<(f32, Vec<bool>)> =
             out.detections.iter().map(|d| (d.score, d.mask_prob.iter().map(|&p| p > 0.5).collect())).collect();
         m.add(&preds, &truth);
