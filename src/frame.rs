@@ -37,6 +37,19 @@ impl RgbdFrame {
         Ok(RgbdFrame { width, height, rgb, depth })
     }
 
+    /// Fills the depth's holes in place ([`fill_depth_holes`]); returns the number of pixels filled.
+    pub fn fill_depth_holes(&mut self) -> Result<usize> {
+        fill_depth_holes(&mut self.depth, self.width, self.height)
+    }
+
+    /// A copy of the depth with its holes filled ([`fill_depth_holes`]), and the number of pixels
+    /// filled; the frame keeps its holes.
+    pub fn filled_depth(&self) -> Result<(Vec<f32>, usize)> {
+        let mut depth = self.depth.clone();
+        let holes = fill_depth_holes(&mut depth, self.width, self.height)?;
+        Ok((depth, holes))
+    }
+
     /// Fails when the median valid depth lies outside [`PLAUSIBLE_DEPTH_M`], naming the likely
     /// cause: millimetres taken for metres (or a depth scale of 1), or metres taken for
     /// millimetres. The median is that of an even sample of at most 16,384 valid pixels.

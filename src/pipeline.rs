@@ -29,7 +29,7 @@ use crate::camera::{Extrinsic, Intrinsics};
 use crate::core::error::{Error, Result};
 use crate::core::sampling::Crop;
 use crate::core::shapes::{MaskD, SliceAxis};
-use crate::frame::{fill_depth_holes, RgbdFrame};
+use crate::frame::RgbdFrame;
 use crate::grasp::decode::{object_grasp, DecodeParams};
 use crate::grasp::input::crops_tensor;
 use crate::grasp::pose::Pose;
@@ -281,8 +281,7 @@ impl<B: Backend> Detector<B> {
         let (w, h) = (frame.width, frame.height);
         let mut timings = Vec::new();
         let t = Instant::now();
-        let mut depth = frame.depth.clone();
-        let holes = fill_depth_holes(&mut depth, w, h)?;
+        let (depth, holes) = frame.filled_depth()?;
         timings.push(("depth_fill".to_string(), ms(t)));
 
         let t = Instant::now();

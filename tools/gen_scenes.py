@@ -419,8 +419,9 @@ def main():
     if args.style == "real" and args.check_grasps:
         ap.error("--check-grasps needs the top-down camera of --style top")
     os.makedirs(args.out, exist_ok=True)
-    p.connect(p.DIRECT)
     rng = np.random.default_rng(args.seed)
+    if args.style != "real":
+        p.connect(p.DIRECT)
     world = real_setup(args, rng) if args.style == "real" else None
     coco = {"images": [], "annotations": [], "categories": [{"id": 1, "name": "object"}]}
     checked = held = 0

@@ -301,7 +301,7 @@ fn segment<'py>(
     let (w, h, pixels) = rgb_pixels(&rgb)?;
     ssgd::frame::check_side(w, h, "rgb").map_err(py_err)?;
     let depth = if depth_u16.is_some() || depth_f32.is_some() {
-        let mut d = frame_from_arrays(&rgb, depth_u16.as_ref(), depth_f32.as_ref(), depth_scale)?.depth;
+        let mut d = depth_from_arrays(depth_u16.as_ref(), depth_f32.as_ref(), depth_scale, w, h)?;
         ssgd::frame::fill_depth_holes(&mut d, w, h).map_err(py_err)?;
         Some(d)
     } else {
@@ -362,7 +362,7 @@ fn grasp<'py>(
     let options = GraspOptions { grasp_weights, crop_size, lambda: lambda_ };
     py.allow_threads(|| -> ssgd::Result<String> {
         frame.check_depth_units()?;
-        let holes = ssgd::frame::fill_depth_holes(&mut frame.depth, w, h)?;
+        let holes = frame.fill_depth_holes()?;
         let weights = options.open()?;
         let any = AnyBackend::select(choice)?;
         ssgd::with_backend!(&any, b => {
@@ -424,7 +424,20 @@ fn frame_from_arrays(
     depth_scale: f64,
 ) -> PyResult<RgbdFrame> {
     let (w, h, pixels) = rgb_pixels(rgb)?;
-    let depth: Vec<f32> = match (depth_u16, depth_f32) {
+    let depth = depth_from_arrays(depth_u16, depth_f32, depth_scale, w, h)?;
+    RgbdFrame::new(w, h, pixels, depth).map_err(py_err)
+}
+
+/// The depth of a `w` x `h` frame in metres, from a uint16 array (units of `depth_scale` metres)
+/// or a float32 one (metres).
+fn depth_from_arrays(
+    depth_u16: Option<&PyReadonlyArray2<'_, u16>>,
+    depth_f32: Option<&PyReadonlyArray2<'_, f32>>,
+    depth_scale: f64,
+    w: usize,
+    h: usize,
+) -> PyResult<Vec<f32>> {
+    Ok(match (depth_u16, depth_f32) {
         (Some(d), None) => {
             if !(depth_scale.is_finite() && depth_scale > 0.0) {
                 return Err(PyValueError::new_err(format!(
@@ -443,8 +456,7 @@ fn frame_from_arrays(
             d.as_slice().map_or_else(|_| d.as_array().iter().copied().collect(), <[f32]>::to_vec)
         }
         _ => return Err(PyValueError::new_err("give the depth as uint16 (with depth_scale) or as float32 metres")),
-    };
-    RgbdFrame::new(w, h, pixels, depth).map_err(py_err)
+    })
 }
 
 fn check_depth_shape(shape: &[usize], h: usize, w: usize) -> PyResult<()> {

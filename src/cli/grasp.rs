@@ -5,7 +5,7 @@ use super::{dump, emit_json};
 use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
 use crate::core::error::Result;
-use crate::frame::{fill_depth_holes, Mask, RgbdFrame};
+use crate::frame::{Mask, RgbdFrame};
 use crate::grasp::stage::{GraspRun, GraspStage};
 use crate::io::image;
 use crate::models::{GraspArch, GraspNetwork};
@@ -85,7 +85,7 @@ fn run_on<B: Backend>(
 pub fn run(a: &GraspArgs) -> Result<()> {
     let mut frame = a.frame.load()?;
     frame.check_depth_units()?;
-    let holes = fill_depth_holes(&mut frame.depth, frame.width, frame.height)?;
+    let holes = frame.fill_depth_holes()?;
     let masks = a.mask.iter().map(|p| image::read_mask(p, frame.width, frame.height)).collect::<Result<Vec<_>>>()?;
     let weights = a.grasp.open()?;
     let any = AnyBackend::select(a.backend.backend)?;

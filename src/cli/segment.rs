@@ -6,7 +6,7 @@ use super::{dump, emit_json};
 use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
 use crate::core::error::Result;
-use crate::frame::{fill_depth_holes, RgbdFrame};
+use crate::frame::RgbdFrame;
 use crate::io::image;
 use crate::models::segmentation::{SegOutput, SegmentationModel};
 use crate::output::segmentation_json;
@@ -85,8 +85,7 @@ pub fn run(a: &SegmentArgs) -> Result<()> {
     let (frame, depth) = match &a.depth {
         Some(path) => {
             let frame = image::read_frame(&a.rgb, path, a.depth_scale.depth_scale)?;
-            let mut filled = frame.depth.clone();
-            fill_depth_holes(&mut filled, frame.width, frame.height)?;
+            let filled = frame.filled_depth()?.0;
             (frame, Some(filled))
         }
         None => {

@@ -369,10 +369,7 @@ impl SegImages {
     /// replaced by `depth` (`scene_N/rgb.png` -> `scene_N/depth.png`, `frameN-rgb.png` ->
     /// `frameN-depth.png`), GraspNet's `CAMERA/depth/NNNN.png` for its `CAMERA/rgb/NNNN.png`.
     pub fn depth_path(&self, i: usize) -> Result<PathBuf> {
-        let rgb = match self {
-            SegImages::Coco { root, images, .. } => root.join(images[i]["file_name"].as_str().unwrap_or("")),
-            SegImages::GraspNet(v) => v[i].rgb.clone(),
-        };
+        let rgb = self.rgb_path(i);
         let name = rgb.file_name().and_then(|n| n.to_str()).unwrap_or("");
         let depth = match self {
             SegImages::GraspNet(_) => rgb.parent().and_then(Path::parent).map(|c| c.join("depth").join(name)),
@@ -385,12 +382,20 @@ impl SegImages {
         })
     }
 
+    /// The RGB file of image `i`.
+    pub fn rgb_path(&self, i: usize) -> PathBuf {
+        match self {
+            SegImages::Coco { root, images, .. } => root.join(images[i]["file_name"].as_str().unwrap_or("")),
+            SegImages::GraspNet(v) => v[i].rgb.clone(),
+        }
+    }
+
     /// Image `i`: width, height, RGB and ground-truth masks.
     pub fn get(&self, i: usize) -> Result<SegImage> {
         match self {
-            SegImages::Coco { root, images, anns } => {
+            SegImages::Coco { images, anns, .. } => {
                 let img = &images[i];
-                let (wd, h, rgb) = read_rgb(&root.join(img["file_name"].as_str().unwrap_or("")))?;
+                let (wd, h, rgb) = read_rgb(&self.rgb_path(i))?;
                 let truth = anns
                     .iter()
                     .filter(|x| x["image_id"] == img["id"])

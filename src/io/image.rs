@@ -128,7 +128,15 @@ pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<()> {
 /// same size and that the depth has at least one valid pixel.
 pub fn read_frame(rgb: &Path, depth: &Path, depth_scale: f32) -> Result<RgbdFrame> {
     let (w, h, rgb_data) = read_rgb(rgb)?;
+    let d = read_depth_of(depth, depth_scale, (w, h), rgb)?;
+    RgbdFrame::new(w, h, rgb_data, d)
+}
+
+/// Reads the depth image that belongs to the RGB image `rgb` of `size` (width, height): fails
+/// unless it has that size and at least one valid pixel.
+pub fn read_depth_of(depth: &Path, depth_scale: f32, size: (usize, usize), rgb: &Path) -> Result<Vec<f32>> {
     let (dw, dh, d) = read_depth(depth, depth_scale)?;
+    let (w, h) = size;
     if (dw, dh) != (w, h) {
         return Err(Error::Input(format!(
             "RGB {} is {w} x {h} but depth {} is {dw} x {dh}",
@@ -139,5 +147,5 @@ pub fn read_frame(rgb: &Path, depth: &Path, depth_scale: f32) -> Result<RgbdFram
     if !d.iter().any(|v| v.is_finite() && *v > 0.0) {
         return Err(Error::Input(format!("depth {} has no valid pixel (all zero or NaN)", depth.display())));
     }
-    RgbdFrame::new(w, h, rgb_data, d)
+    Ok(d)
 }

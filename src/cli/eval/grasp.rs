@@ -60,7 +60,7 @@ fn eval_grasp_on<B: Backend>(b: &B, a: &GraspEvalArgs, w: &Weights) -> Result<se
     let (mut correct, mut total) = (0usize, 0usize);
     for (i, dir) in list.iter().enumerate() {
         let mut frame = image::read_frame(&dir.join("rgb.png"), &dir.join("depth.png"), 0.001)?;
-        fill_depth_holes(&mut frame.depth, frame.width, frame.height)?;
+        frame.fill_depth_holes()?;
         let inst = image::read_ids(&dir.join("mask.png"), frame.width, frame.height)?;
         let truth = read_scene_labels(dir)?;
         let masks: Vec<Mask> = truth

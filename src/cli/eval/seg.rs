@@ -10,6 +10,7 @@ use crate::core::error::{Error, Result};
 use crate::eval::datasets::{self, SegImages};
 use crate::eval::metrics::MaskMetrics;
 use crate::frame::fill_depth_holes;
+use crate::io::image;
 use crate::models::segmentation::{SegInput, SegmentationModel};
 use crate::weights::Weights;
 use crate::with_backend;
@@ -57,11 +58,7 @@ fn eval_seg_on<B: Backend>(b: &B, a: &SegEvalArgs, w: &Weights) -> Result<serde_
         let depth = match model.input() {
             SegInput::Rgb => None,
             SegInput::Rgbd => {
-                let path = set.depth_path(i)?;
-                let (dw, dh, mut d) = crate::io::image::read_depth(&path, 0.001)?;
-                if (dw, dh) != (wd, h) {
-                    return Err(Error::Input(format!("{}: {dw} x {dh}, its RGB image {wd} x {h}", path.display())));
-                }
+                let mut d = image::read_depth_of(&set.depth_path(i)?, 0.001, (wd, h), &set.rgb_path(i))?;
                 fill_depth_holes(&mut d, wd, h)?;
                 Some(d)
             }
