@@ -1,10 +1,11 @@
 // 2-D convolution as an implicit GEMM: per (image, group), C[cout_g, OH*OW] = W[cout_g, K] @ X[K, OH*OW]
 // with K = cin_g*KH*KW, where the X tile is gathered from the input on the fly (no im2col buffer).
-// 64x64 output tiles per workgroup of 256 threads, 4x4 register blocks, K-steps of 16.
-// With `transposed` = 1 the same GEMM computes a transposed convolution: the weight is read in
+// The GEMM core is gemm_tile.wgsl's (W the left tile, X the right one).
+// With TRANSPOSED the same GEMM computes a transposed convolution: the weight is read in
 // PyTorch's [Cin, Cout/g, KH, KW] layout and X gathers the input pixel whose stride-spaced
 // footprint covers the output pixel (zero where none does).
-// Epilogue: bias, residual add, activation.
+// Epilogue: bias, residual add, activation. The switches are override constants: one pipeline
+// per combination in use.
 
 struct Params {
     cin: u32,
@@ -25,10 +26,6 @@ struct Params {
     batch: u32,
     tiles_m: u32,
     tiles_n: u32,
-    act: u32,
-    has_bias: u32,
-    has_residual: u32,
-    transposed: u32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -40,12 +37,10 @@ struct Params {
 @group(0) @binding(4) var<storage, read_write> y: array<f32>;
 @group(0) @binding(5) var<uniform> p: Params;
 
-const TM: u32 = 64u;
-const TN: u32 = 64u;
-const TK: u32 = 16u;
-
-var<workgroup> w_tile: array<f32, 1024>; // [TK][TM]
-var<workgroup> x_tile: array<f32, 1024>; // [TK][TN]
+override ACT: u32 = 0u;
+override HAS_BIAS: bool = false;
+override HAS_RESIDUAL: bool = false;
+override TRANSPOSED: bool = false;
 
 @compute @workgroup_size(256)
 fn conv2d(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
@@ -69,12 +64,7 @@ fn conv2d(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
 
     let tx = lid % 16u;
     let ty = lid / 16u;
-    var acc: array<array<f32, 4>, 4>;
-    for (var i = 0u; i < 4u; i++) {
-        for (var j = 0u; j < 4u; j++) {
-            acc[i][j] = 0.0;
-        }
-    }
+    var acc: array<array<f32, 4>, 4>; // zero-initialised
 
     for (var k0 = 0u; k0 < kdim; k0 += TK) {
         for (var r = 0u; r < 4u; r++) {
@@ -85,13 +75,13 @@ fn conv2d(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             let gk = k0 + kk;
             var wv = 0.0;
             if (gm < cout_g && gk < kdim) {
-                if (p.transposed == 1u) {
+                if (TRANSPOSED) {
                     wv = w[((g * cin_g + gk / khw) * cout_g + gm) * khw + gk % khw];
                 } else {
                     wv = w[w_base + gm * kdim + gk];
                 }
             }
-            w_tile[kk * TM + row] = wv;
+            lhs_tile[kk * TM + row] = wv;
 
             let xk = e / TN;
             let xn = e % TN;
@@ -107,7 +97,7 @@ fn conv2d(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
                 let ox = gxn % p.ow;
                 var iy: i32;
                 var ix: i32;
-                if (p.transposed == 1u) {
+                if (TRANSPOSED) {
                     let ty = i32(oy + p.pad_h) - i32(ky * p.dil_h);
                     let tx = i32(ox + p.pad_w) - i32(kx * p.dil_w);
                     iy = select(-1, ty / i32(p.stride_h), ty >= 0 && ty % i32(p.stride_h) == 0);
@@ -120,22 +110,10 @@ fn conv2d(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
                     xv = x[x_base + (ci * p.ih + u32(iy)) * p.iw + u32(ix)];
                 }
             }
-            x_tile[xk * TN + xn] = xv;
+            rhs_tile[xk * TN + xn] = xv;
         }
         workgroupBarrier();
-        for (var kk = 0u; kk < TK; kk++) {
-            var wr: array<f32, 4>;
-            var xr: array<f32, 4>;
-            for (var i = 0u; i < 4u; i++) {
-                wr[i] = w_tile[kk * TM + ty + 16u * i];
-                xr[i] = x_tile[kk * TN + tx + 16u * i];
-            }
-            for (var i = 0u; i < 4u; i++) {
-                for (var j = 0u; j < 4u; j++) {
-                    acc[i][j] = fma(wr[i], xr[j], acc[i][j]);
-                }
-            }
-        }
+        accumulate_tile(&acc, tx, ty);
         workgroupBarrier();
     }
 
@@ -147,10 +125,10 @@ fn conv2d(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             let gn = n0 + tx + 16u * j;
             if (gn >= npix) { continue; }
             var v = acc[i][j];
-            if (p.has_bias == 1u) { v += bias[co]; }
+            if (HAS_BIAS) { v += bias[co]; }
             let oi = (img * p.cout + co) * npix + gn;
-            if (p.has_residual == 1u) { v += residual[oi]; }
-            y[oi] = activate(v, p.act);
+            if (HAS_RESIDUAL) { v += residual[oi]; }
+            y[oi] = activate(v, ACT);
         }
     }
 }

@@ -1,7 +1,7 @@
-// Batched matmul C = act(A @ B + bias): 64x64 output tiles per workgroup of 256 threads, each
-// thread holding a 4x4 register block; A and B staged through workgroup memory in K-steps of 16.
-// A is [batch.., M, K] contiguous; B is [.., K, N] or, transposed, [.., N, K] (b_trans = 1).
-// Batch dimensions (<= 4) broadcast through per-operand matrix strides.
+// Batched matmul C = act(A @ B + bias) on the GEMM core of gemm_tile.wgsl: A staged as the
+// left tile, B as the right one. A is [batch.., M, K] contiguous; B is [.., K, N] or, transposed,
+// [.., N, K] (B_TRANS). Batch dimensions (<= 4) broadcast through per-operand matrix strides.
+// The epilogue's switches are override constants: one pipeline per combination in use.
 
 struct Params {
     m: u32,
@@ -10,12 +10,8 @@ struct Params {
     tiles_m: u32,
     tiles_n: u32,
     batch: u32,
-    act: u32,
-    has_bias: u32,
-    b_trans: u32,
     batch_rank: u32,
     _pad0: u32,
-    _pad1: u32,
     batch_dims: vec4<u32>,
     a_strides: vec4<u32>,
     b_strides: vec4<u32>,
@@ -27,12 +23,9 @@ struct Params {
 @group(0) @binding(3) var<storage, read_write> c: array<f32>;
 @group(0) @binding(4) var<uniform> p: Params;
 
-const TM: u32 = 64u;
-const TN: u32 = 64u;
-const TK: u32 = 16u;
-
-var<workgroup> a_tile: array<f32, 1024>; // [TK][TM]
-var<workgroup> b_tile: array<f32, 1024>; // [TK][TN]
+override ACT: u32 = 0u;
+override HAS_BIAS: bool = false;
+override B_TRANS: bool = false;
 
 @compute @workgroup_size(256)
 fn matmul(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
@@ -59,12 +52,7 @@ fn matmul(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
 
     let tx = lid % 16u;
     let ty = lid / 16u;
-    var acc: array<array<f32, 4>, 4>;
-    for (var i = 0u; i < 4u; i++) {
-        for (var j = 0u; j < 4u; j++) {
-            acc[i][j] = 0.0;
-        }
-    }
+    var acc: array<array<f32, 4>, 4>; // zero-initialised
 
     for (var k0 = 0u; k0 < p.k; k0 += TK) {
         for (var r = 0u; r < 4u; r++) {
@@ -76,11 +64,11 @@ fn matmul(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             let gk = k0 + kk;
             var av = 0.0;
             if (gm < p.m && gk < p.k) { av = a[a_base + gm * p.k + gk]; }
-            a_tile[kk * TM + row] = av;
+            lhs_tile[kk * TM + row] = av;
             // B tile: read along whichever axis is contiguous in memory.
             var bk: u32;
             var bn: u32;
-            if (p.b_trans == 1u) {
+            if (B_TRANS) {
                 bn = e / TK;
                 bk = e % TK;
             } else {
@@ -91,28 +79,16 @@ fn matmul(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             let gbn = n0 + bn;
             var bv = 0.0;
             if (gbk < p.k && gbn < p.n) {
-                if (p.b_trans == 1u) {
+                if (B_TRANS) {
                     bv = b[b_base + gbn * p.k + gbk];
                 } else {
                     bv = b[b_base + gbk * p.n + gbn];
                 }
             }
-            b_tile[bk * TN + bn] = bv;
+            rhs_tile[bk * TN + bn] = bv;
         }
         workgroupBarrier();
-        for (var kk = 0u; kk < TK; kk++) {
-            var ar: array<f32, 4>;
-            var br: array<f32, 4>;
-            for (var i = 0u; i < 4u; i++) {
-                ar[i] = a_tile[kk * TM + ty + 16u * i];
-                br[i] = b_tile[kk * TN + tx + 16u * i];
-            }
-            for (var i = 0u; i < 4u; i++) {
-                for (var j = 0u; j < 4u; j++) {
-                    acc[i][j] = fma(ar[i], br[j], acc[i][j]);
-                }
-            }
-        }
+        accumulate_tile(&acc, tx, ty);
         workgroupBarrier();
     }
 
@@ -124,8 +100,8 @@ fn matmul(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
             let gn = n0 + tx + 16u * j;
             if (gn >= p.n) { continue; }
             var v = acc[i][j];
-            if (p.has_bias == 1u) { v += bias[gn]; }
-            c[c_base + gm * p.n + gn] = activate(v, p.act);
+            if (HAS_BIAS) { v += bias[gn]; }
+            c[c_base + gm * p.n + gn] = activate(v, ACT);
         }
     }
 }

@@ -4,22 +4,22 @@
 //! FLOPs; element-wise ops, norms, pooling and resampling are not counted (they are a small
 //! fraction of these models' work and are memory-bound).
 
-use super::Backend;
+use super::kernels::{Kernels, MaskDDims};
 use crate::core::error::Result;
 use crate::core::shapes::{
-    self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis,
-    WindowAttention,
+    Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MatmulShape, MaxPool2d, ResizeMode, RoiAlign, SliceAxis,
+    WindowAttention, WindowGeometry,
 };
 use crate::core::tensor::Tensor;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Counts the FLOPs of the ops run through it on `inner`.
-pub struct FlopCounter<B: Backend> {
+pub struct FlopCounter<B: Kernels> {
     inner: B,
     flops: AtomicU64,
 }
 
-impl<B: Backend> FlopCounter<B> {
+impl<B: Kernels> FlopCounter<B> {
     /// A counter at zero over `inner`.
     pub fn new(inner: B) -> Self {
         FlopCounter { inner, flops: AtomicU64::new(0) }
@@ -35,7 +35,8 @@ impl<B: Backend> FlopCounter<B> {
     }
 }
 
-impl<B: Backend> Backend for FlopCounter<B> {
+/// The inner backend's kernels, on the operands the front end checked for the counter.
+impl<B: Kernels> Kernels for FlopCounter<B> {
     type Tensor = B::Tensor;
 
     fn name(&self) -> String {
@@ -57,11 +58,11 @@ impl<B: Backend> Backend for FlopCounter<B> {
         bias: Option<&Self::Tensor>,
         residual: Option<&Self::Tensor>,
         p: &Conv2d,
+        out: [usize; 4],
     ) -> Result<Self::Tensor> {
-        let y = self.inner.conv2d(x, w, bias, residual, p)?;
         let per_output: usize = self.inner.shape(w)[1..].iter().product();
-        self.count(2 * self.inner.shape(&y).iter().product::<usize>() * per_output);
-        Ok(y)
+        self.count(2 * out.iter().product::<usize>() * per_output);
+        self.inner.conv2d(x, w, bias, residual, p, out)
     }
     fn conv_transpose2d(
         &self,
@@ -69,15 +70,21 @@ impl<B: Backend> Backend for FlopCounter<B> {
         w: &Self::Tensor,
         bias: Option<&Self::Tensor>,
         p: &ConvTranspose2d,
+        out: [usize; 4],
     ) -> Result<Self::Tensor> {
-        let y = self.inner.conv_transpose2d(x, w, bias, p)?;
         // Every input value meets (Cout / groups) * kh * kw weights.
         let per_input: usize = self.inner.shape(w)[1..].iter().product();
         self.count(2 * self.inner.shape(x).iter().product::<usize>() * per_input);
-        Ok(y)
+        self.inner.conv_transpose2d(x, w, bias, p, out)
     }
-    fn batch_norm(&self, x: &Self::Tensor, scale: &Self::Tensor, shift: &Self::Tensor) -> Result<Self::Tensor> {
-        self.inner.batch_norm(x, scale, shift)
+    fn batch_norm(
+        &self,
+        x: &Self::Tensor,
+        scale: &Self::Tensor,
+        shift: &Self::Tensor,
+        channels: usize,
+    ) -> Result<Self::Tensor> {
+        self.inner.batch_norm(x, scale, shift, channels)
     }
     fn matmul(
         &self,
@@ -86,15 +93,10 @@ impl<B: Backend> Backend for FlopCounter<B> {
         bias: Option<&Self::Tensor>,
         transpose_b: bool,
         act: Activation,
+        s: &MatmulShape,
     ) -> Result<Self::Tensor> {
-        let s = shapes::matmul_shape(
-            self.inner.shape(a),
-            self.inner.shape(b),
-            transpose_b,
-            bias.map(|t| self.inner.shape(t)),
-        )?;
         self.count(2 * s.batch * s.m * s.k * s.n);
-        self.inner.matmul(a, b, bias, transpose_b, act)
+        self.inner.matmul(a, b, bias, transpose_b, act, s)
     }
     fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor> {
         self.inner.upload_linear_weight(w)
@@ -105,12 +107,11 @@ impl<B: Backend> Backend for FlopCounter<B> {
         weight: &Self::Tensor,
         bias: Option<&Self::Tensor>,
         act: Activation,
+        s: &MatmulShape,
     ) -> Result<Self::Tensor> {
-        // Whatever the backend's weight layout, it holds in * out values, and x's last axis is in.
-        let y = self.inner.linear(x, weight, bias, act)?;
-        let rows: usize = self.inner.shape(x).iter().rev().skip(1).product();
-        self.count(2 * rows * self.inner.shape(weight).iter().product::<usize>());
-        Ok(y)
+        // All rows of x make one product.
+        self.count(2 * s.batch * s.m * s.k * s.n);
+        self.inner.linear(x, weight, bias, act, s)
     }
     fn layer_norm(
         &self,
@@ -118,44 +119,45 @@ impl<B: Backend> Backend for FlopCounter<B> {
         gamma: &Self::Tensor,
         beta: &Self::Tensor,
         eps: f32,
+        channels: usize,
     ) -> Result<Self::Tensor> {
-        self.inner.layer_norm(x, gamma, beta, eps)
+        self.inner.layer_norm(x, gamma, beta, eps, channels)
     }
-    fn softmax(&self, x: &Self::Tensor) -> Result<Self::Tensor> {
-        self.inner.softmax(x)
+    fn softmax(&self, x: &Self::Tensor, cols: usize) -> Result<Self::Tensor> {
+        self.inner.softmax(x, cols)
     }
     fn activation(&self, x: &Self::Tensor, act: Activation) -> Result<Self::Tensor> {
         self.inner.activation(x, act)
     }
-    fn binary(&self, a: &Self::Tensor, b: &Self::Tensor, op: BinaryOp) -> Result<Self::Tensor> {
-        self.inner.binary(a, b, op)
+    fn binary(&self, a: &Self::Tensor, b: &Self::Tensor, op: BinaryOp, out: &[usize]) -> Result<Self::Tensor> {
+        self.inner.binary(a, b, op, out)
     }
     fn global_avg_pool(&self, x: &Self::Tensor) -> Result<Self::Tensor> {
         self.inner.global_avg_pool(x)
     }
-    fn max_pool2d(&self, x: &Self::Tensor, p: &MaxPool2d) -> Result<Self::Tensor> {
-        self.inner.max_pool2d(x, p)
+    fn max_pool2d(&self, x: &Self::Tensor, p: &MaxPool2d, out: [usize; 4]) -> Result<Self::Tensor> {
+        self.inner.max_pool2d(x, p, out)
     }
-    fn resize(&self, x: &Self::Tensor, size: (usize, usize), mode: ResizeMode) -> Result<Self::Tensor> {
-        self.inner.resize(x, size, mode)
+    fn resize(&self, x: &Self::Tensor, mode: ResizeMode, out: [usize; 4]) -> Result<Self::Tensor> {
+        self.inner.resize(x, mode, out)
     }
-    fn concat(&self, xs: &[&Self::Tensor], dim: usize) -> Result<Self::Tensor> {
-        self.inner.concat(xs, dim)
+    fn concat(&self, xs: &[&Self::Tensor], dim: usize, out: &[usize]) -> Result<Self::Tensor> {
+        self.inner.concat(xs, dim, out)
     }
-    fn permute(&self, x: &Self::Tensor, dims: &[usize]) -> Result<Self::Tensor> {
-        self.inner.permute(x, dims)
+    fn permute(&self, x: &Self::Tensor, dims: &[usize], out: &[usize]) -> Result<Self::Tensor> {
+        self.inner.permute(x, dims, out)
     }
     fn reshape(&self, x: &Self::Tensor, shape: &[usize]) -> Result<Self::Tensor> {
         self.inner.reshape(x, shape)
     }
-    fn pad(&self, x: &Self::Tensor, pads: &[(usize, usize)], value: f32) -> Result<Self::Tensor> {
-        self.inner.pad(x, pads, value)
+    fn pad(&self, x: &Self::Tensor, pads: &[(usize, usize)], value: f32, out: &[usize]) -> Result<Self::Tensor> {
+        self.inner.pad(x, pads, value, out)
     }
-    fn slice(&self, x: &Self::Tensor, s: SliceAxis) -> Result<Self::Tensor> {
-        self.inner.slice(x, s)
+    fn slice(&self, x: &Self::Tensor, s: SliceAxis, out: &[usize]) -> Result<Self::Tensor> {
+        self.inner.slice(x, s, out)
     }
-    fn gather_rows(&self, x: &Self::Tensor, rows: &Self::Tensor) -> Result<Self::Tensor> {
-        self.inner.gather_rows(x, rows)
+    fn gather_rows(&self, x: &Self::Tensor, rows: &Self::Tensor, out: &[usize]) -> Result<Self::Tensor> {
+        self.inner.gather_rows(x, rows, out)
     }
     fn window_attention(
         &self,
@@ -163,21 +165,16 @@ impl<B: Backend> Backend for FlopCounter<B> {
         qkv_bias: &Self::Tensor,
         rel_bias: &Self::Tensor,
         p: &WindowAttention,
+        g: &WindowGeometry,
     ) -> Result<Self::Tensor> {
-        let g = shapes::window_attention_shape(
-            self.inner.shape(qkv),
-            self.inner.shape(qkv_bias),
-            self.inner.shape(rel_bias),
-            p,
-        )?;
         let n = p.window.0 * p.window.1;
         let windows = g.batch * (g.pad_h / p.window.0) * (g.pad_w / p.window.1);
         // q·kᵀ and p·v: 2 x (n x n x C) multiply-adds per window over all heads.
         self.count(2 * 2 * windows * n * n * g.channels);
-        self.inner.window_attention(qkv, qkv_bias, rel_bias, p)
+        self.inner.window_attention(qkv, qkv_bias, rel_bias, p, g)
     }
-    fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign) -> Result<Self::Tensor> {
-        self.inner.roi_align(x, rois, p)
+    fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign, out: [usize; 4]) -> Result<Self::Tensor> {
+        self.inner.roi_align(x, rois, p, out)
     }
     fn mask_d(
         &self,
@@ -186,15 +183,17 @@ impl<B: Backend> Backend for FlopCounter<B> {
         boxes: &Self::Tensor,
         crops: &Self::Tensor,
         p: &MaskD,
+        dims: MaskDDims,
     ) -> Result<Self::Tensor> {
-        self.inner.mask_d(frame, masks, boxes, crops, p)
+        self.inner.mask_d(frame, masks, boxes, crops, p, dims)
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use super::{Activation, Conv2d, ConvTranspose2d, FlopCounter, Tensor};
     use crate::backend::cpu::CpuBackend;
+    use crate::backend::Backend;
 
     #[test]
     fn counts_conv_deconv_and_matmul() {

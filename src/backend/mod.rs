@@ -3,15 +3,23 @@
 //! Model code takes `&B: Backend` and calls these ops; it never sees whether tensors live in
 //! host memory ([`cpu::CpuBackend`]) or in GPU buffers ([`gpu::GpuBackend`], where ops are
 //! recorded into one command encoder and only [`Backend::download`] submits and reads back).
+//!
+//! `Backend` is the front end: its one implementation, for every [`Kernels`], checks each call's
+//! shapes with the rules of [`crate::core::shapes`] and hands the backend's kernel the checked
+//! output shape or geometry. A backend implements [`Kernels`] only.
 
 pub mod choice;
 pub mod counting;
 pub mod cpu;
 pub mod gpu;
+pub mod kernels;
 
-use crate::core::error::Result;
+pub use kernels::Kernels;
+
+use crate::core::error::{Error, Result};
 use crate::core::shapes::{
-    Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis, WindowAttention,
+    self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis,
+    WindowAttention,
 };
 use crate::core::tensor::Tensor;
 
@@ -71,10 +79,8 @@ pub trait Backend {
     ) -> Result<Self::Tensor>;
 
     /// A linear layer's `[out, in]` weight in the layout this backend's [`Backend::linear`] takes
-    /// (by default as it is).
-    fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor> {
-        self.upload(w)
-    }
+    /// (the tensor keeps the shape `[out, in]`).
+    fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor>;
 
     /// `nn.Linear`: `x @ weightᵀ + bias` over the last axis of `x`, `weight` from
     /// [`Backend::upload_linear_weight`].
@@ -84,9 +90,7 @@ pub trait Backend {
         weight: &Self::Tensor,
         bias: Option<&Self::Tensor>,
         act: Activation,
-    ) -> Result<Self::Tensor> {
-        self.matmul(x, weight, bias, true, act)
-    }
+    ) -> Result<Self::Tensor>;
 
     /// Layer norm over the last axis with affine `gamma`, `beta`.
     fn layer_norm(&self, x: &Self::Tensor, gamma: &Self::Tensor, beta: &Self::Tensor, eps: f32)
@@ -167,4 +171,236 @@ pub trait Backend {
         crops: &Self::Tensor,
         p: &MaskD,
     ) -> Result<Self::Tensor>;
+}
+
+/// The front end: every call's shapes checked once, here, then the backend's kernel.
+impl<K: Kernels> Backend for K {
+    type Tensor = K::Tensor;
+
+    fn name(&self) -> String {
+        Kernels::name(self)
+    }
+
+    fn upload(&self, t: &Tensor) -> Result<Self::Tensor> {
+        Kernels::upload(self, t)
+    }
+
+    fn download(&self, ts: &[&Self::Tensor]) -> Result<Vec<Tensor>> {
+        Kernels::download(self, ts)
+    }
+
+    fn shape<'a>(&self, t: &'a Self::Tensor) -> &'a [usize] {
+        Kernels::shape(self, t)
+    }
+
+    fn conv2d(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        residual: Option<&Self::Tensor>,
+        p: &Conv2d,
+    ) -> Result<Self::Tensor> {
+        let out = shapes::conv2d_shape(
+            Kernels::shape(self, x),
+            Kernels::shape(self, w),
+            bias.map(|b| Kernels::shape(self, b)),
+            p,
+        )?;
+        if let Some(r) = residual {
+            if Kernels::shape(self, r) != out {
+                return Err(Error::shape("conv2d", format!("residual {:?} must be {out:?}", Kernels::shape(self, r))));
+            }
+        }
+        Kernels::conv2d(self, x, w, bias, residual, p, out)
+    }
+
+    fn conv_transpose2d(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        p: &ConvTranspose2d,
+    ) -> Result<Self::Tensor> {
+        let out = shapes::conv_transpose2d_shape(
+            Kernels::shape(self, x),
+            Kernels::shape(self, w),
+            bias.map(|b| Kernels::shape(self, b)),
+            p,
+        )?;
+        Kernels::conv_transpose2d(self, x, w, bias, p, out)
+    }
+
+    fn batch_norm(&self, x: &Self::Tensor, scale: &Self::Tensor, shift: &Self::Tensor) -> Result<Self::Tensor> {
+        let c = shapes::channel_affine_check(
+            Kernels::shape(self, x),
+            Kernels::shape(self, scale),
+            Kernels::shape(self, shift),
+        )?;
+        Kernels::batch_norm(self, x, scale, shift, c)
+    }
+
+    fn matmul(
+        &self,
+        a: &Self::Tensor,
+        b: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        transpose_b: bool,
+        act: Activation,
+    ) -> Result<Self::Tensor> {
+        let s = shapes::matmul_shape(
+            Kernels::shape(self, a),
+            Kernels::shape(self, b),
+            transpose_b,
+            bias.map(|t| Kernels::shape(self, t)),
+        )?;
+        Kernels::matmul(self, a, b, bias, transpose_b, act, &s)
+    }
+
+    fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor> {
+        if w.rank() != 2 {
+            return Err(Error::shape("linear", format!("weight {:?} must be [out, in]", w.shape())));
+        }
+        Kernels::upload_linear_weight(self, w)
+    }
+
+    fn linear(
+        &self,
+        x: &Self::Tensor,
+        weight: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        act: Activation,
+    ) -> Result<Self::Tensor> {
+        if Kernels::shape(self, weight).len() != 2 {
+            return Err(Error::shape("linear", format!("weight {:?} must be [out, in]", Kernels::shape(self, weight))));
+        }
+        let s = shapes::matmul_shape(
+            Kernels::shape(self, x),
+            Kernels::shape(self, weight),
+            true,
+            bias.map(|t| Kernels::shape(self, t)),
+        )?;
+        Kernels::linear(self, x, weight, bias, act, &s)
+    }
+
+    fn layer_norm(
+        &self,
+        x: &Self::Tensor,
+        gamma: &Self::Tensor,
+        beta: &Self::Tensor,
+        eps: f32,
+    ) -> Result<Self::Tensor> {
+        let c =
+            shapes::layer_norm_check(Kernels::shape(self, x), Kernels::shape(self, gamma), Kernels::shape(self, beta))?;
+        Kernels::layer_norm(self, x, gamma, beta, eps, c)
+    }
+
+    fn softmax(&self, x: &Self::Tensor) -> Result<Self::Tensor> {
+        let c = *Kernels::shape(self, x).last().ok_or_else(|| Error::shape("softmax", "input must have rank >= 1"))?;
+        Kernels::softmax(self, x, c)
+    }
+
+    fn activation(&self, x: &Self::Tensor, act: Activation) -> Result<Self::Tensor> {
+        Kernels::activation(self, x, act)
+    }
+
+    fn binary(&self, a: &Self::Tensor, b: &Self::Tensor, op: BinaryOp) -> Result<Self::Tensor> {
+        let out = shapes::broadcast_shapes("binary", Kernels::shape(self, a), Kernels::shape(self, b))?;
+        Kernels::binary(self, a, b, op, &out)
+    }
+
+    fn global_avg_pool(&self, x: &Self::Tensor) -> Result<Self::Tensor> {
+        if Kernels::shape(self, x).len() != 4 {
+            return Err(Error::shape(
+                "global_avg_pool",
+                format!("input must be NCHW, got {:?}", Kernels::shape(self, x)),
+            ));
+        }
+        Kernels::global_avg_pool(self, x)
+    }
+
+    fn max_pool2d(&self, x: &Self::Tensor, p: &MaxPool2d) -> Result<Self::Tensor> {
+        let out = shapes::max_pool2d_shape(Kernels::shape(self, x), p)?;
+        Kernels::max_pool2d(self, x, p, out)
+    }
+
+    fn resize(&self, x: &Self::Tensor, size: (usize, usize), mode: ResizeMode) -> Result<Self::Tensor> {
+        let out = shapes::resize_shape(Kernels::shape(self, x), size)?;
+        Kernels::resize(self, x, mode, out)
+    }
+
+    fn concat(&self, xs: &[&Self::Tensor], dim: usize) -> Result<Self::Tensor> {
+        let shapes: Vec<&[usize]> = xs.iter().map(|t| Kernels::shape(self, t)).collect();
+        let out = shapes::concat_shape(&shapes, dim)?;
+        Kernels::concat(self, xs, dim, &out)
+    }
+
+    fn permute(&self, x: &Self::Tensor, dims: &[usize]) -> Result<Self::Tensor> {
+        let out = shapes::permute_shape(Kernels::shape(self, x), dims)?;
+        Kernels::permute(self, x, dims, &out)
+    }
+
+    fn reshape(&self, x: &Self::Tensor, shape: &[usize]) -> Result<Self::Tensor> {
+        let n: usize = Kernels::shape(self, x).iter().product();
+        if shape.iter().product::<usize>() != n {
+            return Err(Error::shape(
+                "reshape",
+                format!("cannot view {:?} ({n} elements) as {shape:?}", Kernels::shape(self, x)),
+            ));
+        }
+        Kernels::reshape(self, x, shape)
+    }
+
+    fn pad(&self, x: &Self::Tensor, pads: &[(usize, usize)], value: f32) -> Result<Self::Tensor> {
+        let out = shapes::pad_shape(Kernels::shape(self, x), pads)?;
+        Kernels::pad(self, x, pads, value, &out)
+    }
+
+    fn slice(&self, x: &Self::Tensor, s: SliceAxis) -> Result<Self::Tensor> {
+        let out = shapes::slice_shape(Kernels::shape(self, x), &s)?;
+        Kernels::slice(self, x, s, &out)
+    }
+
+    fn gather_rows(&self, x: &Self::Tensor, rows: &Self::Tensor) -> Result<Self::Tensor> {
+        let out = shapes::gather_rows_shape(Kernels::shape(self, x), Kernels::shape(self, rows))?;
+        Kernels::gather_rows(self, x, rows, &out)
+    }
+
+    fn window_attention(
+        &self,
+        qkv: &Self::Tensor,
+        qkv_bias: &Self::Tensor,
+        rel_bias: &Self::Tensor,
+        p: &WindowAttention,
+    ) -> Result<Self::Tensor> {
+        let g = shapes::window_attention_shape(
+            Kernels::shape(self, qkv),
+            Kernels::shape(self, qkv_bias),
+            Kernels::shape(self, rel_bias),
+            p,
+        )?;
+        Kernels::window_attention(self, qkv, qkv_bias, rel_bias, p, &g)
+    }
+
+    fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign) -> Result<Self::Tensor> {
+        let out = shapes::roi_align_shape(Kernels::shape(self, x), Kernels::shape(self, rois), p)?;
+        Kernels::roi_align(self, x, rois, p, out)
+    }
+
+    fn mask_d(
+        &self,
+        frame: &Self::Tensor,
+        masks: &Self::Tensor,
+        boxes: &Self::Tensor,
+        crops: &Self::Tensor,
+        p: &MaskD,
+    ) -> Result<Self::Tensor> {
+        let dims = shapes::mask_d_shape(
+            Kernels::shape(self, frame),
+            Kernels::shape(self, masks),
+            Kernels::shape(self, boxes),
+            Kernels::shape(self, crops),
+        )?;
+        Kernels::mask_d(self, frame, masks, boxes, crops, p, dims)
+    }
 }

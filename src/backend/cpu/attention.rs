@@ -6,7 +6,7 @@ use super::epilogue::SharedOut;
 use super::gemm::{gemm, Gemm, Rhs};
 use super::isa;
 use crate::core::error::Result;
-use crate::core::shapes::{self, Activation, WindowAttention};
+use crate::core::shapes::{Activation, WindowAttention, WindowGeometry};
 use crate::Tensor;
 use rayon::prelude::*;
 
@@ -14,8 +14,13 @@ use rayon::prelude::*;
 /// the window's tokens from the shifted, padded frame (padding tokens take the qkv bias, the
 /// projection of a zero token), computes `softmax(q·kᵀ · d^-½ + bias + mask) · v` with a
 /// max-subtracted softmax, and writes each real token's output back at its unshifted position.
-pub fn window_attention(qkv: &Tensor, qkv_bias: &Tensor, rel_bias: &Tensor, p: &WindowAttention) -> Result<Tensor> {
-    let g = shapes::window_attention_shape(qkv.shape(), qkv_bias.shape(), rel_bias.shape(), p)?;
+pub fn window_attention(
+    qkv: &Tensor,
+    qkv_bias: &Tensor,
+    rel_bias: &Tensor,
+    p: &WindowAttention,
+    g: &WindowGeometry,
+) -> Result<Tensor> {
     let (c, heads) = (g.channels, p.heads);
     let hd = c / heads;
     let (wh, ww) = p.window;

@@ -2,9 +2,10 @@
 //! pasted from the segmentation, and the channels normalised as the grasp networks take them
 //! (SS-GD's Mask-D, its RGB-D ablation, GR-ConvNet's depth-then-RGB).
 
+use crate::backend::kernels::MaskDDims;
 use crate::core::error::Result;
 use crate::core::sampling::{Crop, PastedMask};
-use crate::core::shapes::{self, InputLayout, MaskD};
+use crate::core::shapes::{InputLayout, MaskD};
 use crate::core::tensor::Tensor;
 use rayon::prelude::*;
 
@@ -109,8 +110,14 @@ pub fn network_input(layout: InputLayout, rgb: &[f32], depth: &[f32], mask: &[bo
 /// its box (torchvision's paste, thresholded), the frame's RGB-D resampled over its crop
 /// (bilinear; the mask at the nearest pixel) and normalised as the network expects. Output
 /// `[K, 5, S, S]`: the four input channels, then the crop mask (0 or 1).
-pub fn mask_d(frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &Tensor, p: &MaskD) -> Result<Tensor> {
-    let (k, h, w, m) = shapes::mask_d_shape(frame.shape(), masks.shape(), boxes.shape(), crops.shape())?;
+pub fn mask_d(
+    frame: &Tensor,
+    masks: &Tensor,
+    boxes: &Tensor,
+    crops: &Tensor,
+    p: &MaskD,
+    (k, h, w, m): MaskDDims,
+) -> Result<Tensor> {
     let s = p.size;
     let n = h * w;
     let rgb: Vec<f32> = (0..n * 3).map(|i| frame.data()[(i % 3) * n + i / 3]).collect();

@@ -2,12 +2,12 @@
 //! convolutions, GEMM, attention, activations) and in portable Rust elsewhere, on one rayon pool;
 //! the oracle for the GPU path.
 
-use super::Backend;
+use super::kernels::{Kernels, MaskDDims};
 use crate::core::error::Result;
 use crate::core::sampling::bilinear_taps;
 use crate::core::shapes::{
-    self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MaxPool2d, ResizeMode, RoiAlign, SliceAxis,
-    WindowAttention,
+    self, Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MatmulShape, MaxPool2d, ResizeMode, RoiAlign,
+    SliceAxis, WindowAttention, WindowGeometry,
 };
 use crate::core::tensor::{contiguous_strides, Tensor};
 use activation::{activate_in_place, exp_f32};
@@ -126,7 +126,7 @@ fn strided_copy(
     }
 }
 
-impl Backend for CpuBackend {
+impl Kernels for CpuBackend {
     type Tensor = Tensor;
 
     fn name(&self) -> String {
@@ -152,23 +152,23 @@ impl Backend for CpuBackend {
         bias: Option<&Tensor>,
         residual: Option<&Tensor>,
         p: &Conv2d,
+        out: [usize; 4],
     ) -> Result<Tensor> {
-        let out_shape = shapes::conv2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
-        if let Some(r) = residual {
-            if r.shape() != out_shape {
-                return Err(crate::Error::shape("conv2d", format!("residual {:?} must be {out_shape:?}", r.shape())));
-            }
-        }
-        Ok(conv::conv2d(x, w, bias, residual, p, out_shape))
+        Ok(conv::conv2d(x, w, bias, residual, p, out))
     }
 
-    fn conv_transpose2d(&self, x: &Tensor, w: &Tensor, bias: Option<&Tensor>, p: &ConvTranspose2d) -> Result<Tensor> {
-        let out_shape = shapes::conv_transpose2d_shape(x.shape(), w.shape(), bias.map(|b| b.shape()), p)?;
-        Ok(conv::conv_transpose2d(x, w, bias, p, out_shape))
+    fn conv_transpose2d(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        bias: Option<&Tensor>,
+        p: &ConvTranspose2d,
+        out: [usize; 4],
+    ) -> Result<Tensor> {
+        Ok(conv::conv_transpose2d(x, w, bias, p, out))
     }
 
-    fn batch_norm(&self, x: &Tensor, scale: &Tensor, shift: &Tensor) -> Result<Tensor> {
-        let c = shapes::channel_affine_check(x.shape(), scale.shape(), shift.shape())?;
+    fn batch_norm(&self, x: &Tensor, scale: &Tensor, shift: &Tensor, c: usize) -> Result<Tensor> {
         let inner: usize = x.shape()[2..].iter().product();
         let (s, t) = (scale.data(), shift.data());
         Ok(Tensor::from_fn(x.shape(), |i| {
@@ -184,8 +184,8 @@ impl Backend for CpuBackend {
         bias: Option<&Tensor>,
         transpose_b: bool,
         act: Activation,
+        s: &MatmulShape,
     ) -> Result<Tensor> {
-        let s = shapes::matmul_shape(a.shape(), b.shape(), transpose_b, bias.map(|t| t.shape()))?;
         let (m, k, n) = (s.m, s.k, s.n);
         let mut out = vec![0.0f32; s.batch * m * n];
         for p in 0..s.batch {
@@ -211,21 +211,21 @@ impl Backend for CpuBackend {
     }
 
     /// Packed once for the GEMM (`gemm::pack_rhs`: `weightᵀ`, `[in, out]`, panel after panel of
-    /// output columns), so that [`Backend::linear`] streams it in order and never repacks it.
-    /// The tensor keeps the logical shape `[in, out]`; only [`Backend::linear`] reads its data.
+    /// output columns), so that [`Kernels::linear`] streams it in order and never repacks it.
+    /// The tensor keeps the shape `[out, in]`; only [`Kernels::linear`] reads its data.
     fn upload_linear_weight(&self, w: &Tensor) -> Result<Tensor> {
-        if w.rank() != 2 {
-            return Err(crate::Error::shape("linear", format!("weight {:?} must be [out, in]", w.shape())));
-        }
         let (o, i) = (w.shape()[0], w.shape()[1]);
-        Tensor::new(&[i, o], gemm::pack_rhs(w.data(), 1, i, i, o))
+        Tensor::new(&[o, i], gemm::pack_rhs(w.data(), 1, i, i, o))
     }
 
-    fn linear(&self, x: &Tensor, weight: &Tensor, bias: Option<&Tensor>, act: Activation) -> Result<Tensor> {
-        if weight.rank() != 2 {
-            return Err(crate::Error::shape("linear", format!("weight {:?} must be [in, out]", weight.shape())));
-        }
-        let s = shapes::matmul_shape(x.shape(), weight.shape(), false, bias.map(|t| t.shape()))?;
+    fn linear(
+        &self,
+        x: &Tensor,
+        weight: &Tensor,
+        bias: Option<&Tensor>,
+        act: Activation,
+        s: &MatmulShape,
+    ) -> Result<Tensor> {
         let g = gemm::Gemm {
             m: s.m,
             k: s.k,
@@ -239,8 +239,8 @@ impl Backend for CpuBackend {
         Tensor::new(&s.out, gemm::gemm_new(&g, true))
     }
 
-    fn layer_norm(&self, x: &Tensor, gamma: &Tensor, beta: &Tensor, eps: f32) -> Result<Tensor> {
-        let c = shapes::layer_norm_check(x.shape(), gamma.shape(), beta.shape())?.max(1);
+    fn layer_norm(&self, x: &Tensor, gamma: &Tensor, beta: &Tensor, eps: f32, c: usize) -> Result<Tensor> {
+        let c = c.max(1);
         let rows_per_task = (x.len() / c).div_ceil(rayon::current_num_threads() * 4).max(1);
         // Each task copies its rows into the output and normalises them there.
         let out = copied_in_parallel(x.data(), c * rows_per_task, |_, rows| {
@@ -249,8 +249,7 @@ impl Backend for CpuBackend {
         Tensor::new(x.shape(), out)
     }
 
-    fn softmax(&self, x: &Tensor) -> Result<Tensor> {
-        let c = *x.shape().last().ok_or_else(|| crate::Error::shape("softmax", "input must have rank >= 1"))?;
+    fn softmax(&self, x: &Tensor, c: usize) -> Result<Tensor> {
         let mut out = x.data().to_vec();
         for row in out.chunks_mut(c.max(1)) {
             let max = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
@@ -271,8 +270,7 @@ impl Backend for CpuBackend {
         Tensor::new(x.shape(), out)
     }
 
-    fn binary(&self, a: &Tensor, b: &Tensor, op: BinaryOp) -> Result<Tensor> {
-        let out = shapes::broadcast_shapes("binary", a.shape(), b.shape())?;
+    fn binary(&self, a: &Tensor, b: &Tensor, op: BinaryOp, out: &[usize]) -> Result<Tensor> {
         let apply = move |x: f32, y: f32| match op {
             BinaryOp::Add => x + y,
             BinaryOp::Mul => x * y,
@@ -282,15 +280,15 @@ impl Backend for CpuBackend {
             let data = copied_in_parallel(a.data(), CHUNK, |i, x| {
                 x.iter_mut().zip(&b.data()[i * CHUNK..]).for_each(|(x, y)| *x = apply(*x, *y))
             });
-            return Tensor::new(&out, data);
+            return Tensor::new(out, data);
         }
-        let (sa, sb) = (shapes::broadcast_strides(a.shape(), &out), shapes::broadcast_strides(b.shape(), &out));
+        let (sa, sb) = (shapes::broadcast_strides(a.shape(), out), shapes::broadcast_strides(b.shape(), out));
         let Some((&last, outer)) = out.split_last() else {
-            return Tensor::new(&out, vec![apply(a.data()[0], b.data()[0])]);
+            return Tensor::new(out, vec![apply(a.data()[0], b.data()[0])]);
         };
         let total: usize = out.iter().product();
         if total == 0 {
-            return Tensor::new(&out, Vec::new());
+            return Tensor::new(out, Vec::new());
         }
         // Row by row of the last axis (each operand's row contiguous or one broadcast value),
         // rows in parallel.
@@ -319,21 +317,17 @@ impl Backend for CpuBackend {
                 }
             }
         });
-        Tensor::new(&out, data)
+        Tensor::new(out, data)
     }
 
     fn global_avg_pool(&self, x: &Tensor) -> Result<Tensor> {
-        if x.rank() != 4 {
-            return Err(crate::Error::shape("global_avg_pool", format!("input must be NCHW, got {:?}", x.shape())));
-        }
         let hw = x.shape()[2] * x.shape()[3];
         let data =
             x.data().chunks(hw.max(1)).map(|p| (p.iter().map(|&v| v as f64).sum::<f64>() / hw as f64) as f32).collect();
         Tensor::new(&[x.shape()[0], x.shape()[1], 1, 1], data)
     }
 
-    fn max_pool2d(&self, x: &Tensor, p: &MaxPool2d) -> Result<Tensor> {
-        let out_shape = shapes::max_pool2d_shape(x.shape(), p)?;
+    fn max_pool2d(&self, x: &Tensor, p: &MaxPool2d, out_shape: [usize; 4]) -> Result<Tensor> {
         let [_, _, oh, ow] = out_shape;
         let (ih, iw) = (x.shape()[2], x.shape()[3]);
         Ok(Tensor::from_fn(&out_shape, |i| {
@@ -355,10 +349,9 @@ impl Backend for CpuBackend {
         }))
     }
 
-    fn resize(&self, x: &Tensor, size: (usize, usize), mode: ResizeMode) -> Result<Tensor> {
-        let out_shape = shapes::resize_shape(x.shape(), size)?;
+    fn resize(&self, x: &Tensor, mode: ResizeMode, out_shape: [usize; 4]) -> Result<Tensor> {
         let (ih, iw) = (x.shape()[2], x.shape()[3]);
-        let (oh, ow) = size;
+        let [_, _, oh, ow] = out_shape;
         let (sy, sx) = (ih as f32 / oh as f32, iw as f32 / ow as f32);
         let total: usize = out_shape.iter().product();
         if total == 0 {
@@ -395,39 +388,35 @@ impl Backend for CpuBackend {
         Tensor::new(&out_shape, data)
     }
 
-    fn concat(&self, xs: &[&Tensor], dim: usize) -> Result<Tensor> {
-        let shapes: Vec<&[usize]> = xs.iter().map(|t| t.shape()).collect();
-        let out_shape = shapes::concat_shape(&shapes, dim)?;
-        let out_strides = contiguous_strides(&out_shape);
+    fn concat(&self, xs: &[&Tensor], dim: usize, out_shape: &[usize]) -> Result<Tensor> {
+        let out_strides = contiguous_strides(out_shape);
         let mut out = vec![0.0f32; out_shape.iter().product()];
         let mut start = 0;
         for t in xs {
             strided_copy(t.data(), 0, &t.strides(), &mut out, start * out_strides[dim], &out_strides, t.shape());
             start += t.shape()[dim];
         }
-        Tensor::new(&out_shape, out)
+        Tensor::new(out_shape, out)
     }
 
-    fn permute(&self, x: &Tensor, dims: &[usize]) -> Result<Tensor> {
-        let out_shape = shapes::permute_shape(x.shape(), dims)?;
+    fn permute(&self, x: &Tensor, dims: &[usize], out_shape: &[usize]) -> Result<Tensor> {
         let in_strides = x.strides();
         let src_strides: Vec<usize> = dims.iter().map(|&d| in_strides[d]).collect();
         let mut out = vec![0.0f32; x.len()];
-        strided_copy(x.data(), 0, &src_strides, &mut out, 0, &contiguous_strides(&out_shape), &out_shape);
-        Tensor::new(&out_shape, out)
+        strided_copy(x.data(), 0, &src_strides, &mut out, 0, &contiguous_strides(out_shape), out_shape);
+        Tensor::new(out_shape, out)
     }
 
     fn reshape(&self, x: &Tensor, shape: &[usize]) -> Result<Tensor> {
         x.reshape(shape)
     }
 
-    fn pad(&self, x: &Tensor, pads: &[(usize, usize)], value: f32) -> Result<Tensor> {
-        let out_shape = shapes::pad_shape(x.shape(), pads)?;
-        let out_strides = contiguous_strides(&out_shape);
+    fn pad(&self, x: &Tensor, pads: &[(usize, usize)], value: f32, out_shape: &[usize]) -> Result<Tensor> {
+        let out_strides = contiguous_strides(out_shape);
         let mut out = vec![value; out_shape.iter().product()];
         let offset: usize = pads.iter().zip(&out_strides).map(|((b, _), s)| b * s).sum();
         strided_copy(x.data(), 0, &x.strides(), &mut out, offset, &out_strides, x.shape());
-        Tensor::new(&out_shape, out)
+        Tensor::new(out_shape, out)
     }
 
     fn window_attention(
@@ -436,20 +425,28 @@ impl Backend for CpuBackend {
         qkv_bias: &Tensor,
         rel_bias: &Tensor,
         p: &WindowAttention,
+        g: &WindowGeometry,
     ) -> Result<Tensor> {
-        attention::window_attention(qkv, qkv_bias, rel_bias, p)
+        attention::window_attention(qkv, qkv_bias, rel_bias, p, g)
     }
 
-    fn roi_align(&self, x: &Tensor, rois: &Tensor, p: &RoiAlign) -> Result<Tensor> {
-        roi_align::roi_align(x, rois, p)
+    fn roi_align(&self, x: &Tensor, rois: &Tensor, p: &RoiAlign, out: [usize; 4]) -> Result<Tensor> {
+        roi_align::roi_align(x, rois, p, out)
     }
 
-    fn mask_d(&self, frame: &Tensor, masks: &Tensor, boxes: &Tensor, crops: &Tensor, p: &MaskD) -> Result<Tensor> {
-        mask_d::mask_d(frame, masks, boxes, crops, p)
+    fn mask_d(
+        &self,
+        frame: &Tensor,
+        masks: &Tensor,
+        boxes: &Tensor,
+        crops: &Tensor,
+        p: &MaskD,
+        dims: MaskDDims,
+    ) -> Result<Tensor> {
+        mask_d::mask_d(frame, masks, boxes, crops, p, dims)
     }
 
-    fn gather_rows(&self, x: &Tensor, rows: &Tensor) -> Result<Tensor> {
-        let shape = shapes::gather_rows_shape(x.shape(), rows.shape())?;
+    fn gather_rows(&self, x: &Tensor, rows: &Tensor, shape: &[usize]) -> Result<Tensor> {
         let per: usize = x.shape()[1..].iter().product();
         let mut out = Vec::with_capacity(rows.len() * per);
         for &r in rows.data() {
@@ -459,16 +456,15 @@ impl Backend for CpuBackend {
             }
             out.extend_from_slice(&x.data()[r * per..(r + 1) * per]);
         }
-        Tensor::new(&shape, out)
+        Tensor::new(shape, out)
     }
 
-    fn slice(&self, x: &Tensor, s: SliceAxis) -> Result<Tensor> {
-        let out_shape = shapes::slice_shape(x.shape(), &s)?;
+    fn slice(&self, x: &Tensor, s: SliceAxis, out_shape: &[usize]) -> Result<Tensor> {
         let mut src_strides = x.strides();
         let offset = s.start * src_strides[s.dim];
         src_strides[s.dim] *= s.step;
         let mut out = vec![0.0f32; out_shape.iter().product()];
-        strided_copy(x.data(), offset, &src_strides, &mut out, 0, &contiguous_strides(&out_shape), &out_shape);
-        Tensor::new(&out_shape, out)
+        strided_copy(x.data(), offset, &src_strides, &mut out, 0, &contiguous_strides(out_shape), out_shape);
+        Tensor::new(out_shape, out)
     }
 }

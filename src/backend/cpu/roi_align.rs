@@ -3,7 +3,7 @@
 //! once per region and reused across its channels, with torchvision's arithmetic.
 
 use crate::core::error::Result;
-use crate::core::shapes::{self, RoiAlign};
+use crate::core::shapes::RoiAlign;
 use crate::Tensor;
 use rayon::prelude::*;
 
@@ -67,9 +67,8 @@ fn region_taps(h: usize, w: usize, roi: &[f32], p: &RoiAlign) -> (Vec<Vec<Tap>>,
     (bins, (gh * gw).max(1) as f32)
 }
 
-/// See [`crate::backend::Backend::roi_align`].
-pub fn roi_align(x: &Tensor, rois: &Tensor, p: &RoiAlign) -> Result<Tensor> {
-    let out_shape = shapes::roi_align_shape(x.shape(), rois.shape(), p)?;
+/// See [`crate::backend::Backend::roi_align`]; `out_shape` checked by the front end.
+pub fn roi_align(x: &Tensor, rois: &Tensor, p: &RoiAlign, out_shape: [usize; 4]) -> Result<Tensor> {
     let [_, c, oh, ow] = out_shape;
     let (b, h, w) = (x.shape()[0], x.shape()[2], x.shape()[3]);
     for (k, roi) in rois.data().chunks(5).enumerate() {

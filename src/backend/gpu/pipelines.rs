@@ -31,18 +31,18 @@ pub enum Shader {
 }
 
 macro_rules! kernel_source {
-    ($file:literal) => {
-        concat!(include_str!("../../../shaders/common.wgsl"), include_str!(concat!("../../../shaders/", $file)))
+    ($($file:literal),+) => {
+        concat!(include_str!("../../../shaders/common.wgsl"), $(include_str!(concat!("../../../shaders/", $file))),+)
     };
 }
 
 impl Shader {
-    /// The WGSL text (prelude included).
+    /// The WGSL text (prelude included; the GEMM kernels also the GEMM core `gemm_tile.wgsl`).
     pub fn source(self) -> &'static str {
         match self {
             Shader::Elementwise => kernel_source!("elementwise.wgsl"),
-            Shader::Matmul => kernel_source!("matmul.wgsl"),
-            Shader::Conv => kernel_source!("conv.wgsl"),
+            Shader::Matmul => kernel_source!("gemm_tile.wgsl", "matmul.wgsl"),
+            Shader::Conv => kernel_source!("gemm_tile.wgsl", "conv.wgsl"),
             Shader::Norm => kernel_source!("norm.wgsl"),
             Shader::Softmax => kernel_source!("softmax.wgsl"),
             Shader::Pool => kernel_source!("pool.wgsl"),
@@ -67,8 +67,37 @@ impl Shader {
     }
 }
 
-/// One entry point of one kernel file.
-pub type Kernel = (Shader, &'static str);
+/// One entry point of one kernel file, specialised by the values of its WGSL `override`
+/// constants (a pipeline per combination: the switches cost nothing at run time).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Kernel {
+    /// The kernel file.
+    pub shader: Shader,
+    /// The entry point.
+    pub entry: &'static str,
+    /// (name, value) of the overrides set; the rest keep their WGSL defaults.
+    overrides: [Option<(&'static str, u32)>; 4],
+}
+
+impl Kernel {
+    /// Entry point `entry` of `shader`, its overrides at their defaults.
+    pub fn new(shader: Shader, entry: &'static str) -> Self {
+        Kernel { shader, entry, overrides: [None; 4] }
+    }
+
+    /// The same kernel with override `name` set to `value` (a `bool` override takes 0 or 1).
+    pub fn with(mut self, name: &'static str, value: u32) -> Self {
+        let slot = self.overrides.iter().position(Option::is_none).expect("at most 4 overrides per kernel");
+        self.overrides[slot] = Some((name, value));
+        self
+    }
+}
+
+impl From<(Shader, &'static str)> for Kernel {
+    fn from((shader, entry): (Shader, &'static str)) -> Self {
+        Kernel::new(shader, entry)
+    }
+}
 
 /// Shader modules and compute pipelines, created once per kernel and shared.
 pub struct PipelineCache {
@@ -90,18 +119,19 @@ impl PipelineCache {
             return p.clone();
         }
         let mut modules = self.modules.lock().unwrap_or_else(|e| e.into_inner());
-        let module = modules.entry(kernel.0).or_insert_with(|| {
+        let module = modules.entry(kernel.shader).or_insert_with(|| {
             self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(kernel.1),
-                source: wgpu::ShaderSource::Wgsl(kernel.0.source().into()),
+                label: Some(kernel.entry),
+                source: wgpu::ShaderSource::Wgsl(kernel.shader.source().into()),
             })
         });
+        let constants: Vec<(&str, f64)> = kernel.overrides.iter().flatten().map(|&(n, v)| (n, v as f64)).collect();
         let pipeline = Arc::new(self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(kernel.1),
+            label: Some(kernel.entry),
             layout: None,
             module,
-            entry_point: Some(kernel.1),
-            compilation_options: Default::default(),
+            entry_point: Some(kernel.entry),
+            compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
             cache: None,
         }));
         pipelines.insert(kernel, pipeline.clone());

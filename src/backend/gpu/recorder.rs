@@ -154,7 +154,7 @@ impl Recorder {
         let x = workgroups.min(max);
         let y = workgroups.div_ceil(x);
         if y > max {
-            return Err(Error::Gpu(format!("{}: {workgroups} workgroups exceed {max} x {max}", kernel.1)));
+            return Err(Error::Gpu(format!("{}: {workgroups} workgroups exceed {max} x {max}", kernel.entry)));
         }
         let pipeline = pipelines.get(kernel);
         let (chunk, offset) = self.push_params(ctx, params);
@@ -163,7 +163,7 @@ impl Recorder {
             .map(|(b, buf)| wgpu::BindGroupEntry { binding: *b, resource: buf.as_entire_binding() })
             .collect();
         entries.push(wgpu::BindGroupEntry {
-            binding: kernel.0.uniform_binding(),
+            binding: kernel.shader.uniform_binding(),
             resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                 buffer: &self.chunks[chunk].buffer,
                 offset,
@@ -171,13 +171,13 @@ impl Recorder {
             }),
         });
         let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some(kernel.1),
+            label: Some(kernel.entry),
             layout: &pipeline.get_bind_group_layout(0),
             entries: &entries,
         });
         let timed = match &mut self.timestamps {
             Some(t) if (t.labels.len() as u32) < TIMED_PASSES => {
-                t.labels.push(kernel.1);
+                t.labels.push(kernel.entry);
                 Some(t.labels.len() as u32 - 1)
             }
             _ => None,
@@ -192,7 +192,7 @@ impl Recorder {
             _ => None,
         };
         let mut pass =
-            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.1), timestamp_writes });
+            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(kernel.entry), timestamp_writes });
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind_group, &[]);
         pass.dispatch_workgroups(x as u32, y as u32, 1);
