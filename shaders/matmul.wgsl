@@ -1,7 +1,8 @@
 // Batched matmul C = act(A @ B + bias) on the GEMM core of gemm_tile.wgsl: A staged as the
 // left tile, B as the right one. A is [batch.., M, K] contiguous; B is [.., K, N] or, transposed,
 // [.., N, K] (B_TRANS). Batch dimensions (<= 4) broadcast through per-operand matrix strides.
-// The epilogue's switches are override constants: one pipeline per combination in use.
+// The switches (activation, bias, B's layout) are override constants: one pipeline per
+// combination in use.
 
 struct Params {
     m: u32,

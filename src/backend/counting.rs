@@ -38,6 +38,7 @@ impl<B: Kernels> FlopCounter<B> {
 /// The inner backend's kernels, on the operands the front end checked for the counter.
 impl<B: Kernels> Kernels for FlopCounter<B> {
     type Tensor = B::Tensor;
+    const LINEAR_WEIGHT_IN_OUT: bool = B::LINEAR_WEIGHT_IN_OUT;
 
     fn name(&self) -> String {
         self.inner.name()
@@ -207,6 +208,10 @@ mod tests {
         assert_eq!(b.flops(), 2 * (2 * 4 * 64 * 27) as u64 + 2 * (2 * 3 * 64 * 5 * 16) as u64);
         let before = b.flops();
         b.matmul(&Tensor::zeros(&[7, 5]), &Tensor::zeros(&[5, 9]), None, false, Activation::None).unwrap();
+        assert_eq!(b.flops() - before, 2 * 7 * 5 * 9);
+        let before = b.flops();
+        let w = b.upload_linear_weight(&Tensor::zeros(&[9, 5])).unwrap();
+        b.linear(&Tensor::zeros(&[7, 5]), &w, None, Activation::None).unwrap();
         assert_eq!(b.flops() - before, 2 * 7 * 5 * 9);
     }
 }

@@ -76,8 +76,12 @@ pub trait Kernels {
         s: &MatmulShape,
     ) -> Result<Self::Tensor>;
 
-    /// A checked `[out, in]` linear weight in the layout [`Kernels::linear`] takes; the tensor keeps
-    /// the shape `[out, in]` (by default it is uploaded as it is).
+    /// Whether [`Kernels::upload_linear_weight`] gives the tensor the shape `[in, out]` (a
+    /// layout of its own, which the front end then checks for) rather than `[out, in]`.
+    const LINEAR_WEIGHT_IN_OUT: bool = false;
+
+    /// A checked `[out, in]` linear weight in the layout [`Kernels::linear`] takes (by default
+    /// uploaded as it is).
     fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor> {
         self.upload(w)
     }

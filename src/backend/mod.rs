@@ -1,4 +1,4 @@
-//! The backend trait that model code is written against, and its two implementations.
+//! The backend trait that model code is written against, and the two backends under it.
 //!
 //! Model code takes `&B: Backend` and calls these ops; it never sees whether tensors live in
 //! host memory ([`cpu::CpuBackend`]) or in GPU buffers ([`gpu::GpuBackend`], where ops are
@@ -79,7 +79,8 @@ pub trait Backend {
     ) -> Result<Self::Tensor>;
 
     /// A linear layer's `[out, in]` weight in the layout this backend's [`Backend::linear`] takes
-    /// (the tensor keeps the shape `[out, in]`).
+    /// (the CPU packs it and labels it `[in, out]`, so that a plainly uploaded weight given to
+    /// `linear` is refused there rather than misread).
     fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor>;
 
     /// `nn.Linear`: `x @ weightᵀ + bias` over the last axis of `x`, `weight` from
@@ -271,13 +272,16 @@ impl<K: Kernels> Backend for K {
         bias: Option<&Self::Tensor>,
         act: Activation,
     ) -> Result<Self::Tensor> {
+        // A weight from `upload_linear_weight`: `[out, in]`, or `[in, out]` where the backend packs
+        // it (so that a weight uploaded plainly is refused there, not misread).
+        let layout = if K::LINEAR_WEIGHT_IN_OUT { "[in, out] (from upload_linear_weight)" } else { "[out, in]" };
         if Kernels::shape(self, weight).len() != 2 {
-            return Err(Error::shape("linear", format!("weight {:?} must be [out, in]", Kernels::shape(self, weight))));
+            return Err(Error::shape("linear", format!("weight {:?} must be {layout}", Kernels::shape(self, weight))));
         }
         let s = shapes::matmul_shape(
             Kernels::shape(self, x),
             Kernels::shape(self, weight),
-            true,
+            !K::LINEAR_WEIGHT_IN_OUT,
             bias.map(|t| Kernels::shape(self, t)),
         )?;
         Kernels::linear(self, x, weight, bias, act, &s)
@@ -402,5 +406,27 @@ impl<K: Kernels> Backend for K {
             Kernels::shape(self, crops),
         )?;
         Kernels::mask_d(self, frame, masks, boxes, crops, p, dims)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Backend;
+    use crate::backend::cpu::CpuBackend;
+    use crate::core::shapes::Activation;
+    use crate::core::tensor::Tensor;
+
+    /// The CPU's packed linear weight is labelled `[in, out]`: a weight uploaded as it is (`[out,
+    /// in]`, what the GPU's `linear` takes) is refused by the CPU's `linear`, not misread.
+    #[test]
+    fn a_plainly_uploaded_weight_is_refused_by_the_cpu_linear() {
+        let b = CpuBackend;
+        let x = Tensor::zeros(&[7, 5]);
+        let plain = b.upload(&Tensor::zeros(&[9, 5])).unwrap();
+        let e = b.linear(&x, &plain, None, Activation::None).unwrap_err().to_string();
+        assert!(e.contains("inner dimensions"), "{e}");
+        let packed = b.upload_linear_weight(&Tensor::zeros(&[9, 5])).unwrap();
+        assert_eq!(b.shape(&packed), [5, 9]);
+        assert_eq!(b.shape(&b.linear(&x, &packed, None, Activation::None).unwrap()), [7, 9]);
     }
 }

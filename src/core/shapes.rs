@@ -1,7 +1,8 @@
 //! Operation parameters and the shape rules shared by every backend.
 //!
-//! Each backend validates its operands through these functions, so that the CPU and GPU paths
-//! accept and reject exactly the same inputs with the same messages.
+//! The backend front end (`backend::Backend`) validates every call's operands through these
+//! functions, once, before any backend's kernel, so that the CPU and GPU paths accept and reject
+//! exactly the same inputs with the same messages.
 
 use crate::core::error::{Error, Result};
 

@@ -210,12 +210,14 @@ impl Kernels for CpuBackend {
         Tensor::new(&s.out, out)
     }
 
+    const LINEAR_WEIGHT_IN_OUT: bool = true;
+
     /// Packed once for the GEMM (`gemm::pack_rhs`: `weightᵀ`, `[in, out]`, panel after panel of
     /// output columns), so that [`Kernels::linear`] streams it in order and never repacks it.
-    /// The tensor keeps the shape `[out, in]`; only [`Kernels::linear`] reads its data.
+    /// The tensor has the shape `[in, out]`; only [`Kernels::linear`] reads its data.
     fn upload_linear_weight(&self, w: &Tensor) -> Result<Tensor> {
         let (o, i) = (w.shape()[0], w.shape()[1]);
-        Tensor::new(&[o, i], gemm::pack_rhs(w.data(), 1, i, i, o))
+        Tensor::new(&[i, o], gemm::pack_rhs(w.data(), 1, i, i, o))
     }
 
     fn linear(

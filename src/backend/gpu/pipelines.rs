@@ -1,9 +1,11 @@
-//! The kernel files and the compute pipeline cache (one pipeline per kernel, built on first use).
+//! The kernel files and the compute pipeline cache (one pipeline per kernel and set of override
+//! values, built on first use).
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
-/// A WGSL kernel family: one file under `shaders/`, prefixed with `shaders/common.wgsl`.
+/// A WGSL kernel family: one file under `shaders/`, prefixed with `shaders/common.wgsl` (and,
+/// for matmul and conv, the GEMM core `shaders/gemm_tile.wgsl`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Shader {
     /// `elementwise.wgsl`: activations, broadcasting binary ops.

@@ -26,7 +26,7 @@ params! {
 
 bindings! { A = 0, B = 1, BIAS = 2, C = 3 }
 
-/// `a @ b` (or `a @ bᵀ`) of the checked layout `s`; at most 4 batch dimensions.
+/// `x @ y` (or `x @ yᵀ`) of the checked layout `s`; at most 4 batch dimensions.
 pub fn matmul(
     b: &GpuBackend,
     x: &GpuTensor,
