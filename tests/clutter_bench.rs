@@ -1,4 +1,4 @@
-//! The simulated clutter-clearing benchmark (`tools/clutter_bench.py`) end to end on one small
+//! The simulated clutter-clearing benchmark (`tools/bench/clutter_bench.py`) end to end on one small
 //! scene, through the release binary. It needs the tools' Python environment with pybullet, so
 //! it is not part of CI; run it by hand:
 //! `cargo test --release --test clutter_bench -- --ignored --nocapture`.
@@ -16,7 +16,8 @@ fn clutter_bench_clears_a_small_scene() {
     let status = Command::new(&python)
         .current_dir(root)
         .args([
-            "tools/clutter_bench.py",
+            "-m",
+            "tools.bench.clutter_bench",
             "--methods",
             "ssgd",
             "grconvnet",
@@ -33,7 +34,7 @@ fn clutter_bench_clears_a_small_scene() {
         .arg(&out)
         .status()
         .unwrap();
-    assert!(status.success(), "tools/clutter_bench.py failed");
+    assert!(status.success(), "tools/bench/clutter_bench.py failed");
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     for method in ["ssgd", "grconvnet"] {

@@ -1,5 +1,5 @@
 //! The rectangle metric and the Cornell / Jacquard readers against GR-ConvNet's own evaluation
-//! logic run in Python (`tools/make_metric_fixtures.py`), and `ssgd eval grasp` end to end on the
+//! logic run in Python (`tools/fixtures/make_metric_fixtures.py`), and `ssgd eval grasp` end to end on the
 //! tiny samples in each layout. IoUs are ratios of pixel counts computed in f64 as there, so
 //! they must agree to rounding (1e-12), and every verdict must be the same.
 

@@ -1,5 +1,5 @@
 //! Grasp decoding against the published GR-ConvNet pipeline run in Python
-//! (`tools/make_grasp_fixtures.py`: skimage gaussian + peak_local_max): the same peaks, and the
+//! (`tools/fixtures/make_grasp_fixtures.py`: skimage gaussian + peak_local_max): the same peaks, and the
 //! same smoothed quality, angle and width to 1e-5; the network input normalisations against the
 //! reference functions; the grasp rectangle against a hand computation.
 

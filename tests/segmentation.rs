@@ -1,5 +1,5 @@
 //! The segmentation model against torchvision's Mask R-CNN (eval) on both backends, with the
-//! trained shrunken fixture of `tools/make_seg_fixture.py`: FPN maps within 1e-4 relative; the
+//! trained shrunken fixture of `tools/fixtures/make_seg_fixture.py`: FPN maps within 1e-4 relative; the
 //! same proposals (box IoU > 0.999 after matching); the same detections (count equal, box IoU >
 //! 0.99, score within 1e-3); pasted masks agreeing on > 99.5 % of pixels; an empty image gives
 //! no detections and no error. The same for the RGB-D variant (`--rgbd` fixture), whose

@@ -1,5 +1,5 @@
 //! Every op against PyTorch: `tests/fixtures/ops.safetensors` (made by
-//! `tools/make_op_fixtures.py`) holds inputs, weights and PyTorch's outputs; each case is
+//! `tools/fixtures/make_op_fixtures.py`) holds inputs, weights and PyTorch's outputs; each case is
 //! replayed on the CPU backend and, where an adapter exists, on the GPU backend.
 //!
 //! Tolerance: 1e-4 of the output's largest magnitude (f32 on both sides, different summation

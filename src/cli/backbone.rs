@@ -1,5 +1,5 @@
 //! `ssgd backbone`: the Swin backbone alone on a `.npy` image tensor, every stage dumped (a
-//! parity tool: `tools/compare_swin.py` compares the dumps with torchvision).
+//! parity tool: `tools/ref/compare_swin.py` compares the dumps with torchvision).
 
 use super::args::BackendArgs;
 use super::emit_json;

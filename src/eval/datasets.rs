@@ -1,4 +1,4 @@
-//! Grasp and segmentation dataset layouts read by `ssgd eval`: `tools/gen_scenes.py` scenes,
+//! Grasp and segmentation dataset layouts read by `ssgd eval`: `tools/scenes/gen_scenes.py` scenes,
 //! the Cornell grasp dataset, the Jacquard dataset, COCO annotations, GraspNet-1Billion's scenes
 //! and real frames with hand-labelled objects. Rectangles are read exactly as GR-ConvNet's
 //! `GraspRectangles.load_from_cornell_file` / `load_from_jacquard_file` read them.
@@ -261,7 +261,7 @@ pub fn real_frames(dir: &Path) -> Result<Vec<RealFrame>> {
     Ok(frames)
 }
 
-/// The scene folders (with grasps.json) of a `tools/gen_scenes.py` dataset, sorted.
+/// The scene folders (with grasps.json) of a `tools/scenes/gen_scenes.py` dataset, sorted.
 pub fn scene_dirs(root: &Path) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(root)
         .map_err(|e| Error::io(root, e))?

@@ -1,4 +1,4 @@
-//! The SS-GD grasp network (reference module `SSGDGraspNet` in `tools/grasp_models.py`):
+//! The SS-GD grasp network (reference module `SSGDGraspNet` in `tools/ref/grasp_models.py`):
 //! encoder, SE-Bottleneck blocks, decoder, quality/angle/width heads. Channels, block count and
 //! whether the blocks have SE are read from the weights.
 

@@ -1,4 +1,4 @@
-//! `ssgd eval detect`: the full cascade on `tools/gen_scenes.py` scenes, scored by where its
+//! `ssgd eval detect`: the full cascade on `tools/scenes/gen_scenes.py` scenes, scored by where its
 //! grasps land on the ground-truth objects (`mask.png`): does every visible object get one grasp,
 //! on it, and does that grasp pass the rectangle metric against the object's label?
 
@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 /// Arguments of `ssgd eval detect`.
 #[derive(clap::Args)]
 pub struct DetectEvalArgs {
-    /// Scenes folder (`tools/gen_scenes.py` output: rgb.png, depth.png, mask.png and grasps.json
+    /// Scenes folder (`tools/scenes/gen_scenes.py` output: rgb.png, depth.png, mask.png and grasps.json
     /// per scene; pixels are scored, so the default intrinsics serve).
     pub path: PathBuf,
     /// Models, thresholds, the workspace prior and the backend (default: the shipped models and

@@ -22,7 +22,7 @@ use std::path::PathBuf;
 /// Dataset layouts for `eval grasp`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum DatasetKind {
-    /// `tools/gen_scenes.py` output: scene folders with rgb.png, depth.png, mask.png, grasps.json;
+    /// `tools/scenes/gen_scenes.py` output: scene folders with rgb.png, depth.png, mask.png, grasps.json;
     /// one grasp per ground-truth object mask (SS-GD's cascade with true masks).
     Ssgd,
     /// The Cornell grasp dataset (`pcdNNNNr.png`, `pcdNNNNd.tiff`, `pcdNNNNcpos.txt`, in any

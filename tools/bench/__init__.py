@@ -1,0 +1,1 @@
+"""Benchmarks: ssgd against PyTorch, and the simulated clutter-clearing benchmark."""

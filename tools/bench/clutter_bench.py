@@ -1,0 +1,249 @@
+#!/usr/bin/env python3
+"""Simulated clutter-clearing grasp benchmark on pybullet, following SS-GD's protocol.
+
+Light stacking: 10 scenes of 10 objects; heavy stacking: 5 scenes of 19 objects dropped into a
+tighter pile. Objects and table colours come from the generator's held-out test split
+(tools/scenes/gen_scenes.py: random_urdfs 900-999, held-out YCB models, bluish tables), so nothing here
+was seen in training. Each round renders the pile from the fixed top-down RGB-D camera (640 x 480,
+fx = fy = 615, RealSense-like depth noise), asks the method for a grasp, and executes it with a
+simulated parallel-jaw gripper (Robotiq 2F-85-like: 85 mm stroke, force-limited fingers): approach
+from above at the grasp pose, open to w_open, close no further than w_close, lift 15 cm, hold 1 s.
+A grasp succeeds when an object is still between the fingers after the hold; it is removed. A
+scene ends when it is cleared or after 3 consecutive failures (or 2 x objects + 5 rounds).
+
+Methods (all through the ssgd CLI, CPU backend); each executes the first grasp of its ranking
+that the gripper can open (`first_that_fits`):
+  ssgd        `ssgd detect` (segmentation + SS-GD on every object), highest object first
+  ssgd_no_se  the same with the SS-GD net trained without SE blocks (--no-se weights)
+  ssgd_rgbd   the same with the SS-GD net trained on RGB-D instead of Mask-D (--rgbd weights)
+  grconvnet   `ssgd grasp` with the official GR-ConvNet checkpoint on the whole image, its 10
+              best peaks by quality
+
+Reports the grasp success rate SR = SG / (SG + FG) over executed grasps (rounds where the method
+proposed no grasp are counted apart, `no_grasp`, and as failures in `sr_all_rounds`; they count
+towards the 3 consecutive failures) and the percentage of objects cleared, per scene and in total, and the mean time per grasp decision (the ssgd run's own inference time, and
+the wall time of the call). Seeded: the same seed gives the same scenes for every method.
+
+Usage: .venv/bin/python -m tools.bench.clutter_bench --methods ssgd grconvnet [--light 10] [--heavy 5]
+       [--out data/clutter] [--ssgd target/release/ssgd] [--no-se-weights W] [--rgbd-weights W]
+       [--gui]
+"""
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+from PIL import Image
+
+from tools import paths
+from tools.scenes import gen_scenes
+from tools.scenes.sim_gripper import HZ, STROKE, Gripper, execute
+
+W, H, F = gen_scenes.W, gen_scenes.H, gen_scenes.F
+CAM_HEIGHT = 0.70
+NEAR, FAR = 0.05, 3.0
+GRCONVNET = os.path.join(paths.SHARED, "grconvnet", "grconvnet3-cornell-rgbd-ch16.safetensors")
+
+
+def camera_matrices():
+    view = p.computeViewMatrix([0, 0, CAM_HEIGHT], [0, 0, 0], [0, 1, 0])
+    fov = math.degrees(2 * math.atan(H / 2 / F))
+    proj = p.computeProjectionMatrixFOV(fov, W / H, NEAR, FAR)
+    return view, proj
+
+
+def camera_files(out):
+    """camera.json and extrinsic.json (camera x right = world x, y down = world -y, z = -z)."""
+    json.dump({"fx": F, "fy": F, "cx": (W - 1) / 2, "cy": (H - 1) / 2, "width": W, "height": H}, open(os.path.join(out, "camera.json"), "w"))
+    t = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, CAM_HEIGHT], [0, 0, 0, 1]]
+    json.dump({"T_robot_camera": t}, open(os.path.join(out, "extrinsic.json"), "w"))
+
+
+def deproject(u, v, z):
+    """Camera pixel (u, v) at depth z to the world frame."""
+    xc, yc = (u - (W - 1) / 2) * z / F, (v - (H - 1) / 2) * z / F
+    return np.array([xc, -yc, CAM_HEIGHT - z])
+
+
+def render(rng, out):
+    view, proj = camera_matrices()
+    _, _, rgba, zbuf, _ = p.getCameraImage(W, H, view, proj, renderer=p.ER_TINY_RENDERER, lightDirection=[0.4, 0.3, 2.0], shadow=1)
+    rgb = np.asarray(rgba, np.uint8).reshape(H, W, 4)[..., :3]
+    zbuf = np.asarray(zbuf, np.float64).reshape(H, W)
+    depth = FAR * NEAR / (FAR - (FAR - NEAR) * zbuf)
+    noisy = gen_scenes.realsense_noise(depth, rng)
+    Image.fromarray(rgb).save(os.path.join(out, "rgb.png"))
+    Image.fromarray(np.clip(np.round(noisy * 1000), 0, 65535).astype(np.uint16)).save(os.path.join(out, "depth.png"))
+    return depth
+
+
+def build_scene(seed, n, spread):
+    rng = np.random.default_rng(seed)
+    p.resetSimulation()
+    p.setAdditionalSearchPath(pybullet_data.getDataPath())
+    p.setGravity(0, 0, -9.81)
+    p.setTimeStep(1.0 / HZ)
+    plane = gen_scenes.table(rng, "test")
+    p.changeDynamics(plane, -1, lateralFriction=0.8)
+    bodies = gen_scenes.drop_pile(rng, "test", n, (spread, spread * 0.8), top=0.3, ycb_prob=0.3, steps_each=40, steps_after=300,
+                                  prepare=lambda b: p.changeDynamics(b, -1, lateralFriction=1.0, rollingFriction=0.001, spinningFriction=0.001))
+    return [b for b in bodies if in_workspace(b)], rng
+
+
+def in_workspace(b):
+    pos = p.getBasePositionAndOrientation(b)[0]
+    return abs(pos[0]) < 0.3 and abs(pos[1]) < 0.24 and pos[2] > -0.05
+
+
+def first_that_fits(grasps, width_m):
+    """The robot's choice from a ranked list (SS-GD: highest object first; GR-ConvNet: best
+    quality first): the first grasp whose opening the gripper can make (the labels open 1.2 x
+    the object, so up to 1.2 x the stroke), else the first."""
+    return next((g for g in grasps if width_m(g) <= 1.2 * STROKE), grasps[0])
+
+
+def ssgd_pose(args, method, out):
+    cmd = [args.ssgd, "detect", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
+           "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json"]
+    if method == "ssgd_no_se":
+        cmd += ["--grasp-weights", args.no_se_weights]
+    if method == "ssgd_rgbd":
+        cmd += ["--grasp-weights", args.rgbd_weights]
+    t = time.time()
+    subprocess.run(cmd, check=True, capture_output=True)
+    wall = time.time() - t
+    r = json.load(open(f"{out}/result.json"))
+    if not r["grasps"]:
+        return None, r["timings_ms"]["total"], wall
+    g = first_that_fits(r["grasps"], lambda g: g["width_open_m"])
+    return {"xyz": g["robot_xyz_m"], "yaw": g["robot_yaw_rad"], "w_open": g["width_open_m"], "w_close": g["width_close_m"]}, r["timings_ms"]["total"], wall
+
+
+def grconvnet_pose(args, out, depth):
+    cmd = [args.ssgd, "grasp", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
+           "--grasp-weights", args.grconvnet_weights, "--max-grasps", "10", "--json", f"{out}/result.json"]
+    t = time.time()
+    subprocess.run(cmd, check=True, capture_output=True)
+    wall = time.time() - t
+    r = json.load(open(f"{out}/result.json"))
+    total = sum(r["timings_ms"].values())
+    if not r["grasps"]:
+        return None, total, wall
+    d = np.asarray(Image.open(f"{out}/depth.png"), np.float64) / 1000.0
+
+    def metres(g):
+        z = d[int(g["pixel"]["y"]), int(g["pixel"]["x"])]
+        return g["width_open_px"] * (z if z > 0 else CAM_HEIGHT) / F
+    g = first_that_fits(r["grasps"], metres)
+    u, v = g["pixel"]["x"], g["pixel"]["y"]
+    # The robot side of the baseline: median depth of the noisy map around the peak.
+    win = d[max(0, int(v) - 2):int(v) + 3, max(0, int(u) - 2):int(u) + 3]
+    win = win[win > 0]
+    z = float(np.median(win)) if win.size else float(depth[int(v), int(u)])
+    xyz = deproject(u, v, z)
+    a = g["angle_rad"]
+    # Image opening axis (cos a, -sin a) -> world (cos a, sin a) (image y down = world -y).
+    yaw = math.atan2(math.sin(a), math.cos(a))
+    yaw = (yaw + math.pi / 2) % math.pi - math.pi / 2
+    m_per_px = z / F
+    return {"xyz": list(xyz), "yaw": yaw, "w_open": g["width_open_px"] * m_per_px, "w_close": g["width_close_px"] * m_per_px}, total, wall
+
+
+def run_scene(args, method, kind, idx, n, spread, seed):
+    out = os.path.join(args.out, method, f"{kind}_{idx:02d}")
+    os.makedirs(out, exist_ok=True)
+    camera_files(out)
+    bodies, rng = build_scene(seed, n, spread)
+    start = len(bodies)
+    grip = Gripper()
+    sg = fg = consecutive = no_grasp = 0
+    times, walls = [], []
+    rounds = 0
+    while bodies and consecutive < 3 and rounds < 2 * start + 5:
+        rounds += 1
+        depth = render(rng, out)
+        if method == "grconvnet":
+            pose, ms, wall = grconvnet_pose(args, out, depth)
+        else:
+            pose, ms, wall = ssgd_pose(args, method, out)
+        times.append(ms)
+        walls.append(wall)
+        got = execute(grip, bodies, pose) if pose else None
+        if got is not None:
+            sg += 1
+            consecutive = 0
+            p.removeBody(got)
+            bodies.remove(got)
+        else:
+            fg += 1
+            consecutive += 1
+        for _ in range(HZ // 2):
+            p.stepSimulation()
+        for b in [b for b in bodies if not in_workspace(b)]:
+            p.removeBody(b)
+            bodies.remove(b)
+        outcome = "success" if got is not None else ("failure: no grasp" if pose is None else "failure: not held")
+        no_grasp += pose is None
+        print(f"  {method} {kind} {idx}: round {rounds} {outcome} ({len(bodies)} left)", file=sys.stderr, flush=True)
+    return {"scene": f"{kind}_{idx:02d}", "objects": start, "successes": sg, "failures": fg, "no_grasp": no_grasp, "cleared": sg,
+            "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
+
+
+def summarise(rows):
+    sg = sum(r["successes"] for r in rows)
+    fg = sum(r["failures"] for r in rows)
+    none = sum(r.get("no_grasp", 0) for r in rows)
+    objs = sum(r["objects"] for r in rows)
+    ms = [r["mean_ms"] for r in rows if r["mean_ms"] is not None]
+    # SR over executed grasps; rounds where the method proposed nothing are not grasps (they
+    # still count towards the 3 consecutive failures that end a scene).
+    return {"sr": sg / max(1, sg + fg - none), "sr_all_rounds": sg / max(1, sg + fg), "cleared": sum(r["cleared"] for r in rows) / max(1, objs),
+            "successes": sg, "failures": fg, "no_grasp": none, "objects": objs,
+            "mean_ms": float(np.mean(ms)) if ms else None}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--methods", nargs="+", default=["ssgd", "grconvnet", "ssgd_no_se", "ssgd_rgbd"])
+    ap.add_argument("--light", type=int, default=10, help="light-stacking scenes (10 objects each)")
+    ap.add_argument("--heavy", type=int, default=5, help="heavy-stacking scenes (19 objects each)")
+    ap.add_argument("--light-objects", type=int, default=10)
+    ap.add_argument("--heavy-objects", type=int, default=19)
+    ap.add_argument("--seed", type=int, default=5000)
+    ap.add_argument("--out", default="data/clutter")
+    ap.add_argument("--ssgd", default="target/release/ssgd")
+    ap.add_argument("--no-se-weights", default="weights/ablations/ssgd_grasp_no_se.safetensors")
+    ap.add_argument("--rgbd-weights", default="weights/ablations/ssgd_grasp_rgbd.safetensors")
+    ap.add_argument("--grconvnet-weights", default=GRCONVNET)
+    ap.add_argument("--gui", action="store_true")
+    args = ap.parse_args()
+    p.connect(p.GUI if args.gui else p.DIRECT)
+    results = {}
+    for method in args.methods:
+        rows = {"light": [], "heavy": []}
+        for kind, count, n, spread, base in (("light", args.light, args.light_objects, 0.12, 0), ("heavy", args.heavy, args.heavy_objects, 0.07, 100)):
+            for i in range(count):
+                rows[kind].append(run_scene(args, method, kind, i, n, spread, args.seed + base + i))
+                r = rows[kind][-1]
+                print(f"{method} {r['scene']}: {r['successes']} / {r['successes'] + r['failures']} grasps, {r['cleared']} / {r['objects']} cleared", flush=True)
+        results[method] = {k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}
+        os.makedirs(args.out, exist_ok=True)
+        json.dump(results, open(os.path.join(args.out, "results.json"), "w"), indent=1)
+    print(f"\n{'method':<12}{'light SR':>10}{'heavy SR':>10}{'light clr':>11}{'heavy clr':>11}{'no grasp':>10}{'ms/decision':>13}")
+    for m, r in results.items():
+        l, h = r["light"]["total"], r["heavy"]["total"]
+        ms = [x for x in (l["mean_ms"], h["mean_ms"]) if x is not None]
+        fmt = lambda v: f"{100 * v:.1f} %"  # noqa: E731
+        print(f"{m:<12}{fmt(l['sr']):>10}{fmt(h['sr']):>10}{fmt(l['cleared']):>11}{fmt(h['cleared']):>11}"
+              f"{l['no_grasp'] + h['no_grasp']:>10}{(np.mean(ms) if ms else float('nan')):>13.0f}")
+    print(f"results: {os.path.join(args.out, 'results.json')}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""PyTorch / torchvision reference modules that ssgd is proven against, and their checks."""

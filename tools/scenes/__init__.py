@@ -1,0 +1,1 @@
+"""Scene generation (pybullet), the simulated gripper and grasp labels by execution."""

@@ -1,0 +1,1 @@
+"""Training of the segmentation and grasp networks, and the choice of the score threshold."""

@@ -1,0 +1,154 @@
+#!/usr/bin/env python3
+"""Trains the SS-GD grasp network (tools/ref/grasp_models.py) on per-object Mask-D crops of
+generated scenes (tools/scenes/gen_scenes.py): Adam (lr 1e-3), smooth L1 on the quality, cos 2θ,
+sin 2θ and width maps (targets from each object's mask, tools/ref/grasp_targets.py); resumable;
+prints progress and the test metric (the rectangle metric: angle within 30 degrees and IoU above
+0.25 against the object's target rectangle) and saves safetensors with the config in metadata.
+`--no-se` trains the ablation without SE blocks, `--rgbd` the ablation fed RGB-D (no mask).
+
+Usage: .venv/bin/python -m tools.train.train_grasp --train data/train --test data/test --out weights/ssgd_grasp.safetensors
+       [--channels 16] [--minutes 15] [--resume ckpt.pt] [--device cpu|cuda]
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+from PIL import Image
+from safetensors.torch import save_file
+
+from tools.ref.grasp_models import SSGDGraspNet, mask_d_input, state_dict_for_export
+from tools.ref.grasp_targets import grasp_maps, grasp_rectangle, rect_corners
+
+S = 224
+
+
+def crops_of(d, rgbd=False):
+    """(input 4 x S x S, targets 4 x S x S, crop mask) for every object whose box fits the crop."""
+    rgb = np.asarray(Image.open(os.path.join(d, "rgb.png")).convert("RGB"), np.float32)
+    depth = np.asarray(Image.open(os.path.join(d, "depth.png")), np.float32) / 1000.0
+    inst = np.asarray(Image.open(os.path.join(d, "mask.png")))
+    h, w = inst.shape
+    valid = depth > 0
+    if valid.any():
+        depth = np.where(valid, depth, np.median(depth[valid]))
+    out = []
+    for k in range(1, int(inst.max()) + 1):
+        m = inst == k
+        if m.sum() < 150:
+            continue
+        ys, xs = np.nonzero(m)
+        if xs.max() - xs.min() + 1 > S or ys.max() - ys.min() + 1 > S:
+            continue
+        x0 = int(np.clip(round((xs.min() + xs.max() + 1) / 2 - S / 2), 0, w - S))
+        y0 = int(np.clip(round((ys.min() + ys.max() + 1) / 2 - S / 2), 0, h - S))
+        cm = m[y0:y0 + S, x0:x0 + S]
+        x = mask_d_input(rgb[y0:y0 + S, x0:x0 + S], depth[y0:y0 + S, x0:x0 + S], np.ones_like(cm, np.float32) if rgbd else cm.astype(np.float32))[0]
+        q, ang, wid = grasp_maps(cm)
+        t = torch.tensor(np.stack([q, np.cos(2 * ang), np.sin(2 * ang), wid / 150.0]), dtype=torch.float32)
+        out.append((x, t, cm))
+    return out
+
+
+def scenes(root):
+    return sorted(os.path.join(root, d) for d in os.listdir(root) if d.startswith("scene_"))
+
+
+def rect_iou(a, b, size=S):
+    from skimage.draw import polygon
+    ma, mb = np.zeros((size, size), bool), np.zeros((size, size), bool)
+    ma[polygon(a[:, 1], a[:, 0], (size, size))] = True
+    mb[polygon(b[:, 1], b[:, 0], (size, size))] = True
+    return (ma & mb).sum() / max((ma | mb).sum(), 1)
+
+
+def evaluate(net, root, rgbd):
+    """Fraction of test objects whose decoded grasp (best smoothed quality in the mask) matches
+    the target rectangle: angle within 30 degrees and IoU above 0.25."""
+    from skimage.filters import gaussian
+    net.eval()
+    ok = n = 0
+    with torch.no_grad():
+        for d in scenes(root):
+            for x, _, cm in crops_of(d, rgbd):
+                pos, cos, sin, wid = (o[0, 0].numpy() for o in net(x[None]))
+                q = gaussian(pos, 2.0, preserve_range=True)
+                ang = gaussian(np.arctan2(sin, cos) / 2, 2.0, preserve_range=True)
+                wpx = gaussian(wid * 150.0, 1.0, preserve_range=True)
+                qm = np.where(cm, q, -np.inf)
+                r, c = np.unravel_index(np.argmax(qm), qm.shape)
+                gx, gy, gang, gw, gj = grasp_rectangle(cm)
+                dang = abs((ang[r, c] - gang + np.pi / 2) % np.pi - np.pi / 2)
+                iou = rect_iou(rect_corners(c, r, ang[r, c], wpx[r, c], wpx[r, c] / 2), rect_corners(gx, gy, gang, gw, gj))
+                ok += int(dang < np.pi / 6 and iou > 0.25)
+                n += 1
+    net.train()
+    return {"rectangle_accuracy": ok / max(n, 1), "objects": n}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--train", required=True, nargs="+", help="one or more scene folders")
+    ap.add_argument("--test", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--channels", type=int, default=16)
+    ap.add_argument("--minutes", type=float, default=15)
+    ap.add_argument("--batch", type=int, default=8)
+    ap.add_argument("--no-se", action="store_true")
+    ap.add_argument("--rgbd", action="store_true")
+    ap.add_argument("--resume")
+    ap.add_argument("--checkpoint", default="data/grasp_ckpt.pt")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    net = SSGDGraspNet(channels=args.channels, use_se=not args.no_se).to(args.device)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    step = 0
+    if args.resume and os.path.exists(args.resume):
+        ck = torch.load(args.resume, map_location=args.device)
+        net.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["opt"])
+        step = ck["step"]
+        print(f"resumed at step {step}")
+    train = [d for root in args.train for d in scenes(root)]
+    print(f"{len(train)} training scenes")
+    pool = []
+    t0 = time.time()
+    while time.time() - t0 < args.minutes * 60:
+        while len(pool) < 4 * args.batch:
+            pool.extend(crops_of(train[rng.integers(0, len(train))], args.rgbd))
+        idx = rng.permutation(len(pool))[: args.batch]
+        batch = [pool[i] for i in idx]
+        pool = [pool[i] for i in range(len(pool)) if i not in set(idx)]
+        x = torch.stack([b[0] for b in batch]).to(args.device)
+        t = torch.stack([b[1] for b in batch]).to(args.device)
+        outs = net(x)
+        loss = sum(torch.nn.functional.smooth_l1_loss(o[:, 0], t[:, i]) for i, o in enumerate(outs))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        step += 1
+        if step % 20 == 0:
+            print(f"step {step} {time.time() - t0:.0f}s loss {loss.item():.4f}", flush=True)
+        if step % 200 == 0:
+            torch.save({"model": net.state_dict(), "opt": opt.state_dict(), "step": step}, args.checkpoint)
+    torch.save({"model": net.state_dict(), "opt": opt.state_dict(), "step": step}, args.checkpoint)
+    metrics = evaluate(net.cpu(), args.test, args.rgbd)
+    print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
+    meta = {"ssgd.arch": "ssgd_grasp",
+            "ssgd.config": json.dumps({"channels": args.channels, "blocks": 5, "se": not args.no_se, "reduction": 16, "input": "rgbd" if args.rgbd else "mask_d"}),
+            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": "Adam lr 1e-3", "loss": "smooth L1",
+                                         "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
+    save_file(state_dict_for_export(net), args.out, metadata=meta)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
