@@ -304,10 +304,12 @@ impl<B: Backend> Detector<B> {
             self.workspace_filter(seg.detections, device_masks, &frame.depth, intr, w, h)?;
         let mut depth_objects = 0;
         if let (Some(plane), true) = (&support, self.opts.workspace.depth_objects) {
-            let masks: Vec<Vec<bool>> =
-                objects.iter().map(|o| o.mask_prob.iter().map(|&p| p > self.opts.seg.mask_thresh).collect()).collect();
+            let kept: Vec<(Vec<bool>, [f32; 4])> = objects
+                .iter()
+                .map(|o| (o.mask_prob.iter().map(|&p| p > self.opts.seg.mask_thresh).collect(), o.bbox))
+                .collect();
             let min_area = (self.opts.workspace.min_object_px * (w * h) as f64 / (640.0 * 480.0)).ceil() as usize;
-            let found = self.opts.workspace.uncovered_objects(&frame.depth, w, intr, plane, &masks, min_area.max(1));
+            let found = self.opts.workspace.uncovered_objects(&frame.depth, w, intr, plane, &kept, min_area.max(1));
             if !found.is_empty() {
                 let m = 28;
                 let host = Tensor::new(&[found.len(), m, m], found.iter().flat_map(|o| o.box_mask(w, m)).collect())?;

@@ -70,6 +70,10 @@ const DEPTH_STEP_M: f32 = 0.015;
 const COVERED: f64 = 0.3;
 /// A detection lying this much within a raised patch's box is a fragment of that patch's object.
 const FRAGMENT_INSIDE: f64 = 0.8;
+/// Largest share of its edge pixels along which an uncovered part of a detected object's core may
+/// touch the detections and still be another object (chosen on the validation splits: of 0.15
+/// and 0.3, 0.15 grasped the most objects net of second grasps).
+const CONTACT_SHARE: f64 = 0.15;
 /// Height above the support plane of an object's core (metres): objects touching at their
 /// bases are apart above it.
 const CORE_HEIGHT_M: f64 = 0.03;
@@ -287,6 +291,17 @@ fn largest_component(on: &[bool], w: usize, h: usize) -> Vec<usize> {
 }
 
 /// The box `[x1, y1, x2, y2]` (inclusive) of the pixels `px` of a `width`-wide image.
+/// How many of the pixels `px` have their centres inside the box `[x1, y1, x2, y2]` (pixel edges).
+fn inside_box(px: &[usize], b: &[f32; 4], width: usize) -> usize {
+    px.iter()
+        .filter(|&&i| {
+            let (x, y) = ((i % width) as f32 + 0.5, (i / width) as f32 + 0.5);
+            (b[0]..b[2]).contains(&x) && (b[1]..b[3]).contains(&y)
+        })
+        .count()
+}
+
+/// The bounds `[x1, y1, x2, y2]` (inclusive) of the pixels `px`, None when there are none.
 fn bounds(px: &[usize], width: usize) -> Option<[usize; 4]> {
     let (xs, ys) = (px.iter().map(|&i| i % width), px.iter().map(|&i| i / width));
     Some([xs.clone().min()?, ys.clone().min()?, xs.max()?, ys.max()?])
@@ -428,7 +443,10 @@ impl WorkspacePrior {
     /// together when their depths differ by under `DEPTH_STEP_M`. Each connected patch of pixels
     /// more than `CORE_HEIGHT_M` up is an object's core (objects touching at their bases split
     /// there); a core of which the detections cover `COVERED` or more is a detected object and
-    /// is left alone. The other cores grow over the raised pixels the detections do not cover
+    /// is left alone, but for its uncovered parts of `min_area` or more that lie mostly outside
+    /// every detection's box and touch the detections along at most
+    /// `CONTACT_SHARE` of their edge (another object touching the detected one), which are cores
+    /// of their own. The other cores grow over the raised pixels the detections do not cover
     /// (breadth first, all at once), and raised patches that no core reaches (flat objects) are
     /// objects of their own unless covered likewise. Objects of `min_area` pixels up to a quarter
     /// of the frame that the prior would keep ([`WorkspacePrior::judge`]) are returned, but for
@@ -440,7 +458,7 @@ impl WorkspacePrior {
         width: usize,
         intr: &Intrinsics,
         plane: &SupportPlane,
-        detections: &[Vec<bool>],
+        detections: &[(Vec<bool>, [f32; 4])],
         min_area: usize,
     ) -> Vec<DepthObject> {
         let n = depth.len();
@@ -458,7 +476,7 @@ impl WorkspacePrior {
             .collect();
         let raised: Vec<bool> = up.iter().map(|&h| h > self.min_height_m).collect();
         let mut covered = vec![false; n];
-        for m in detections {
+        for (m, _) in detections {
             covered.iter_mut().zip(m).for_each(|(c, &v)| *c |= v);
         }
         let neighbours = |i: usize| {
@@ -481,7 +499,7 @@ impl WorkspacePrior {
         // lies almost wholly within the patch's box and the patch half within the detection's.
         let fragments: Vec<(Vec<usize>, [usize; 4])> = detections
             .iter()
-            .filter_map(|m| {
+            .filter_map(|(m, _)| {
                 let px: Vec<usize> = m.iter().enumerate().filter(|(_, &v)| v).map(|(i, _)| i).collect();
                 let b = bounds(&px, width)?;
                 Some((px, b))
@@ -508,6 +526,30 @@ impl WorkspacePrior {
             if id != usize::MAX {
                 queue.extend(core.iter().copied().filter(|&i| !covered[i]));
                 regions.push(core.into_iter().filter(|&i| !covered[i]).collect());
+            }
+        }
+        // Another object touching a detected one shares its core: a part of a detected core that
+        // no detection covers is a core of its own when it has `min_area` pixels, lies mostly
+        // outside every detection's box and touches the detections along a short stretch of its
+        // edge (a drill against a mug), not along a long one (the rest of an object that its
+        // mask covers in part).
+        for part in patches(&|i| label[i] == usize::MAX && !covered[i]) {
+            if part.len() < min_area || detections.iter().any(|(_, b)| inside_box(&part, b, width) * 2 >= part.len()) {
+                continue;
+            }
+            let in_part: std::collections::HashSet<usize> = part.iter().copied().collect();
+            let (mut edge, mut contact) = (0usize, 0usize);
+            for &i in &part {
+                let around: Vec<usize> = neighbours(i).into_iter().flatten().collect();
+                edge += (around.len() < 4 || around.iter().any(|j| !in_part.contains(j))) as usize;
+                contact += around.iter().any(|&j| covered[j]) as usize;
+            }
+            if contact as f64 <= CONTACT_SHARE * edge as f64 {
+                for &i in &part {
+                    label[i] = regions.len() + 1;
+                }
+                queue.extend(part.iter().copied());
+                regions.push(part);
             }
         }
         while let Some(i) = queue.pop_front() {
@@ -640,7 +682,7 @@ mod tests {
         let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
         let prior = WorkspacePrior::default();
         let first = rect_mask(w, h, 70..90, 50..70);
-        let found = prior.uncovered_objects(&d, w, &intr, &plane, std::slice::from_ref(&first), 50);
+        let found = prior.uncovered_objects(&d, w, &intr, &plane, &[(first.clone(), [70.0, 50.0, 90.0, 70.0])], 50);
         assert_eq!(found.len(), 1, "the second box only");
         assert_eq!((found[0].bbox, found[0].area), ([95.0, 20.0, 110.0, 35.0], 225));
         assert!(
@@ -650,7 +692,16 @@ mod tests {
         assert_eq!(prior.uncovered_objects(&d, w, &intr, &plane, &[], 50).len(), 2, "nothing detected: both boxes");
         // A detection over a third of the second box's pixels makes it a detected object.
         let part = rect_mask(w, h, 95..100, 20..35);
-        assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first.clone(), part], 50).is_empty());
+        assert!(prior
+            .uncovered_objects(
+                &d,
+                w,
+                &intr,
+                &plane,
+                &[(first.clone(), [70.0, 50.0, 90.0, 70.0]), (part, [95.0, 20.0, 100.0, 35.0])],
+                50
+            )
+            .is_empty());
         // A sparse detection (two 3 x 3 corners of the second box, 8 % of it) whose box spans the
         // box: the rest of a detected object, not a new one.
         let corners: Vec<bool> = (0..w * h)
@@ -660,9 +711,47 @@ mod tests {
             })
             .collect();
         assert!(
-            prior.uncovered_objects(&d, w, &intr, &plane, &[first.clone(), corners], 50).is_empty(),
+            prior
+                .uncovered_objects(
+                    &d,
+                    w,
+                    &intr,
+                    &plane,
+                    &[(first.clone(), [70.0, 50.0, 90.0, 70.0]), (corners, [95.0, 20.0, 110.0, 35.0])],
+                    50
+                )
+                .is_empty(),
             "a fragment's object"
         );
-        assert!(prior.uncovered_objects(&d, w, &intr, &plane, &[first], 300).is_empty(), "under the smallest area");
+        assert!(
+            prior.uncovered_objects(&d, w, &intr, &plane, &[(first, [70.0, 50.0, 90.0, 70.0])], 300).is_empty(),
+            "under the smallest area"
+        );
+    }
+
+    #[test]
+    fn an_object_touching_a_detected_one_is_found_in_their_shared_core() {
+        // A second 5 cm box at columns 90..110, rows 64..84: it touches the first (70..90, 50..70)
+        // along rows 64..70 only, so the two form one core, of which the first's detection
+        // covers most.
+        let (mut d, intr, w, h) = scene();
+        raise(&mut d, w, 90..110, 64..84, 0.95);
+        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
+        let prior = WorkspacePrior::default();
+        let first = rect_mask(w, h, 70..90, 50..70);
+        let found = prior.uncovered_objects(&d, w, &intr, &plane, &[(first.clone(), [70.0, 50.0, 90.0, 70.0])], 50);
+        assert_eq!(found.len(), 1, "the touching box");
+        assert_eq!((found[0].bbox, found[0].area), ([90.0, 64.0, 110.0, 84.0], 400));
+        // The same pixels are the rest of the detection when its box holds them ...
+        let wide = [(first, [70.0, 50.0, 110.0, 84.0])];
+        assert!(prior.uncovered_objects(&d, w, &intr, &plane, &wide, 50).is_empty());
+        // ... or when they touch its mask along a long edge: a mask over the first box's left
+        // half leaves its right half (10 x 20, touching along 20 of its 56 edge pixels).
+        let (d1, ..) = scene();
+        let half = rect_mask(w, h, 70..80, 50..70);
+        assert!(
+            prior.uncovered_objects(&d1, w, &intr, &plane, &[(half, [70.0, 50.0, 80.0, 70.0])], 50).is_empty(),
+            "the rest of a partly covered object"
+        );
     }
 }

@@ -124,10 +124,7 @@ fn resize_area(f: &RgbdFrame, size: usize) -> Result<RgbdFrame> {
 /// coordinates.
 fn rect_sample(kind: DatasetKind, s: &GraspSample, size: usize) -> Result<(RgbdFrame, Vec<GraspPolygon>)> {
     let (w, h, rgb) = image::read_rgb(&s.rgb)?;
-    let (dw, dh, mut depth) = image::read_depth(&s.depth, 1.0)?;
-    if (dw, dh) != (w, h) {
-        return Err(Error::Input(format!("{}: depth is {dw} x {dh}, the RGB image {w} x {h}", s.name)));
-    }
+    let mut depth = image::read_depth_of(&s.depth, 1.0, (w, h), &s.rgb)?;
     if depth.iter().any(|v| !v.is_finite()) {
         fill_depth_holes(&mut depth, w, h)?;
     }
