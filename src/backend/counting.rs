@@ -4,7 +4,7 @@
 //! FLOPs; element-wise ops, norms, pooling and resampling are not counted (they are a small
 //! fraction of these models' work and are memory-bound).
 
-use super::kernels::{Kernels, MaskDDims};
+use super::kernels::{DomainKernels, Kernels, MaskDDims};
 use crate::core::error::Result;
 use crate::core::shapes::{
     Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MatmulShape, MaxPool2d, ResizeMode, RoiAlign, SliceAxis,
@@ -160,6 +160,10 @@ impl<B: Kernels> Kernels for FlopCounter<B> {
     fn gather_rows(&self, x: &Self::Tensor, rows: &Self::Tensor, out: &[usize]) -> Result<Self::Tensor> {
         self.inner.gather_rows(x, rows, out)
     }
+}
+
+/// The inner backend's domain kernels; window attention's two GEMMs are counted.
+impl<B: DomainKernels> DomainKernels for FlopCounter<B> {
     fn window_attention(
         &self,
         qkv: &Self::Tensor,
@@ -174,9 +178,11 @@ impl<B: Kernels> Kernels for FlopCounter<B> {
         self.count(2 * 2 * windows * n * n * g.channels);
         self.inner.window_attention(qkv, qkv_bias, rel_bias, p, g)
     }
+
     fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign, out: [usize; 4]) -> Result<Self::Tensor> {
         self.inner.roi_align(x, rois, p, out)
     }
+
     fn mask_d(
         &self,
         frame: &Self::Tensor,

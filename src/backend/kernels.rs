@@ -1,8 +1,10 @@
 //! What a backend implements: each operation of [`Backend`](super::Backend) on operands the
 //! front end has already checked, with the output shape (or geometry) it computed from them.
 //!
-//! Model code calls [`Backend`](super::Backend); every `Kernels` is a `Backend` through the one
-//! blanket impl in `backend/mod.rs`, which runs the shape rules of [`crate::core::shapes`] once per
+//! A backend implements two groups: [`Kernels`], the general tensor operations, and
+//! [`DomainKernels`], the operations only the cascade's models use. Model code calls
+//! [`Backend`](super::Backend); every `DomainKernels` is a `Backend` through the one blanket impl
+//! in `backend/mod.rs`, which runs the shape rules of [`crate::core::shapes`] once per
 //! call, whatever the backend (as candle's front end validates and hands its storage a checked
 //! layout). A kernel checks only what depends on its own limits or on the data (a GPU kernel's
 //! largest head dimension, a row index read from a host tensor). The semantics of each operation
@@ -143,7 +145,13 @@ pub trait Kernels {
 
     /// A row gather into `out` (row indices not yet checked against `x`).
     fn gather_rows(&self, x: &Self::Tensor, rows: &Self::Tensor, out: &[usize]) -> Result<Self::Tensor>;
+}
 
+/// The cascade's domain operations (Swin's shifted-window attention, the mask head's RoIAlign, the
+/// grasp net's Mask-D inputs): a group of their own beside the general [`Kernels`], as candle
+/// keeps such operations out of its storage trait. Every backend implements both; a
+/// `DomainKernels` is a [`Backend`](super::Backend) through the front end's one blanket impl.
+pub trait DomainKernels: Kernels {
     /// Shifted-window attention of the checked geometry `g`.
     fn window_attention(
         &self,

@@ -4,9 +4,10 @@
 //! host memory ([`cpu::CpuBackend`]) or in GPU buffers ([`gpu::GpuBackend`], where ops are
 //! recorded into one command encoder and only [`Backend::download`] submits and reads back).
 //!
-//! `Backend` is the front end: its one implementation, for every [`Kernels`], checks each call's
-//! shapes with the rules of [`crate::core::shapes`] and hands the backend's kernel the checked
-//! output shape or geometry. A backend implements [`Kernels`] only.
+//! `Backend` is the front end: its one implementation, for every backend (a [`DomainKernels`],
+//! and so a [`Kernels`]), checks each call's shapes with the rules of [`crate::core::shapes`] and
+//! hands the backend's kernel the checked output shape or geometry. A backend implements those
+//! two groups only: the general tensor operations and the cascade's domain operations.
 
 pub mod choice;
 pub mod counting;
@@ -14,7 +15,7 @@ pub mod cpu;
 pub mod gpu;
 pub mod kernels;
 
-pub use kernels::Kernels;
+pub use kernels::{DomainKernels, Kernels};
 
 use crate::core::error::{Error, Result};
 use crate::core::shapes::{
@@ -163,7 +164,7 @@ pub trait Backend {
     /// The grasp network's per-object inputs built from segmentation output on the backend:
     /// `frame` `[1, 4, H, W]` (RGB 0-255, depth m), mask probabilities `[K, M, M]`, boxes
     /// `[K, 4]`, crops `[K, 3]` (x0, y0, scale); returns `[K, 5, S, S]` (four input channels,
-    /// then the crop mask). See [`crate::grasp::input::mask_d_reference`].
+    /// then the crop mask). See [`crate::backend::cpu::mask_d::mask_d_input`] for one object.
     fn mask_d(
         &self,
         frame: &Self::Tensor,
@@ -175,7 +176,7 @@ pub trait Backend {
 }
 
 /// The front end: every call's shapes checked once, here, then the backend's kernel.
-impl<K: Kernels> Backend for K {
+impl<K: DomainKernels> Backend for K {
     type Tensor = K::Tensor;
 
     fn name(&self) -> String {
@@ -383,12 +384,12 @@ impl<K: Kernels> Backend for K {
             Kernels::shape(self, rel_bias),
             p,
         )?;
-        Kernels::window_attention(self, qkv, qkv_bias, rel_bias, p, &g)
+        DomainKernels::window_attention(self, qkv, qkv_bias, rel_bias, p, &g)
     }
 
     fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign) -> Result<Self::Tensor> {
         let out = shapes::roi_align_shape(Kernels::shape(self, x), Kernels::shape(self, rois), p)?;
-        Kernels::roi_align(self, x, rois, p, out)
+        DomainKernels::roi_align(self, x, rois, p, out)
     }
 
     fn mask_d(
@@ -405,7 +406,7 @@ impl<K: Kernels> Backend for K {
             Kernels::shape(self, boxes),
             Kernels::shape(self, crops),
         )?;
-        Kernels::mask_d(self, frame, masks, boxes, crops, p, dims)
+        DomainKernels::mask_d(self, frame, masks, boxes, crops, p, dims)
     }
 }
 

@@ -2,7 +2,7 @@
 //! convolutions, GEMM, attention, activations) and in portable Rust elsewhere, on one rayon pool;
 //! the oracle for the GPU path.
 
-use super::kernels::{Kernels, MaskDDims};
+use super::kernels::{DomainKernels, Kernels, MaskDDims};
 use crate::core::error::Result;
 use crate::core::sampling::bilinear_taps;
 use crate::core::shapes::{
@@ -421,6 +421,31 @@ impl Kernels for CpuBackend {
         Tensor::new(out_shape, out)
     }
 
+    fn gather_rows(&self, x: &Tensor, rows: &Tensor, shape: &[usize]) -> Result<Tensor> {
+        let per: usize = x.shape()[1..].iter().product();
+        let mut out = Vec::with_capacity(rows.len() * per);
+        for &r in rows.data() {
+            let r = r as usize;
+            if r >= x.shape()[0] {
+                return Err(crate::Error::shape("gather_rows", format!("row {r} of {:?}", x.shape())));
+            }
+            out.extend_from_slice(&x.data()[r * per..(r + 1) * per]);
+        }
+        Tensor::new(shape, out)
+    }
+
+    fn slice(&self, x: &Tensor, s: SliceAxis, out_shape: &[usize]) -> Result<Tensor> {
+        let mut src_strides = x.strides();
+        let offset = s.start * src_strides[s.dim];
+        src_strides[s.dim] *= s.step;
+        let mut out = vec![0.0f32; out_shape.iter().product()];
+        strided_copy(x.data(), offset, &src_strides, &mut out, 0, &contiguous_strides(out_shape), out_shape);
+        Tensor::new(out_shape, out)
+    }
+}
+
+/// The cascade's domain operations on the host.
+impl DomainKernels for CpuBackend {
     fn window_attention(
         &self,
         qkv: &Tensor,
@@ -446,27 +471,5 @@ impl Kernels for CpuBackend {
         dims: MaskDDims,
     ) -> Result<Tensor> {
         mask_d::mask_d(frame, masks, boxes, crops, p, dims)
-    }
-
-    fn gather_rows(&self, x: &Tensor, rows: &Tensor, shape: &[usize]) -> Result<Tensor> {
-        let per: usize = x.shape()[1..].iter().product();
-        let mut out = Vec::with_capacity(rows.len() * per);
-        for &r in rows.data() {
-            let r = r as usize;
-            if r >= x.shape()[0] {
-                return Err(crate::Error::shape("gather_rows", format!("row {r} of {:?}", x.shape())));
-            }
-            out.extend_from_slice(&x.data()[r * per..(r + 1) * per]);
-        }
-        Tensor::new(shape, out)
-    }
-
-    fn slice(&self, x: &Tensor, s: SliceAxis, out_shape: &[usize]) -> Result<Tensor> {
-        let mut src_strides = x.strides();
-        let offset = s.start * src_strides[s.dim];
-        src_strides[s.dim] *= s.step;
-        let mut out = vec![0.0f32; out_shape.iter().product()];
-        strided_copy(x.data(), offset, &src_strides, &mut out, 0, &contiguous_strides(out_shape), out_shape);
-        Tensor::new(out_shape, out)
     }
 }

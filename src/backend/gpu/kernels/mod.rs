@@ -15,7 +15,7 @@ mod upsample;
 mod window_attention;
 
 use super::{GpuBackend, GpuTensor};
-use crate::backend::kernels::{Kernels, MaskDDims};
+use crate::backend::kernels::{DomainKernels, Kernels, MaskDDims};
 use crate::core::error::{Error, Result};
 use crate::core::shapes::{
     Activation, BinaryOp, Conv2d, ConvTranspose2d, MaskD, MatmulShape, MaxPool2d, ResizeMode, RoiAlign, SliceAxis,
@@ -155,7 +155,10 @@ impl Kernels for GpuBackend {
     fn gather_rows(&self, x: &GpuTensor, rows: &GpuTensor, out: &[usize]) -> Result<GpuTensor> {
         layout::gather_rows(self, x, rows, out)
     }
+}
 
+/// The cascade's domain operations, each in its family's file.
+impl DomainKernels for GpuBackend {
     fn window_attention(
         &self,
         qkv: &GpuTensor,
