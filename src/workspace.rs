@@ -290,7 +290,6 @@ fn largest_component(on: &[bool], w: usize, h: usize) -> Vec<usize> {
         .fold(Vec::new(), |best, p| if p.len() > best.len() { p } else { best })
 }
 
-/// The box `[x1, y1, x2, y2]` (inclusive) of the pixels `px` of a `width`-wide image.
 /// How many of the pixels `px` have their centres inside the box `[x1, y1, x2, y2]` (pixel edges).
 fn inside_box(px: &[usize], b: &[f32; 4], width: usize) -> usize {
     px.iter()
@@ -301,10 +300,12 @@ fn inside_box(px: &[usize], b: &[f32; 4], width: usize) -> usize {
         .count()
 }
 
-/// The bounds `[x1, y1, x2, y2]` (inclusive) of the pixels `px`, None when there are none.
-fn bounds(px: &[usize], width: usize) -> Option<[usize; 4]> {
+/// The box `[x1, y1, x2, y2]` of the pixels `px` of a `width`-wide image in pixel edges, as the
+/// segmentation's boxes (the last row and column end one further), None when there are none.
+fn bounds(px: &[usize], width: usize) -> Option<[f32; 4]> {
     let (xs, ys) = (px.iter().map(|&i| i % width), px.iter().map(|&i| i / width));
-    Some([xs.clone().min()?, ys.clone().min()?, xs.max()?, ys.max()?])
+    let [x1, y1, x2, y2] = [xs.clone().min()?, ys.clone().min()?, xs.max()?, ys.max()?];
+    Some([x1 as f32, y1 as f32, (x2 + 1) as f32, (y2 + 1) as f32])
 }
 
 /// The convex hull of `pts` (Andrew's monotone chain), counter-clockwise in a y-down image.
@@ -494,10 +495,10 @@ impl WorkspacePrior {
             components(n, member, |i| neighbours(i).into_iter().flatten().filter(move |&j| joined(i, j)))
         };
         let is_covered = |p: &[usize]| p.iter().filter(|&&i| covered[i]).count() as f64 >= COVERED * p.len() as f64;
-        // Each detection's pixels and box (x1, y1, x2, y2 inclusive). A patch is the rest of a
+        // Each detection's pixels and their box. A patch is the rest of a
         // detected object, which that object's mask reaches only in part, when the detection
         // lies almost wholly within the patch's box and the patch half within the detection's.
-        let fragments: Vec<(Vec<usize>, [usize; 4])> = detections
+        let fragments: Vec<(Vec<usize>, [f32; 4])> = detections
             .iter()
             .filter_map(|(m, _)| {
                 let px: Vec<usize> = m.iter().enumerate().filter(|(_, &v)| v).map(|(i, _)| i).collect();
@@ -505,13 +506,11 @@ impl WorkspacePrior {
                 Some((px, b))
             })
             .collect();
-        let inside = |px: &[usize], b: &[usize; 4]| {
-            px.iter().filter(|&&i| (b[0]..=b[2]).contains(&(i % width)) && (b[1]..=b[3]).contains(&(i / width))).count()
-        };
         let rest_of_a_detection = |p: &[usize]| {
-            let pb = bounds(p, width).unwrap_or([0; 4]);
+            let pb = bounds(p, width).unwrap_or([0.0; 4]);
             fragments.iter().any(|(px, b)| {
-                inside(px, &pb) as f64 >= FRAGMENT_INSIDE * px.len() as f64 && inside(p, b) * 2 >= p.len()
+                inside_box(px, &pb, width) as f64 >= FRAGMENT_INSIDE * px.len() as f64
+                    && inside_box(p, b, width) * 2 >= p.len()
             })
         };
         // Label 0: free; usize::MAX: taken by a detected object's core.
@@ -540,9 +539,9 @@ impl WorkspacePrior {
             let in_part: std::collections::HashSet<usize> = part.iter().copied().collect();
             let (mut edge, mut contact) = (0usize, 0usize);
             for &i in &part {
-                let around: Vec<usize> = neighbours(i).into_iter().flatten().collect();
-                edge += (around.len() < 4 || around.iter().any(|j| !in_part.contains(j))) as usize;
-                contact += around.iter().any(|&j| covered[j]) as usize;
+                let around = neighbours(i);
+                edge += around.iter().any(|j| j.is_none_or(|j| !in_part.contains(&j))) as usize;
+                contact += around.iter().flatten().any(|&j| covered[j]) as usize;
             }
             if contact as f64 <= CONTACT_SHARE * edge as f64 {
                 for &i in &part {
@@ -573,9 +572,7 @@ impl WorkspacePrior {
             .filter_map(|patch| {
                 let mut mask = vec![false; n];
                 patch.iter().for_each(|&i| mask[i] = true);
-                let [x1, y1, x2, y2] = bounds(&patch, width)?;
-                // Pixel edges, as the segmentation's boxes: the last row and column end one further.
-                let bbox = [x1 as f32, y1 as f32, (x2 + 1) as f32, (y2 + 1) as f32];
+                let bbox = bounds(&patch, width)?;
                 (self.judge(&mask, depth, width, intr, Some(plane)) == Verdict::Object).then_some(DepthObject {
                     area: patch.len(),
                     mask,
