@@ -14,9 +14,7 @@ Usage: .venv/bin/python -m tools.bench.bench_torch --stage grasp|swin|segment|al
 """
 import argparse
 import json
-import os
 import resource
-import sys
 import time
 
 import torch

@@ -80,7 +80,6 @@ import fnmatch
 import json
 import math
 import os
-import sys
 import time
 import zlib
 

@@ -12,7 +12,6 @@ Usage: .venv/bin/python -m tools.train.train_grasp --train data/train --test dat
 import argparse
 import json
 import os
-import sys
 import time
 
 import numpy as np
