@@ -23,9 +23,6 @@ struct Params {
 @group(0) @binding(5) var<storage, read_write> stats: array<f32>;
 @group(0) @binding(6) var<uniform> p: Params;
 
-var<workgroup> partial_d: array<f32, 256>;
-var<workgroup> partial_c: array<f32, 256>;
-
 // Bilinear sample of frame plane `c` at (x, y), clamped to the frame.
 fn frame_at(c: u32, xf: f32, yf: f32) -> f32 {
     let x = clamp(xf, 0.0, f32(p.w - 1u));
@@ -109,19 +106,11 @@ fn stats_pass(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
         sd += out[base + 3u * ss + j];
         sc += out[base + j] / 255.0 + out[base + ss + j] / 255.0 + out[base + 2u * ss + j] / 255.0;
     }
-    partial_d[lid] = sd;
-    partial_c[lid] = sc;
-    workgroupBarrier();
-    for (var st = 128u; st > 0u; st = st >> 1u) {
-        if (lid < st) {
-            partial_d[lid] += partial_d[lid + st];
-            partial_c[lid] += partial_c[lid + st];
-        }
-        workgroupBarrier();
-    }
+    let total_d = workgroup_sum(lid, sd);
+    let total_c = workgroup_sum(lid, sc);
     if (lid == 0u) {
-        stats[o * 2u] = partial_d[0] / f32(ss);
-        stats[o * 2u + 1u] = partial_c[0] / f32(3u * ss);
+        stats[o * 2u] = total_d / f32(ss);
+        stats[o * 2u + 1u] = total_c / f32(3u * ss);
     }
 }
 

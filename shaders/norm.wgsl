@@ -14,20 +14,6 @@ struct Params {
 @group(0) @binding(3) var<storage, read_write> y: array<f32>;
 @group(0) @binding(4) var<uniform> p: Params;
 
-var<workgroup> partial: array<f32, 256>;
-
-fn reduce_sum(lid: u32, v: f32) -> f32 {
-    partial[lid] = v;
-    workgroupBarrier();
-    for (var s = 128u; s > 0u; s = s >> 1u) {
-        if (lid < s) { partial[lid] += partial[lid + s]; }
-        workgroupBarrier();
-    }
-    let total = partial[0];
-    workgroupBarrier();
-    return total;
-}
-
 @compute @workgroup_size(256)
 fn layer_norm(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let row = linear_workgroup(wid, nwg);
@@ -35,13 +21,13 @@ fn layer_norm(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nw
     let base = row * p.cols;
     var s = 0.0;
     for (var j = lid; j < p.cols; j += 256u) { s += x[base + j]; }
-    let mean = reduce_sum(lid, s) / f32(p.cols);
+    let mean = workgroup_sum(lid, s) / f32(p.cols);
     var q = 0.0;
     for (var j = lid; j < p.cols; j += 256u) {
         let d = x[base + j] - mean;
         q += d * d;
     }
-    let inv = inverseSqrt(reduce_sum(lid, q) / f32(p.cols) + p.eps);
+    let inv = inverseSqrt(workgroup_sum(lid, q) / f32(p.cols) + p.eps);
     for (var j = lid; j < p.cols; j += 256u) {
         y[base + j] = (x[base + j] - mean) * inv * gamma[j] + beta[j];
     }

@@ -23,8 +23,6 @@ struct Params {
 @group(0) @binding(1) var<storage, read_write> y: array<f32>;
 @group(0) @binding(2) var<uniform> p: Params;
 
-var<workgroup> partial: array<f32, 256>;
-
 @compute @workgroup_size(256)
 fn global_avg_pool(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let plane = linear_workgroup(wid, nwg);
@@ -33,13 +31,8 @@ fn global_avg_pool(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroup
     let base = plane * hw;
     var s = 0.0;
     for (var j = lid; j < hw; j += 256u) { s += x[base + j]; }
-    partial[lid] = s;
-    workgroupBarrier();
-    for (var st = 128u; st > 0u; st = st >> 1u) {
-        if (lid < st) { partial[lid] += partial[lid + st]; }
-        workgroupBarrier();
-    }
-    if (lid == 0u) { y[plane] = partial[0] / f32(hw); }
+    let total = workgroup_sum(lid, s);
+    if (lid == 0u) { y[plane] = total / f32(hw); }
 }
 
 @compute @workgroup_size(256)

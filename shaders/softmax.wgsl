@@ -11,8 +11,6 @@ struct Params {
 @group(0) @binding(1) var<storage, read_write> y: array<f32>;
 @group(0) @binding(2) var<uniform> p: Params;
 
-var<workgroup> partial: array<f32, 256>;
-
 @compute @workgroup_size(256)
 fn softmax(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let row = linear_workgroup(wid, nwg);
@@ -20,22 +18,9 @@ fn softmax(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     let base = row * p.cols;
     var m = -3.4028235e38;
     for (var j = lid; j < p.cols; j += 256u) { m = max(m, x[base + j]); }
-    partial[lid] = m;
-    workgroupBarrier();
-    for (var s = 128u; s > 0u; s = s >> 1u) {
-        if (lid < s) { partial[lid] = max(partial[lid], partial[lid + s]); }
-        workgroupBarrier();
-    }
-    let row_max = partial[0];
-    workgroupBarrier();
+    let row_max = workgroup_max(lid, m);
     var sum = 0.0;
     for (var j = lid; j < p.cols; j += 256u) { sum += exp(x[base + j] - row_max); }
-    partial[lid] = sum;
-    workgroupBarrier();
-    for (var s = 128u; s > 0u; s = s >> 1u) {
-        if (lid < s) { partial[lid] += partial[lid + s]; }
-        workgroupBarrier();
-    }
-    let inv = 1.0 / partial[0];
+    let inv = 1.0 / workgroup_sum(lid, sum);
     for (var j = lid; j < p.cols; j += 256u) { y[base + j] = exp(x[base + j] - row_max) * inv; }
 }

@@ -30,8 +30,13 @@ impl<B: Kernels> FlopCounter<B> {
         self.flops.load(Ordering::Relaxed)
     }
 
-    fn count(&self, n: usize) {
-        self.flops.fetch_add(n as u64, Ordering::Relaxed);
+    /// Passes on the inner op's result, counting its `n` FLOPs only when it ran (an op that
+    /// failed did no work).
+    fn counted<T>(&self, n: usize, result: Result<T>) -> Result<T> {
+        if result.is_ok() {
+            self.flops.fetch_add(n as u64, Ordering::Relaxed);
+        }
+        result
     }
 }
 
@@ -62,8 +67,8 @@ impl<B: Kernels> Kernels for FlopCounter<B> {
         out: [usize; 4],
     ) -> Result<Self::Tensor> {
         let per_output: usize = self.inner.shape(w)[1..].iter().product();
-        self.count(2 * out.iter().product::<usize>() * per_output);
-        self.inner.conv2d(x, w, bias, residual, p, out)
+        let flops = 2 * out.iter().product::<usize>() * per_output;
+        self.counted(flops, self.inner.conv2d(x, w, bias, residual, p, out))
     }
     fn conv_transpose2d(
         &self,
@@ -75,8 +80,8 @@ impl<B: Kernels> Kernels for FlopCounter<B> {
     ) -> Result<Self::Tensor> {
         // Every input value meets (Cout / groups) * kh * kw weights.
         let per_input: usize = self.inner.shape(w)[1..].iter().product();
-        self.count(2 * self.inner.shape(x).iter().product::<usize>() * per_input);
-        self.inner.conv_transpose2d(x, w, bias, p, out)
+        let flops = 2 * self.inner.shape(x).iter().product::<usize>() * per_input;
+        self.counted(flops, self.inner.conv_transpose2d(x, w, bias, p, out))
     }
     fn batch_norm(
         &self,
@@ -96,8 +101,8 @@ impl<B: Kernels> Kernels for FlopCounter<B> {
         act: Activation,
         s: &MatmulShape,
     ) -> Result<Self::Tensor> {
-        self.count(2 * s.batch * s.m * s.k * s.n);
-        self.inner.matmul(a, b, bias, transpose_b, act, s)
+        let flops = 2 * s.batch * s.m * s.k * s.n;
+        self.counted(flops, self.inner.matmul(a, b, bias, transpose_b, act, s))
     }
     fn upload_linear_weight(&self, w: &Tensor) -> Result<Self::Tensor> {
         self.inner.upload_linear_weight(w)
@@ -111,8 +116,8 @@ impl<B: Kernels> Kernels for FlopCounter<B> {
         s: &MatmulShape,
     ) -> Result<Self::Tensor> {
         // All rows of x make one product.
-        self.count(2 * s.batch * s.m * s.k * s.n);
-        self.inner.linear(x, weight, bias, act, s)
+        let flops = 2 * s.batch * s.m * s.k * s.n;
+        self.counted(flops, self.inner.linear(x, weight, bias, act, s))
     }
     fn layer_norm(
         &self,
@@ -175,8 +180,8 @@ impl<B: DomainKernels> DomainKernels for FlopCounter<B> {
         let n = p.window.0 * p.window.1;
         let windows = g.batch * (g.pad_h / p.window.0) * (g.pad_w / p.window.1);
         // q·kᵀ and p·v: 2 x (n x n x C) multiply-adds per window over all heads.
-        self.count(2 * 2 * windows * n * n * g.channels);
-        self.inner.window_attention(qkv, qkv_bias, rel_bias, p, g)
+        let flops = 2 * 2 * windows * n * n * g.channels;
+        self.counted(flops, self.inner.window_attention(qkv, qkv_bias, rel_bias, p, g))
     }
 
     fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign, out: [usize; 4]) -> Result<Self::Tensor> {
@@ -219,5 +224,15 @@ mod tests {
         let w = b.upload_linear_weight(&Tensor::zeros(&[9, 5])).unwrap();
         b.linear(&Tensor::zeros(&[7, 5]), &w, None, Activation::None).unwrap();
         assert_eq!(b.flops() - before, 2 * 7 * 5 * 9);
+    }
+
+    #[test]
+    fn an_op_that_fails_counts_nothing() {
+        let b = FlopCounter::new(CpuBackend);
+        let failed: crate::core::error::Result<()> = Err(crate::core::error::Error::shape("conv2d", "probe"));
+        assert!(b.counted(100, failed).is_err());
+        assert_eq!(b.flops(), 0);
+        b.counted(100, Ok(())).unwrap();
+        assert_eq!(b.flops(), 100);
     }
 }

@@ -4,8 +4,9 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
-/// A WGSL kernel family: one file under `shaders/`, prefixed with `shaders/common.wgsl` (and,
-/// for matmul and conv, the GEMM core `shaders/gemm_tile.wgsl`).
+/// A WGSL kernel family: one file under `shaders/`, prefixed with `shaders/common.wgsl` and, where
+/// the family needs them, the GEMM core `shaders/gemm_tile.wgsl` (matmul, conv) or the workgroup
+/// reductions `shaders/reduce.wgsl` (norm, softmax, pool, mask_d).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Shader {
     /// `elementwise.wgsl`: activations, broadcasting binary ops.
@@ -39,20 +40,20 @@ macro_rules! kernel_source {
 }
 
 impl Shader {
-    /// The WGSL text (prelude included; the GEMM kernels also the GEMM core `gemm_tile.wgsl`).
+    /// The WGSL text: the prelude, the shared pieces the family uses, then its own file.
     pub fn source(self) -> &'static str {
         match self {
             Shader::Elementwise => kernel_source!("elementwise.wgsl"),
             Shader::Matmul => kernel_source!("gemm_tile.wgsl", "matmul.wgsl"),
             Shader::Conv => kernel_source!("gemm_tile.wgsl", "conv.wgsl"),
-            Shader::Norm => kernel_source!("norm.wgsl"),
-            Shader::Softmax => kernel_source!("softmax.wgsl"),
-            Shader::Pool => kernel_source!("pool.wgsl"),
+            Shader::Norm => kernel_source!("reduce.wgsl", "norm.wgsl"),
+            Shader::Softmax => kernel_source!("reduce.wgsl", "softmax.wgsl"),
+            Shader::Pool => kernel_source!("reduce.wgsl", "pool.wgsl"),
             Shader::Upsample => kernel_source!("upsample.wgsl"),
             Shader::Layout => kernel_source!("layout.wgsl"),
             Shader::WindowAttention => kernel_source!("window_attention.wgsl"),
             Shader::RoiAlign => kernel_source!("roi_align.wgsl"),
-            Shader::MaskD => kernel_source!("mask_d.wgsl"),
+            Shader::MaskD => kernel_source!("reduce.wgsl", "mask_d.wgsl"),
         }
     }
 
