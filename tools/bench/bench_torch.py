@@ -59,7 +59,7 @@ def segment_model(args):
     """The segmentation model the weights' `ssgd.config` describes; its score threshold is
     torchvision's evaluation one (0.05, as `ssgd bench --stage segment`) except for `all`,
     which uses the declared one (as `ssgd detect`)."""
-    from seg_reference import build, export as export_seg
+    from tools.ref.seg_reference import build, export as export_seg
     from safetensors import safe_open
     torch.manual_seed(0)
     cfg = {"min_size": 480, "max_size": 640}
