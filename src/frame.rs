@@ -1,6 +1,7 @@
 //! An RGB-D frame and object masks: the inputs of the grasp stage and of the cascade.
 
 use crate::core::error::{Error, Result};
+use crate::core::sampling::four_neighbours;
 
 /// The largest image side ssgd accepts (pixels), in frames and in every image or depth file it
 /// reads: checked before anything of that size is allocated, so that a corrupt or hostile header
@@ -166,15 +167,7 @@ pub fn fill_depth_holes(depth: &mut [f32], width: usize, height: usize) -> Resul
     if !known.iter().any(|&k| k) {
         return Err(Error::Input("the depth map has no valid pixel (all zero or NaN)".into()));
     }
-    let neighbours = |i: usize| {
-        let (x, y) = (i % width, i / width);
-        [
-            (x > 0).then(|| i - 1),
-            (x + 1 < width).then(|| i + 1),
-            (y > 0).then(|| i - width),
-            (y + 1 < height).then(|| i + width),
-        ]
-    };
+    let neighbours = |i: usize| four_neighbours(i, width, height);
     let mut queue: std::collections::VecDeque<usize> =
         (0..depth.len()).filter(|&i| !known[i] && neighbours(i).iter().flatten().any(|&n| known[n])).collect();
     let mut queued: Vec<bool> = vec![false; depth.len()];

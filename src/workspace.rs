@@ -12,6 +12,7 @@
 //! `workspace_mask.png`), when fewer than half of its pixels lie inside that mask.
 
 use crate::camera::{Extrinsic, Intrinsics};
+use crate::core::sampling::four_neighbours;
 use crate::core::seeded::Uniform;
 use nalgebra::{Matrix3, Point3, Vector3};
 
@@ -480,15 +481,7 @@ impl WorkspacePrior {
         for (m, _) in detections {
             covered.iter_mut().zip(m).for_each(|(c, &v)| *c |= v);
         }
-        let neighbours = |i: usize| {
-            let (x, y) = (i % width, i / width);
-            [
-                (x > 0).then(|| i - 1),
-                (x + 1 < width).then(|| i + 1),
-                (y > 0).then(|| i - width),
-                (y + 1 < height).then(|| i + width),
-            ]
-        };
+        let neighbours = |i: usize| four_neighbours(i, width, height);
         let joined = |i: usize, j: usize| (depth[j] - depth[i]).abs() < DEPTH_STEP_M;
         // Connected patches of `member` pixels, neighbours joined by depth.
         let patches = |member: &dyn Fn(usize) -> bool| {

@@ -1,8 +1,21 @@
 //! The sampling rules shared by the kernels and the host code: torchvision's bilinear taps of
 //! `interpolate(align_corners=False)` and its pasting of a mask into the image
-//! (`paste_masks_in_image`), and the square crop windows of the grasp stage.
+//! (`paste_masks_in_image`), the square crop windows of the grasp stage, and the 4-neighbourhood
+//! of a pixel in a row-major grid.
 
 use super::Box4;
+
+/// The 4-neighbours (left, right, up, down) of pixel `i` of a row-major `width` x `height` grid,
+/// `None` past the grid's edge.
+pub fn four_neighbours(i: usize, width: usize, height: usize) -> [Option<usize>; 4] {
+    let (x, y) = (i % width, i / width);
+    [
+        (x > 0).then(|| i - 1),
+        (x + 1 < width).then(|| i + 1),
+        (y > 0).then(|| i - width),
+        (y + 1 < height).then(|| i + width),
+    ]
+}
 
 /// PyTorch's bilinear source taps for output index `o` (align_corners=False):
 /// the two input indices and the weight of the second.
