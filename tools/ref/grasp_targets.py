@@ -1,6 +1,8 @@
-"""Grasp training targets from an object mask: GR-ConvNet-style per-pixel quality, angle (as cos
+"""Grasp training targets. From an object mask: GR-ConvNet-style per-pixel quality, angle (as cos
 2θ, sin 2θ) and width maps for a parallel-jaw gripper closing across the object's minor axis at
-its centre (the antipodal grasp of a convex object), plus the matching Cornell-style rectangle."""
+its centre (the antipodal grasp of a convex object), plus the matching Cornell-style rectangle.
+From grasp rectangles (the executed labels of tools/scenes/grasp_labels.py): the maps as
+GR-ConvNet draws them from Cornell's and Jacquard's rectangles (rectangles_maps)."""
 import numpy as np
 
 
@@ -57,3 +59,23 @@ def rect_corners(cx, cy, ang, length, width):
     y2, x2 = cy - length / 2 * yo, cx + length / 2 * xo
     return np.array([[x1 - width / 2 * yo, y1 - width / 2 * xo], [x2 - width / 2 * yo, y2 - width / 2 * xo],
                      [x2 + width / 2 * yo, y2 + width / 2 * xo], [x1 + width / 2 * yo, y1 + width / 2 * xo]])
+
+
+def rectangles_maps(rects, shape, max_width_px=150.0):
+    """(quality, angle, width_px) maps from grasp rectangles (x, y, angle, opening px, jaw px), as
+    GR-ConvNet's GraspRectangles.draw: each rectangle's centre third along the opening axis (its
+    full jaw width across) gets quality 1, its angle and its opening (clipped to max_width_px);
+    where rectangles overlap, the later one's angle and width stand. Same conventions as
+    grasp_maps (opening axis along (cos θ, -sin θ))."""
+    from skimage.draw import polygon
+    h, w = shape
+    q = np.zeros((h, w), np.float32)
+    ang = np.zeros((h, w), np.float32)
+    wid = np.zeros((h, w), np.float32)
+    for cx, cy, a, length, jaw in rects:
+        c = rect_corners(cx, cy, a, length / 3.0, jaw)
+        rr, cc = polygon(c[:, 1], c[:, 0], (h, w))
+        q[rr, cc] = 1.0
+        ang[rr, cc] = (a + np.pi / 2) % np.pi - np.pi / 2
+        wid[rr, cc] = min(length, max_width_px)
+    return q, ang, wid

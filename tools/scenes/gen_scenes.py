@@ -13,7 +13,12 @@ from its mask: tools/ref/grasp_targets.py), the same rectangles in the Cornell f
 gripper failed with go to grasps_cneg.txt), and the dataset gets annotations.json in COCO format
 (uncompressed RLE masks). `--check-grasps` executes every label with the simulated parallel-jaw
 gripper (tools/scenes/sim_gripper.py: approach, close, lift 15 cm, hold 1 s) and records the outcome as
-"sim_success" in grasps.json.
+"sim_success" in grasps.json. `--grasp-labels DIR` adds each object's executed grasp labels
+(tools/scenes/grasp_labels.py's cache, DIR/SPLIT/<model>.json): its model's successful grasps from
+the nearest stable pose, moved through the object's pose (tools/scenes/grasp_poses.py), less those
+whose open fingers or palm would touch a neighbour or the table and those whose centre is hidden,
+as image rectangles in grasps.json ("executed": a list, or null where the model has no labels or
+the object rests tilted > 20 degrees from every labelled pose) and in grasps_executed_cpos.txt.
 
 The `test` split holds out objects (random_urdfs 900-999, three YCB models) and table colours.
 
@@ -29,13 +34,13 @@ tools/scenes/assets/SOURCES.md, with a fifth held out for the test split's table
 pybullet's EGL plugin and ER_BULLET_HARDWARE_OPENGL (OpenGL through Mesa's llvmpipe on a CPU, one
 thread: shadow map, specular highlights, random light direction), then adds D435-like depth
 errors and colour-camera effects (tools/scenes/real_sensor.py). --min/--max-objects, --tray-prob,
---cloth-prob, --table-colours and --check-grasps belong to the top style.
+--cloth-prob, --table-colours, --check-grasps and --grasp-labels belong to the top style.
 
 Scene folders appear complete or not at all, and annotations.json is rewritten every 20 scenes,
 so the folder of a run still going is usable.
 
 Usage: .venv/bin/python -m tools.scenes.gen_scenes --out data/train --count 200 --split train --seed 0
-       [--check-grasps] [--tray-prob 0.3] [--cloth-prob 0.3]
+       [--check-grasps] [--tray-prob 0.3] [--cloth-prob 0.3] [--grasp-labels data/grasp_labels]
        .venv/bin/python -m tools.scenes.gen_scenes --style real --out data/real_train --count 400 --split train --seed 7000
 """
 import argparse
@@ -43,6 +48,7 @@ import json
 import math
 import os
 import pkgutil
+import re
 import shutil
 import sys
 import tempfile
@@ -56,6 +62,7 @@ from PIL import Image
 from tools import paths
 from tools.ref.grasp_targets import grasp_rectangle, rect_corners
 from tools.scenes.sim_gripper import Gripper, execute
+from tools.scenes import grasp_poses
 from tools.scenes import real_meshes
 from tools.scenes import real_objects
 from tools.scenes import real_sensor
@@ -74,6 +81,24 @@ def ycb_models(split):
     return [n for n in names if (n in HELD_OUT_YCB) == (split == "test")]
 
 
+# The labelled model each body of the current top-style scene was made from, for its executed grasp
+# labels (--grasp-labels): body id -> (label cache key, per-axis scale, body_rot), as
+# grasp_poses.world_grasps takes them. scene() clears it with the simulation.
+SOURCES = {}
+
+
+def ycb_body(d, pos, orn, visual=-1):
+    """A 0.1 kg body of the YCB model in folder `d`: its V-HACD collision mesh, its centre of mass
+    where the model's URDF puts it (its `<inertial><origin xyz>`; the mesh origin of some models,
+    such as the chips can's, lies at one end), optionally a visual shape."""
+    urdf = open(os.path.join(d, "model.urdf")).read()
+    inertial = re.search(r"<inertial>.*?<origin[^>]*xyz=\"([^\"]+)\"", urdf, re.S)
+    com = [float(v) for v in inertial.group(1).split()] if inertial else [0.0, 0.0, 0.0]
+    col = p.createCollisionShape(p.GEOM_MESH, fileName=os.path.join(d, "collision_vhacd.obj"))
+    return p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col, baseVisualShapeIndex=visual, basePosition=pos,
+                             baseOrientation=orn, baseInertialFramePosition=com)
+
+
 def load_ycb(name, pos, orn, rng):
     d = os.path.join(YCB, name)
     urdf = open(os.path.join(d, "model.urdf")).read()
@@ -81,9 +106,10 @@ def load_ycb(name, pos, orn, rng):
     vis_path = os.path.join(d, visual)
     if not os.path.exists(vis_path):
         vis_path = os.path.join(d, "collision_vhacd.obj")
-    col = p.createCollisionShape(p.GEOM_MESH, fileName=os.path.join(d, "collision_vhacd.obj"))
     vis = p.createVisualShape(p.GEOM_MESH, fileName=vis_path, rgbaColor=list(rng.uniform(0.1, 1.0, 3)) + [1])
-    return p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=orn)
+    body = ycb_body(d, pos, orn, vis)
+    SOURCES[body] = (f"ycb-shared-{real_objects.key(name)}", 1.0, None)
+    return body
 
 
 def load_primitive(pos, orn, rng):
@@ -92,20 +118,28 @@ def load_primitive(pos, orn, rng):
     if kind == 0:
         half = list(rng.uniform(0.012, 0.05, 3))
         col, vis = p.createCollisionShape(p.GEOM_BOX, halfExtents=half), p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=colour)
+        shape, dims = "box", half
     elif kind == 1:
         r, l = rng.uniform(0.015, 0.04), rng.uniform(0.03, 0.12)
         col, vis = p.createCollisionShape(p.GEOM_CYLINDER, radius=r, height=l), p.createVisualShape(p.GEOM_CYLINDER, radius=r, length=l, rgbaColor=colour)
+        shape, dims = "cylinder", [r, l]
     else:
         r = rng.uniform(0.015, 0.04)
         col, vis = p.createCollisionShape(p.GEOM_SPHERE, radius=r), p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=colour)
-    return p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=orn)
+        shape, dims = "sphere", [r]
+    body = p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=orn)
+    key, body_rot, scale = grasp_poses.primitive_model(shape, dims)
+    SOURCES[body] = (key, scale, body_rot)
+    return body
 
 
 def load_random_urdf(split, pos, orn, rng):
     i = int(rng.integers(900, 1000) if split == "test" else rng.integers(0, 900))
     path = os.path.join(pybullet_data.getDataPath(), "random_urdfs", f"{i:03d}", f"{i:03d}.urdf")
-    body = p.loadURDF(path, pos, orn, globalScaling=float(rng.uniform(0.8, 1.3)))
+    scale = float(rng.uniform(0.8, 1.3))
+    body = p.loadURDF(path, pos, orn, globalScaling=scale)
     p.changeVisualShape(body, -1, rgbaColor=list(rng.uniform(0.05, 1.0, 3)) + [1])
+    SOURCES[body] = (f"urdf-{i:03d}", scale, None)
     return body
 
 
@@ -276,6 +310,46 @@ def grasp_checker(view, depth, bodies):
     return check
 
 
+# Labels are made in a stable pose on a flat table; an object tilted further than this from its
+# nearest stable pose rests on something else, and its labels do not apply.
+MAX_LABEL_TILT = 20.0
+
+
+def executed_labeller(view, camera, label_root):
+    """`executed(body, mask)` for write_scene: the image rectangles [x, y, angle, opening px, jaw px]
+    of the body's executed grasp labels (tools/scenes/grasp_labels.py's cache under `label_root`)
+    placed through its pose, less those whose open fingers or palm would touch another body or the
+    table and those whose centre is not on the body's visible mask; None when its model has no
+    labels or it lies tilted more than MAX_LABEL_TILT degrees from every labelled stable pose."""
+    cache = {}
+    intr = (camera["fx"], camera["fy"], camera["cx"], camera["cy"])
+
+    def executed(body, mask):
+        if body not in SOURCES:
+            return None
+        key, scale, body_rot = SOURCES[body]
+        if key not in cache:
+            path = os.path.join(label_root, key + ".json")
+            cache[key] = grasp_poses.load_labels(path) if os.path.exists(path) else None
+        if cache[key] is None:
+            return None
+        pos, orn = p.getBasePositionAndOrientation(body)
+        grasps, _, tilt = grasp_poses.world_grasps(cache[key], pos, orn, scale, body_rot)
+        if tilt is None or tilt > MAX_LABEL_TILT:
+            return None
+        others = [p.getBodyUniqueId(i) for i in range(p.getNumBodies()) if p.getBodyUniqueId(i) != body]
+        rects = []
+        for g in grasp_poses.collision_filter(grasps, others):
+            r = grasp_poses.project_grasp(g, view, *intr)
+            if r is None:
+                continue
+            u, v = int(round(r[0])), int(round(r[1]))
+            if 0 <= u < W and 0 <= v < H and mask[v, u]:
+                rects.append([round(x, 3) for x in r])
+        return rects
+    return executed
+
+
 def rle(mask):
     """COCO uncompressed RLE (column-major run lengths, starting with zeros)."""
     flat = mask.T.reshape(-1).astype(np.uint8)
@@ -292,6 +366,7 @@ def rle(mask):
 def scene(idx, args, rng, coco):
     """One top-down scene (the `top` style)."""
     p.resetSimulation()
+    SOURCES.clear()
     p.setAdditionalSearchPath(pybullet_data.getDataPath())
     p.setGravity(0, 0, -9.81)
     table(rng, args.split, args.cloth_prob, args.table_colours)
@@ -305,7 +380,8 @@ def scene(idx, args, rng, coco):
     depth_noisy = realsense_noise(depth, rng)
     check = grasp_checker(view, depth, bodies) if args.check_grasps else None
     camera = {"fx": F, "fy": F, "cx": (W - 1) / 2, "cy": (H - 1) / 2, "width": W, "height": H}
-    return write_scene(args.out, idx, rgb, depth_noisy, seg, bodies, camera, coco, check)
+    executed = executed_labeller(view, camera, os.path.join(args.grasp_labels, args.split)) if args.grasp_labels else None
+    return write_scene(args.out, idx, rgb, depth_noisy, seg, bodies, camera, coco, check, executed)
 
 
 def scene_real(idx, args, rng, coco, world):
@@ -321,17 +397,19 @@ def scene_real(idx, args, rng, coco, world):
     return write_scene(args.out, idx, rgb, depth_noisy, seg, bodies, cam.intrinsics(), coco)
 
 
-def write_scene(root, idx, rgb, depth_noisy, seg, bodies, camera, coco, check=None):
+def write_scene(root, idx, rgb, depth_noisy, seg, bodies, camera, coco, check=None, executed=None):
     """Labels the bodies with at least 150 visible pixels (instance ids in `bodies` order, grasp
     rectangles, COCO annotations; `check(body, mask, cx, cy, angle, width)` runs the simulated
-    gripper) and writes the scene folder, complete or not at all (it is renamed into place).
-    Returns the number of labelled objects."""
+    gripper; `executed(body, mask)` gives the executed grasp labels, stored per object as
+    "executed" and, in the Cornell format, in grasps_executed_cpos.txt) and writes the scene
+    folder, complete or not at all (it is renamed into place). Returns the number of labelled
+    objects."""
     name = f"scene_{idx:05d}"
     out = os.path.join(root, f".tmp_{name}")
     os.makedirs(out, exist_ok=True)
     inst = np.zeros((H, W), np.uint16)
     grasps = []
-    cpos, cneg = [], []
+    cpos, cneg, epos = [], [], []
     k = 0
     for body in bodies:
         m = seg == body
@@ -347,6 +425,10 @@ def write_scene(root, idx, rgb, depth_noisy, seg, bodies, camera, coco, check=No
         if check:
             ok = check(body, m, cx, cy, ang, wo)
             label["sim_success"] = ok
+        if executed:
+            label["executed"] = executed(body, m)
+            for r in label["executed"] or []:
+                epos.extend(f"{x:.2f} {y:.2f}" for x, y in rect_corners(*r))
         grasps.append(label)
         (cpos if ok else cneg).extend(f"{x:.2f} {y:.2f}" for x, y in rect_corners(cx, cy, ang, wo, jaw))
         coco["annotations"].append({"id": len(coco["annotations"]) + 1, "image_id": idx, "category_id": 1, "bbox": bbox,
@@ -357,8 +439,9 @@ def write_scene(root, idx, rgb, depth_noisy, seg, bodies, camera, coco, check=No
     Image.fromarray(inst).save(os.path.join(out, "mask.png"))
     json.dump(camera, open(os.path.join(out, "camera.json"), "w"))
     json.dump(grasps, open(os.path.join(out, "grasps.json"), "w"), indent=1)
-    for fname, lines in (("grasps_cpos.txt", cpos), ("grasps_cneg.txt", cneg)):
-        if lines or fname == "grasps_cpos.txt":
+    files = [("grasps_cpos.txt", cpos), ("grasps_cneg.txt", cneg)] + ([("grasps_executed_cpos.txt", epos)] if executed else [])
+    for fname, lines in files:
+        if lines or fname != "grasps_cneg.txt":
             open(os.path.join(out, fname), "w").write("".join(line + "\n" for line in lines))
     final = os.path.join(root, name)
     shutil.rmtree(final, ignore_errors=True)
@@ -412,11 +495,18 @@ def main():
     ap.add_argument("--table-colours", choices=["warm", "all"], default="all",
                     help="training table colours: all (the RGB cube but the test split's held-out blues) or warm (the first training set's)")
     ap.add_argument("--check-grasps", action="store_true", help="execute every label with the simulated gripper (top style)")
+    ap.add_argument("--grasp-labels", default="", metavar="DIR",
+                    help="add each object's executed grasp labels from this cache (tools/scenes/grasp_labels.py's --out, "
+                         "e.g. data/grasp_labels; top style)")
     ap.add_argument("--style", choices=["top", "real"], default="top",
                     help="top: the top-down piles; real: oblique views of furnished rooms (see the docstring)")
     args = ap.parse_args()
     if args.style == "real" and args.check_grasps:
         ap.error("--check-grasps needs the top-down camera of --style top")
+    if args.style == "real" and args.grasp_labels:
+        ap.error("--grasp-labels is written for --style top's objects (the real style's are not registered yet)")
+    if args.grasp_labels and not os.path.isdir(os.path.join(args.grasp_labels, args.split)):
+        ap.error(f"--grasp-labels: no {args.split} labels under {args.grasp_labels} (run tools/scenes/grasp_labels.py)")
     os.makedirs(args.out, exist_ok=True)
     rng = np.random.default_rng(args.seed)
     if args.style != "real":

@@ -8,8 +8,8 @@ symmetries of boxes, cylinders and spheres); for each stable pose, ray-cast an o
 top-down height map of the object alone (its collision geometry, --res metres per cell), sample
 --candidates top-down candidates (centre inside the silhouette, yaw uniform in [0, pi)), fit each
 to the geometry (recentred on the closing line's obstructed interval, i.e. the parts taller than
-the fingertips under the 22 mm-wide fingers, gaps narrower than a finger bridged; opening = that
-extent + the finger thickness + 2 x --margin; skipped when wider than the 85 mm stroke; approach
+the fingertips under the 22 mm-wide fingers, gaps narrower than a finger bridged; opening (between
+the pads) = that extent + 2 x --margin; skipped when wider than the 85 mm stroke; approach
 height from the median height within 6 mm of the centre, as gen_scenes.world_grasp takes the
 depth), and execute each one with tools/scenes/sim_gripper.py's execute() on the object reset to the
 stable pose, perturbed by a position error (uniform in a --pos-noise disc), a yaw error (uniform
@@ -36,7 +36,9 @@ fnmatch patterns):
 The test split holds out the YCB models of gen_scenes.HELD_OUT_YCB and real_objects.HELD_OUT_EXTRA.
 
 Output: <--out>/<split>/<model key>.json, written atomically (temporary file, then rename); a
-model whose file exists is skipped unless --force. Fields: model, kind, split, symmetry, drops,
+model whose file exists with this generator's LABEL_VERSION is skipped unless --force (files of
+an older version are relabelled: version 2 measures openings between the pads, not the finger
+centres). Fields: model, kind, split, symmetry, drops,
 settled, found (every stable pose found: up, frequency, drops; --min-freq / --max-poses may label
 fewer), candidates, successes, too_wide (sampled candidates skipped as wider than the stroke),
 seconds, settings, fields = ["x", "y", "z", "yaw", "width", "jaw", "extent", "slip_m",
@@ -47,13 +49,13 @@ settled drops), drops, candidates, successes, too_wide, seconds, grasps (the suc
 failed (the failures), rows of `fields`: centre x, y, z in metres relative to the base position
 (z: the surface height at the centre, the `xyz` execute() takes), yaw of the opening axis in
 radians relative to the object's yaw, in [-pi/2, pi/2), width = opening w_open in metres (between
-the finger centres, as execute() and gen_scenes.world_grasp use it), jaw = finger width (0.022 m),
-extent = the object's width between the fingers (width - finger thickness - 2 margins), slip_m,
+the pads, as execute() and gen_scenes.world_grasp use it), jaw = finger width (0.022 m),
+extent = the object's width between the fingers (width - 2 margins), slip_m,
 slip_deg = the slip measured in the trial (an object left on the table shows ~0.144 m, the lift).
 
-Library use: load_labels(path); world_grasps(labels, pos, quat, scale) -> the world-frame grasps
+Library use (tools/scenes/grasp_poses.py): load_labels(path); world_grasps(labels, pos, quat, scale) -> the world-frame grasps
 of the nearest stable pose (execute() pose dicts plus jaw), the pose index and its tilt in degrees;
-project_grasp(grasp, view) -> the image rectangle (gen_scenes / grasp_targets conventions);
+project_grasp(grasp, view, fx, fy, cx, cy) -> the image rectangle (gen_scenes / grasp_targets conventions);
 GraspFilter / collision_filter(grasps, obstacles) -> the grasps whose open fingers and palm at the
 grasp height (and optionally along the approach) clear the other bodies and the table
 (getClosestPoints with temporary static gripper-shaped bodies, no physics step).
@@ -90,36 +92,15 @@ import pybullet_data
 from tools import paths
 from tools.scenes import gen_scenes
 from tools.scenes import real_objects
-from tools.scenes.sim_gripper import FINGER_DROP, FINGER_HALF, HZ, PALM_HALF, STROKE, Gripper, execute
+from tools.scenes.grasp_poses import JAW, load_labels, mat, primitive_catalogue, sym_group, up_distance, wrap_half
+from tools.scenes.sim_gripper import FINGER_HALF, FINGER_T, HZ, STROKE, Gripper, execute
 
 URDFS = os.path.join(pybullet_data.getDataPath(), "random_urdfs")
+LABEL_VERSION = 2
 FIELDS = ["x", "y", "z", "yaw", "width", "jaw", "extent", "slip_m", "slip_deg"]
-JAW = 2 * FINGER_HALF[1]
-FINGER_T = 2 * FINGER_HALF[0]
-TIP = FINGER_DROP + FINGER_HALF[2]
-# Primitive catalogue (half extents / radii / lengths in metres), covering both styles' ranges.
-BOX_HALVES = (0.015, 0.03, 0.05, 0.07, 0.09)
-CYL_R = (0.015, 0.025, 0.035, 0.05)
-CYL_L = (0.04, 0.08, 0.14, 0.22)
-SPHERE_R = (0.015, 0.025, 0.035, 0.05)
 
 
 # ---------------------------------------------------------------- models
-
-def primitive_catalogue():
-    out = []
-    for i, a in enumerate(BOX_HALVES):
-        for j, b in enumerate(BOX_HALVES[:i + 1]):
-            for c in BOX_HALVES[:j + 1]:
-                h = (a, b, c)
-                out.append({"key": "box-" + "x".join(f"{round(2000 * v)}" for v in h), "kind": "box", "dims": list(h)})
-    for r in CYL_R:
-        for length in CYL_L:
-            out.append({"key": f"cyl-d{round(2000 * r)}-l{round(1000 * length)}", "kind": "cylinder", "dims": [r, length]})
-    for r in SPHERE_R:
-        out.append({"key": f"sphere-d{round(2000 * r)}", "kind": "sphere", "dims": [r]})
-    return out
-
 
 def list_models(split, ycb="all"):
     """The models of `split`: YCB (shared and/or prepared), the primitive catalogue, random_urdfs."""
@@ -145,8 +126,7 @@ def load_model(model, pos=(0, 0, 0.3), orn=(0, 0, 0, 1)):
     """A body with the collision geometry and dynamics the scene generator gives the model."""
     kind = model["kind"]
     if kind == "ycb-shared":
-        col = p.createCollisionShape(p.GEOM_MESH, fileName=os.path.join(model["path"], "collision_vhacd.obj"))
-        return p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col, basePosition=pos, baseOrientation=orn)
+        return gen_scenes.ycb_body(model["path"], pos, orn)
     if kind == "ycb-prepared":
         return p.loadURDF(os.path.join(model["path"], "model.urdf"), pos, orn, flags=p.URDF_IGNORE_VISUAL_SHAPES)
     if kind == "urdf":
@@ -159,86 +139,6 @@ def load_model(model, pos=(0, 0, 0.3), orn=(0, 0, 0, 1)):
     else:
         col = p.createCollisionShape(p.GEOM_SPHERE, radius=d[0])
     return p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col, basePosition=pos, baseOrientation=orn)
-
-
-def primitive_model(shape, dims):
-    """A scene primitive (shape 'box' with half extents, 'cylinder' with (radius, length), 'sphere'
-    with (radius,)) -> (catalogue key, body_rot 3x3: the catalogue body frame in the scene body's
-    frame, per-axis scale of the scene body over the catalogue's, in the catalogue body frame).
-    Pass body_rot and scale to world_grasps."""
-    def snap(v, grid):
-        return min(grid, key=lambda g: abs(g - v))
-    if shape == "box":
-        h = np.asarray(dims, float)
-        order = np.argsort(-h, kind="stable")
-        rot = np.eye(3)[:, order]
-        if np.linalg.det(rot) < 0:
-            rot[:, 2] *= -1
-        snapped = [snap(v, BOX_HALVES) for v in h[order]]
-        key = "box-" + "x".join(f"{round(2000 * v)}" for v in snapped)
-        return key, rot, h[order] / np.asarray(snapped)
-    if shape == "cylinder":
-        r, length = snap(dims[0], CYL_R), snap(dims[1], CYL_L)
-        return f"cyl-d{round(2000 * r)}-l{round(1000 * length)}", np.eye(3), np.array([dims[0] / r, dims[0] / r, dims[1] / length])
-    r = snap(dims[0], SPHERE_R)
-    return f"sphere-d{round(2000 * r)}", np.eye(3), np.full(3, dims[0] / r)
-
-
-# ---------------------------------------------------------------- rotations
-
-def mat(q):
-    return np.asarray(p.getMatrixFromQuaternion(q), float).reshape(3, 3)
-
-
-def quat(m):
-    """Quaternion (x, y, z, w) of a rotation matrix."""
-    m = np.asarray(m, float)
-    t = np.trace(m)
-    if t > 0:
-        s = math.sqrt(t + 1.0) * 2
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    else:
-        i = int(np.argmax(np.diag(m)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k]) * 2
-        q = [0.0] * 4
-        q[i] = 0.25 * s
-        q[j] = (m[j, i] + m[i, j]) / s
-        q[k] = (m[k, i] + m[i, k]) / s
-        q[3] = (m[k, j] - m[j, k]) / s
-    q = np.asarray(q)
-    return list(q / np.linalg.norm(q))
-
-
-def rot_z(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-
-
-def sym_group(sym):
-    """Body-frame rotations that map the shape onto itself (sampled every 10 degrees for a
-    cylinder's axis)."""
-    flip_x = np.diag([1.0, -1.0, -1.0])
-    if sym == "box":
-        return [np.eye(3), flip_x, np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])]
-    if sym == "cylinder":
-        return [rot_z(math.radians(10 * k)) @ f for k in range(36) for f in (np.eye(3), flip_x)]
-    return [np.eye(3)]
-
-
-def angle(a, b):
-    return math.degrees(math.acos(float(np.clip(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)), -1, 1))))
-
-
-def up_distance(u, v, group):
-    """Angle in degrees between body-frame up vectors u and v modulo the symmetry group, and the
-    group element that attains it."""
-    best = min(((angle(g.T @ u, v), i) for i, g in enumerate(group)), key=lambda t: t[0])
-    return best[0], group[best[1]]
-
-
-def wrap_half(a):
-    return (a + math.pi / 2) % math.pi - math.pi / 2
 
 
 # ---------------------------------------------------------------- stable poses
@@ -382,7 +282,7 @@ def fit_candidate(hm, c, yaw, margin):
             ends.append(us[last] + sgn * step / 2)
         u_r, u_l = ends
         extent = u_r - u_l
-        width = extent + FINGER_T + 2 * margin
+        width = extent + 2 * margin
         if width > STROKE:
             return None
         c = c + 0.5 * (u_l + u_r) * d
@@ -511,7 +411,7 @@ def label_model(model, args):
         rec = label_pose(model, pos, orn, args, rng)
         rec["frequency"], rec["drops"] = round(freq, 4), count
         out.append(rec)
-    return {"model": model["key"], "kind": model["kind"], "source": model.get("path") or model.get("dims"), "split": args.split,
+    return {"version": LABEL_VERSION, "model": model["key"], "kind": model["kind"], "source": model.get("path") or model.get("dims"), "split": args.split,
             "symmetry": symmetry(model), "drops": args.drops, "settled": settled, "found": found,
             "candidates": sum(r["candidates"] for r in out), "successes": sum(r["successes"] for r in out),
             "too_wide": sum(r["too_wide"] for r in out), "seconds": round(time.time() - t0, 2),
@@ -526,122 +426,6 @@ def write_atomic(obj, path):
     with open(tmp, "w") as f:
         json.dump(obj, f, separators=(",", ":"))
     os.replace(tmp, path)
-
-
-# ---------------------------------------------------------------- using the labels
-
-def load_labels(path):
-    with open(path) as f:
-        return json.load(f)
-
-
-def world_grasps(labels, pos, orn, scale=1.0, body_rot=None):
-    """World-frame grasps of a scene object at base position `pos`, quaternion `orn`, from its
-    model's labels: the stable pose nearest in orientation (body-frame up direction, modulo the
-    model's symmetry), its grasps turned by the object's yaw about that pose and moved to `pos`.
-    `scale` (scalar, or per axis of the model's body frame) scales offsets and object extents
-    (random_urdfs' globalScaling; primitive_model's scale); `body_rot` (3x3) is the model's body
-    frame in the scene body's (primitive_model). Returns (grasps, pose index, tilt in degrees:
-    how far the object is from that stable pose; large = resting on something else): grasps
-    are execute() pose dicts {xyz, yaw, w_open, w_close, jaw, extent}, wider than the stroke
-    dropped."""
-    r = mat(orn)
-    if body_rot is not None:
-        r = r @ np.asarray(body_rot, float)
-    if not labels["poses"]:
-        return [], None, None
-    group = sym_group(labels["symmetry"])
-    u = r[2, :]
-    if labels["symmetry"] == "sphere":
-        idx, tilt, g = 0, 0.0, r.T @ mat(labels["poses"][0]["quat"])
-    else:
-        cands = [(up_distance(u, np.asarray(ps["up"]), group), i) for i, ps in enumerate(labels["poses"])]
-        (tilt, g), idx = min(cands, key=lambda t: t[0][0])
-    pose = labels["poses"][idx]
-    rs = mat(pose["quat"])
-    dmat = r @ g @ rs.T
-    psi = math.atan2(dmat[1, 0] - dmat[0, 1], dmat[0, 0] + dmat[1, 1])
-    s = np.broadcast_to(np.asarray(scale, float), (3,))
-    m = rs @ np.diag(s) @ rs.T
-    rz = rot_z(psi)
-    out = []
-    for x, y, z, yaw, width, jaw, extent, *_ in pose["grasps"]:
-        o = rz @ (m @ np.array([x, y, z]))
-        dv = m @ np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        k = float(np.hypot(dv[0], dv[1]))
-        w = width + (k - 1.0) * extent
-        if w > STROKE:
-            continue
-        out.append({"xyz": [float(pos[0] + o[0]), float(pos[1] + o[1]), float(pos[2] + o[2])],
-                    "yaw": wrap_half(math.atan2(dv[1], dv[0]) + psi), "w_open": float(w), "w_close": 0.0, "jaw": float(jaw),
-                    "extent": float(extent * k)})
-    return out, idx, float(tilt)
-
-
-def project_grasp(g, view, fx=gen_scenes.F, fy=gen_scenes.F, cx=(gen_scenes.W - 1) / 2, cy=(gen_scenes.H - 1) / 2):
-    """A world grasp as an image rectangle (centre x, y px, angle rad with the opening axis along
-    (cos a, -sin a) in the image, length = opening px, width = jaw px; the inverse of
-    gen_scenes.world_grasp) for a pybullet view matrix; None behind the camera."""
-    v = np.asarray(view, float).reshape(4, 4).T
-
-    def pix(pt):
-        c = v @ np.array([pt[0], pt[1], pt[2], 1.0])
-        return cx + fx * c[0] / -c[2], cy - fy * c[1] / -c[2], -c[2]
-    u0, v0, z = pix(g["xyz"])
-    if z <= 0:
-        return None
-    tip = np.asarray(g["xyz"]) + 0.01 * np.array([math.cos(g["yaw"]), math.sin(g["yaw"]), 0.0])
-    u1, v1, _ = pix(tip)
-    ang = wrap_half(math.atan2(-(v1 - v0), u1 - u0))
-    return float(u0), float(v0), float(ang), float(g["w_open"] * fx / z), float(g.get("jaw", JAW) * fx / z)
-
-
-class GraspFilter:
-    """Collision check of top-down grasps against other bodies, no physics: three static probe
-    bodies (palm, two fingers of sim_gripper's size) are placed as execute() would hold them at
-    the grasp (fingers open at w_open, fingertips at max(z - 2 cm, 6 mm)) and, with `approach`
-    offsets in metres, above it; a grasp is dropped when getClosestPoints finds any obstacle
-    closer than `clearance`. Park-and-remove: close() removes the probes (do not step the
-    simulation, or save a state, while they exist)."""
-
-    def __init__(self):
-        palm = p.createCollisionShape(p.GEOM_BOX, halfExtents=PALM_HALF)
-        finger = p.createCollisionShape(p.GEOM_BOX, halfExtents=FINGER_HALF)
-        self.probes = [p.createMultiBody(0, s, -1, [0, 0, 50 + i]) for i, s in enumerate((palm, finger, finger))]
-
-    def clear(self, g, obstacles, clearance=0.002, approach=()):
-        x, y, z = g["xyz"]
-        orn = p.getQuaternionFromEuler([0, 0, g["yaw"]])
-        r = mat(orn)
-        palm_z = max(z - 0.02, 0.006) + TIP
-        half = min(max(g["w_open"], 0.01), STROKE) / 2
-        for dz in (0.0,) + tuple(approach):
-            c = np.array([x, y, palm_z + dz])
-            places = (c, c + r @ [half, 0, -FINGER_DROP], c + r @ [-half, 0, -FINGER_DROP])
-            for b, q in zip(self.probes, places):
-                p.resetBasePositionAndOrientation(b, list(q), orn)
-            for b in self.probes:
-                for o in obstacles:
-                    if p.getClosestPoints(b, o, clearance):
-                        return False
-        return True
-
-    def filter(self, grasps, obstacles, clearance=0.002, approach=()):
-        return [g for g in grasps if self.clear(g, obstacles, clearance, approach)]
-
-    def close(self):
-        for b in self.probes:
-            p.removeBody(b)
-        self.probes = []
-
-
-def collision_filter(grasps, obstacles, clearance=0.002, approach=()):
-    """The grasps whose palm and open fingers clear `obstacles` (other objects, table, tray)."""
-    f = GraspFilter()
-    try:
-        return f.filter(grasps, obstacles, clearance, approach)
-    finally:
-        f.close()
 
 
 # ---------------------------------------------------------------- main
@@ -689,7 +473,7 @@ def main():
     for i, m in enumerate(models):
         path = os.path.join(root, m["key"] + ".json")
         head = f"[{i + 1}/{len(models)}] {m['key']}:"
-        if os.path.exists(path) and not args.force:
+        if os.path.exists(path) and not args.force and load_labels(path).get("version") == LABEL_VERSION:
             print(f"{head} cached ({path}), skipped", flush=True)
             continue
         rec = label_model(m, args)

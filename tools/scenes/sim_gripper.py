@@ -1,16 +1,25 @@
 """A simulated parallel-jaw gripper on pybullet (Robotiq 2F-85-like: 85 mm stroke, force-limited
 fingers) and the grasp trial the benchmark and the label check share: approach from above at the
 grasp pose, open to w_open, close no further than w_close, lift 15 cm, hold 1 s; the grasp holds
-when an object is still between the fingers and 8 cm higher than before."""
+when an object is still between the fingers and 8 cm higher than before. Openings (w_open,
+w_close, STROKE) are the gap between the fingers' inner faces, as a gripper's stroke and a grasp
+rectangle's width are; the finger joints sit at the fingers' centres, half a finger further out."""
 import numpy as np
 import pybullet as p
 
 HZ = 240
-STROKE = 0.085          # Robotiq 2F-85 opening
+STROKE = 0.085          # Robotiq 2F-85: 85 mm between the pads, fully open
 FINGER_FORCE = 40.0     # N per finger
 FINGER_HALF = [0.006, 0.011, 0.025]   # half extents (x = opening axis)
+FINGER_T = 2 * FINGER_HALF[0]          # finger thickness along the opening axis
 PALM_HALF = [0.06, 0.015, 0.012]
 FINGER_DROP = 0.04      # finger link origin below the palm centre
+
+
+def finger_joint(opening):
+    """Each finger's joint position (its centre's distance from the palm's axis) for `opening`
+    metres between the pads."""
+    return (opening + FINGER_T) / 2
 
 
 class Gripper:
@@ -28,7 +37,7 @@ class Gripper:
             linkInertialFramePositions=[[0, 0, 0]] * 2, linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2,
             linkParentIndices=[0, 0], linkJointTypes=[p.JOINT_PRISMATIC] * 2, linkJointAxis=[[1, 0, 0]] * 2)
         for j in (0, 1):
-            p.changeDynamics(self.body, j, lateralFriction=1.5, spinningFriction=0.01, jointLowerLimit=-STROKE / 2, jointUpperLimit=STROKE / 2)
+            p.changeDynamics(self.body, j, lateralFriction=1.5, spinningFriction=0.01, jointLowerLimit=-finger_joint(STROKE), jointUpperLimit=finger_joint(STROKE))
         self.cid = p.createConstraint(self.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 1.0])
         self.park()
 
@@ -39,7 +48,7 @@ class Gripper:
         orn = p.getQuaternionFromEuler([0, 0, yaw])
         p.resetBasePositionAndOrientation(self.body, pos, orn)
         for j, s in ((0, 1), (1, -1)):
-            p.resetJointState(self.body, j, s * opening / 2)
+            p.resetJointState(self.body, j, s * finger_joint(opening))
         self.hold_fingers(opening)
         p.changeConstraint(self.cid, pos, orn, maxForce=2000)
         self.orn = orn
@@ -49,7 +58,7 @@ class Gripper:
 
     def hold_fingers(self, opening, force=200.0):
         for j, s in ((0, 1), (1, -1)):
-            p.setJointMotorControl2(self.body, j, p.POSITION_CONTROL, targetPosition=s * opening / 2, force=force, maxVelocity=0.2)
+            p.setJointMotorControl2(self.body, j, p.POSITION_CONTROL, targetPosition=s * finger_joint(opening), force=force, maxVelocity=0.2)
 
     def move(self, start, end, seconds):
         steps = max(1, int(seconds * HZ))

@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
 """Trains the SS-GD grasp network (tools/ref/grasp_models.py) on per-object Mask-D crops of
 generated scenes (tools/scenes/gen_scenes.py): Adam (lr 1e-3), smooth L1 on the quality, cos 2θ,
-sin 2θ and width maps (targets from each object's mask, tools/ref/grasp_targets.py); resumable;
-prints progress and the test metric (the rectangle metric: angle within 30 degrees and IoU above
-0.25 against the object's target rectangle) and saves safetensors with the config in metadata.
+sin 2θ and width maps (targets, tools/ref/grasp_targets.py: `--targets mask` from each object's
+mask, the minor-axis formula; `--targets executed` from all of its executed grasp labels, scenes
+written with gen_scenes --grasp-labels, objects without labels left out); resumable; prints
+progress and the test metric (the rectangle metric: angle within 30 degrees and IoU above 0.25
+against the object's mask rectangle and, where the test scenes carry executed labels, against any
+of them) and saves safetensors with the config in metadata.
 `--no-se` trains the ablation without SE blocks, `--rgbd` the ablation fed RGB-D (no mask).
 
 Usage: .venv/bin/python -m tools.train.train_grasp --train data/train --test data/test --out weights/ssgd_grasp.safetensors
@@ -20,16 +23,19 @@ from PIL import Image
 from safetensors.torch import save_file
 
 from tools.ref.grasp_models import SSGDGraspNet, mask_d_input, state_dict_for_export
-from tools.ref.grasp_targets import grasp_maps, grasp_rectangle, rect_corners
+from tools.ref.grasp_targets import grasp_maps, grasp_rectangle, rect_corners, rectangles_maps
 
 S = 224
 
 
-def crops_of(d, rgbd=False):
-    """(input 4 x S x S, targets 4 x S x S, crop mask) for every object whose box fits the crop."""
+def crops_of(d, rgbd=False, targets="mask"):
+    """(input 4 x S x S, targets 4 x S x S, crop mask, executed rectangles in crop pixels or None)
+    for every object whose box fits the crop; with targets="executed" only the objects that carry
+    executed labels (an empty list is an object no labelled grasp holds: quality 0 everywhere)."""
     rgb = np.asarray(Image.open(os.path.join(d, "rgb.png")).convert("RGB"), np.float32)
     depth = np.asarray(Image.open(os.path.join(d, "depth.png")), np.float32) / 1000.0
     inst = np.asarray(Image.open(os.path.join(d, "mask.png")))
+    labels = {g["object"]: g for g in json.load(open(os.path.join(d, "grasps.json")))}
     h, w = inst.shape
     valid = depth > 0
     if valid.any():
@@ -39,6 +45,9 @@ def crops_of(d, rgbd=False):
         m = inst == k
         if m.sum() < 150:
             continue
+        executed = labels.get(k, {}).get("executed")
+        if targets == "executed" and executed is None:
+            continue
         ys, xs = np.nonzero(m)
         if xs.max() - xs.min() + 1 > S or ys.max() - ys.min() + 1 > S:
             continue
@@ -46,9 +55,10 @@ def crops_of(d, rgbd=False):
         y0 = int(np.clip(round((ys.min() + ys.max() + 1) / 2 - S / 2), 0, h - S))
         cm = m[y0:y0 + S, x0:x0 + S]
         x = mask_d_input(rgb[y0:y0 + S, x0:x0 + S], depth[y0:y0 + S, x0:x0 + S], np.ones_like(cm, np.float32) if rgbd else cm.astype(np.float32))[0]
-        q, ang, wid = grasp_maps(cm)
+        rects = None if executed is None else [(rx - x0, ry - y0, a, length, jaw) for rx, ry, a, length, jaw in executed]
+        q, ang, wid = rectangles_maps(rects, cm.shape) if targets == "executed" else grasp_maps(cm)
         t = torch.tensor(np.stack([q, np.cos(2 * ang), np.sin(2 * ang), wid / 150.0]), dtype=torch.float32)
-        out.append((x, t, cm))
+        out.append((x, t, cm, rects))
     return out
 
 
@@ -64,28 +74,40 @@ def rect_iou(a, b, size=S):
     return (ma & mb).sum() / max((ma | mb).sum(), 1)
 
 
+def rect_match(pred, target):
+    """The rectangle metric: angle within 30 degrees and IoU above 0.25."""
+    dang = abs((pred[2] - target[2] + np.pi / 2) % np.pi - np.pi / 2)
+    return dang < np.pi / 6 and rect_iou(rect_corners(*pred), rect_corners(*target)) > 0.25
+
+
 def evaluate(net, root, rgbd):
     """Fraction of test objects whose decoded grasp (best smoothed quality in the mask) matches
-    the target rectangle: angle within 30 degrees and IoU above 0.25."""
+    the mask's target rectangle (rectangle_accuracy) and, over the objects with executed labels,
+    any executed label (rectangle_accuracy_executed; objects with an empty label list count as
+    misses: no labelled grasp holds them)."""
     from skimage.filters import gaussian
     net.eval()
-    ok = n = 0
+    ok = n = ok_e = n_e = 0
     with torch.no_grad():
         for d in scenes(root):
-            for x, _, cm in crops_of(d, rgbd):
+            for x, _, cm, rects in crops_of(d, rgbd):
                 pos, cos, sin, wid = (o[0, 0].numpy() for o in net(x[None]))
                 q = gaussian(pos, 2.0, preserve_range=True)
                 ang = gaussian(np.arctan2(sin, cos) / 2, 2.0, preserve_range=True)
                 wpx = gaussian(wid * 150.0, 1.0, preserve_range=True)
                 qm = np.where(cm, q, -np.inf)
                 r, c = np.unravel_index(np.argmax(qm), qm.shape)
-                gx, gy, gang, gw, gj = grasp_rectangle(cm)
-                dang = abs((ang[r, c] - gang + np.pi / 2) % np.pi - np.pi / 2)
-                iou = rect_iou(rect_corners(c, r, ang[r, c], wpx[r, c], wpx[r, c] / 2), rect_corners(gx, gy, gang, gw, gj))
-                ok += int(dang < np.pi / 6 and iou > 0.25)
+                pred = (c, r, ang[r, c], wpx[r, c], wpx[r, c] / 2)
+                ok += int(rect_match(pred, grasp_rectangle(cm)))
                 n += 1
+                if rects is not None:
+                    ok_e += int(any(rect_match(pred, t) for t in rects))
+                    n_e += 1
     net.train()
-    return {"rectangle_accuracy": ok / max(n, 1), "objects": n}
+    metrics = {"rectangle_accuracy": ok / max(n, 1), "objects": n}
+    if n_e:
+        metrics.update({"rectangle_accuracy_executed": ok_e / n_e, "objects_executed": n_e})
+    return metrics
 
 
 def main():
@@ -98,6 +120,8 @@ def main():
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--no-se", action="store_true")
     ap.add_argument("--rgbd", action="store_true")
+    ap.add_argument("--targets", choices=["mask", "executed"], default="mask",
+                    help="training maps from each mask's minor-axis rectangle, or from all executed grasp labels")
     ap.add_argument("--resume")
     ap.add_argument("--checkpoint", default="data/grasp_ckpt.pt")
     ap.add_argument("--device", default="cpu")
@@ -122,7 +146,7 @@ def main():
     t0 = time.time()
     while time.time() - t0 < args.minutes * 60:
         while len(pool) < 4 * args.batch:
-            pool.extend(crops_of(train[rng.integers(0, len(train))], args.rgbd))
+            pool.extend(crops_of(train[rng.integers(0, len(train))], args.rgbd, args.targets))
         idx = rng.permutation(len(pool))[: args.batch]
         batch = [pool[i] for i in idx]
         pool = [pool[i] for i in range(len(pool)) if i not in set(idx)]
@@ -143,7 +167,7 @@ def main():
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
     meta = {"ssgd.arch": "ssgd_grasp",
             "ssgd.config": json.dumps({"channels": args.channels, "blocks": 5, "se": not args.no_se, "reduction": 16, "input": "rgbd" if args.rgbd else "mask_d"}),
-            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": "Adam lr 1e-3", "loss": "smooth L1",
+            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": "Adam lr 1e-3", "loss": "smooth L1", "targets": args.targets,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     save_file(state_dict_for_export(net), args.out, metadata=meta)
     print(f"wrote {args.out}")
