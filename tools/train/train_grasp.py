@@ -10,17 +10,20 @@ of them) and saves safetensors with the config in metadata.
 `--no-se` trains the ablation without SE blocks, `--rgbd` the ablation fed RGB-D (no mask).
 
 Usage: .venv/bin/python -m tools.train.train_grasp --train data/train --test data/test --out weights/ssgd_grasp.safetensors
-       [--channels 16] [--minutes 15] [--resume ckpt.pt] [--device cpu|cuda]
+       [--channels 16] [--minutes 15] [--resume ckpt.pt] [--device cpu|cuda] [--targets executed]
+       .venv/bin/python -m tools.train.train_grasp --test data/test --evaluate weights/ssgd_grasp.safetensors
 """
 import argparse
 import json
 import os
+import sys
 import time
 
 import numpy as np
 import torch
 from PIL import Image
-from safetensors.torch import save_file
+from safetensors import safe_open
+from safetensors.torch import load_file, save_file
 
 from tools.ref.grasp_models import SSGDGraspNet, mask_d_input, state_dict_for_export
 from tools.ref.grasp_targets import grasp_maps, grasp_rectangle, rect_corners, rectangles_maps
@@ -112,9 +115,10 @@ def evaluate(net, root, rgbd):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--train", required=True, nargs="+", help="one or more scene folders")
+    ap.add_argument("--train", nargs="+", help="one or more scene folders")
     ap.add_argument("--test", required=True)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--out")
+    ap.add_argument("--evaluate", metavar="WEIGHTS", help="only print the test metrics of these grasp weights (an exported safetensors)")
     ap.add_argument("--channels", type=int, default=16)
     ap.add_argument("--minutes", type=float, default=15)
     ap.add_argument("--batch", type=int, default=8)
@@ -129,6 +133,17 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    if args.evaluate:
+        with safe_open(args.evaluate, "pt") as f:
+            config = json.loads(f.metadata()["ssgd.config"])
+        net = SSGDGraspNet(channels=config["channels"], blocks=config["blocks"], use_se=config["se"], reduction=config["reduction"])
+        loaded = net.load_state_dict(load_file(args.evaluate), strict=False)
+        if loaded.unexpected_keys or not all(k.endswith("num_batches_tracked") for k in loaded.missing_keys):
+            sys.exit(f"{args.evaluate}: not an SS-GD grasp net of its ssgd.config ({loaded})")
+        print(f"{args.evaluate} on {args.test}: {evaluate(net, args.test, config.get('input') == 'rgbd')}")
+        return
+    if not args.train or not args.out:
+        ap.error("--train and --out are needed to train (or --evaluate WEIGHTS)")
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
     net = SSGDGraspNet(channels=args.channels, use_se=not args.no_se).to(args.device)
