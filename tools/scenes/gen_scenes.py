@@ -18,7 +18,8 @@ gripper (tools/scenes/sim_gripper.py: approach, close, lift 15 cm, hold 1 s) and
 the nearest stable pose, moved through the object's pose (tools/scenes/grasp_poses.py), less those
 whose open fingers or palm would touch a neighbour or the table and those whose centre is hidden,
 as image rectangles in grasps.json ("executed": a list, or null where the model has no labels or
-the object rests tilted > 20 degrees from every labelled pose) and in grasps_executed_cpos.txt.
+the object rests tilted > 20 degrees from every labelled pose) and in grasps_executed_cpos.txt;
+`--labelled-only` draws only the random_urdfs that have labels.
 
 The `test` split holds out objects (random_urdfs 900-999, three YCB models) and table colours.
 
@@ -133,8 +134,13 @@ def load_primitive(pos, orn, rng):
     return body
 
 
+# The random_urdfs a scene may draw, per split (--labelled-only narrows them to the labelled ones).
+URDF_POOL = {"train": list(range(0, 900)), "test": list(range(900, 1000))}
+
+
 def load_random_urdf(split, pos, orn, rng):
-    i = int(rng.integers(900, 1000) if split == "test" else rng.integers(0, 900))
+    pool = URDF_POOL[split]
+    i = pool[int(rng.integers(0, len(pool)))]
     path = os.path.join(pybullet_data.getDataPath(), "random_urdfs", f"{i:03d}", f"{i:03d}.urdf")
     scale = float(rng.uniform(0.8, 1.3))
     body = p.loadURDF(path, pos, orn, globalScaling=scale)
@@ -498,6 +504,9 @@ def main():
     ap.add_argument("--grasp-labels", default="", metavar="DIR",
                     help="add each object's executed grasp labels from this cache (tools/scenes/grasp_labels.py's --out, "
                          "e.g. data/grasp_labels; top style)")
+    ap.add_argument("--labelled-only", action="store_true",
+                    help="with --grasp-labels: draw only the random_urdfs that have labels (a training set whose every object "
+                         "can carry executed labels; YCB models and primitives are drawn as before)")
     ap.add_argument("--style", choices=["top", "real"], default="top",
                     help="top: the top-down piles; real: oblique views of furnished rooms (see the docstring)")
     args = ap.parse_args()
@@ -507,6 +516,15 @@ def main():
         ap.error("--grasp-labels is written for --style top's objects (the real style's are not registered yet)")
     if args.grasp_labels and not os.path.isdir(os.path.join(args.grasp_labels, args.split)):
         ap.error(f"--grasp-labels: no {args.split} labels under {args.grasp_labels} (run tools/scenes/grasp_labels.py)")
+    if args.labelled_only:
+        if not args.grasp_labels:
+            ap.error("--labelled-only needs --grasp-labels")
+        labelled = [i for i in URDF_POOL[args.split]
+                    if os.path.exists(os.path.join(args.grasp_labels, args.split, f"urdf-{i:03d}.json"))]
+        if not labelled:
+            ap.error(f"--labelled-only: no labelled random_urdfs of the {args.split} split under {args.grasp_labels}")
+        URDF_POOL[args.split] = labelled
+        print(f"--labelled-only: {len(labelled)} labelled random_urdfs", flush=True)
     os.makedirs(args.out, exist_ok=True)
     rng = np.random.default_rng(args.seed)
     if args.style != "real":
