@@ -19,13 +19,14 @@ that the gripper can open (`first_that_fits`):
   grconvnet   `ssgd grasp` with the official GR-ConvNet checkpoint on the whole image, its 10
               best peaks by quality
 
-Reports the grasp success rate SR = SG / (SG + FG) over executed grasps (rounds where the method
+Reports the grasp success rate SR = SG / (SG + FG) over executed grasps, with its 95 % Wilson interval, (rounds where the method
 proposed no grasp are counted apart, `no_grasp`, and as failures in `sr_all_rounds`; they count
 towards the 3 consecutive failures) and the percentage of objects cleared, per scene and in total, and the mean time per grasp decision (the ssgd run's own inference time, and
 the wall time of the call). Seeded: the same seed gives the same scenes for every method.
 
 Usage: .venv/bin/python -m tools.bench.clutter_bench --methods ssgd grconvnet [--light 10] [--heavy 5]
-       [--out data/clutter] [--ssgd target/release/ssgd] [--no-se-weights W] [--rgbd-weights W]
+       [--out data/clutter] [--ssgd target/release/ssgd] [--grasp-weights W] [--seg-weights W]
+       [--no-se-weights W] [--rgbd-weights W]
        [--gui]
 """
 import argparse
@@ -111,6 +112,10 @@ def first_that_fits(grasps, width_m):
 def ssgd_pose(args, method, out):
     cmd = [args.ssgd, "detect", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
            "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json"]
+    if args.seg_weights:
+        cmd += ["--seg-weights", args.seg_weights]
+    if method == "ssgd" and args.grasp_weights:
+        cmd += ["--grasp-weights", args.grasp_weights]
     if method == "ssgd_no_se":
         cmd += ["--grasp-weights", args.no_se_weights]
     if method == "ssgd_rgbd":
@@ -195,6 +200,16 @@ def run_scene(args, method, kind, idx, n, spread, seed):
             "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
 
 
+def wilson(k, n, z=1.96):
+    """The 95 % Wilson score interval of a success rate k / n, as (low, high)."""
+    if n == 0:
+        return (0.0, 1.0)
+    c = k / n
+    mid = (c + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(c * (1 - c) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
 def summarise(rows):
     sg = sum(r["successes"] for r in rows)
     fg = sum(r["failures"] for r in rows)
@@ -203,7 +218,7 @@ def summarise(rows):
     ms = [r["mean_ms"] for r in rows if r["mean_ms"] is not None]
     # SR over executed grasps; rounds where the method proposed nothing are not grasps (they
     # still count towards the 3 consecutive failures that end a scene).
-    return {"sr": sg / max(1, sg + fg - none), "sr_all_rounds": sg / max(1, sg + fg), "cleared": sum(r["cleared"] for r in rows) / max(1, objs),
+    return {"sr": sg / max(1, sg + fg - none), "sr_95": wilson(sg, sg + fg - none), "sr_all_rounds": sg / max(1, sg + fg), "cleared": sum(r["cleared"] for r in rows) / max(1, objs),
             "successes": sg, "failures": fg, "no_grasp": none, "objects": objs,
             "mean_ms": float(np.mean(ms)) if ms else None}
 
@@ -218,6 +233,8 @@ def main():
     ap.add_argument("--seed", type=int, default=5000)
     ap.add_argument("--out", default="data/clutter")
     ap.add_argument("--ssgd", default="target/release/ssgd")
+    ap.add_argument("--grasp-weights", help="grasp weights of the `ssgd` method (default: the shipped SS-GD net)")
+    ap.add_argument("--seg-weights", help="segmentation weights of every ssgd method (default: the shipped model)")
     ap.add_argument("--no-se-weights", default="weights/ablations/ssgd_grasp_no_se.safetensors")
     ap.add_argument("--rgbd-weights", default="weights/ablations/ssgd_grasp_rgbd.safetensors")
     ap.add_argument("--grconvnet-weights", default=GRCONVNET)
@@ -235,12 +252,13 @@ def main():
         results[method] = {k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}
         os.makedirs(args.out, exist_ok=True)
         json.dump(results, open(os.path.join(args.out, "results.json"), "w"), indent=1)
-    print(f"\n{'method':<12}{'light SR':>10}{'heavy SR':>10}{'light clr':>11}{'heavy clr':>11}{'no grasp':>10}{'ms/decision':>13}")
+    print(f"\n{'method':<12}{'light SR (95 %)':>24}{'heavy SR (95 %)':>24}{'light clr':>11}{'heavy clr':>11}{'no grasp':>10}{'ms/decision':>13}")
     for m, r in results.items():
         l, h = r["light"]["total"], r["heavy"]["total"]
         ms = [x for x in (l["mean_ms"], h["mean_ms"]) if x is not None]
         fmt = lambda v: f"{100 * v:.1f} %"  # noqa: E731
-        print(f"{m:<12}{fmt(l['sr']):>10}{fmt(h['sr']):>10}{fmt(l['cleared']):>11}{fmt(h['cleared']):>11}"
+        sr = lambda t: f"{100 * t['sr']:.1f} ({100 * t['sr_95'][0]:.0f}-{100 * t['sr_95'][1]:.0f}) %"  # noqa: E731
+        print(f"{m:<12}{sr(l):>24}{sr(h):>24}{fmt(l['cleared']):>11}{fmt(h['cleared']):>11}"
               f"{l['no_grasp'] + h['no_grasp']:>10}{(np.mean(ms) if ms else float('nan')):>13.0f}")
     print(f"results: {os.path.join(args.out, 'results.json')}")
 
