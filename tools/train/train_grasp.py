@@ -87,10 +87,11 @@ def evaluate(net, root, rgbd):
     """Fraction of test objects whose decoded grasp (best smoothed quality in the mask) matches
     the mask's target rectangle (rectangle_accuracy) and, over the objects with executed labels,
     any executed label (rectangle_accuracy_executed; objects with an empty label list count as
-    misses: no labelled grasp holds them)."""
+    misses: no labelled grasp holds them; rectangle_accuracy_graspable: over the objects with at
+    least one executed label)."""
     from skimage.filters import gaussian
     net.eval()
-    ok = n = ok_e = n_e = 0
+    ok = n = ok_e = n_e = n_g = 0
     with torch.no_grad():
         for d in scenes(root):
             for x, _, cm, rects in crops_of(d, rgbd):
@@ -106,10 +107,12 @@ def evaluate(net, root, rgbd):
                 if rects is not None:
                     ok_e += int(any(rect_match(pred, t) for t in rects))
                     n_e += 1
+                    n_g += bool(rects)
     net.train()
     metrics = {"rectangle_accuracy": ok / max(n, 1), "objects": n}
     if n_e:
-        metrics.update({"rectangle_accuracy_executed": ok_e / n_e, "objects_executed": n_e})
+        metrics.update({"rectangle_accuracy_executed": ok_e / n_e, "objects_executed": n_e,
+                        "rectangle_accuracy_graspable": ok_e / max(n_g, 1), "objects_graspable": n_g})
     return metrics
 
 
