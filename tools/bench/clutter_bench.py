@@ -39,7 +39,6 @@ import time
 
 import numpy as np
 import pybullet as p
-import pybullet_data
 from PIL import Image
 
 from tools import paths
@@ -86,9 +85,7 @@ def render(rng, out):
 
 def build_scene(seed, n, spread):
     rng = np.random.default_rng(seed)
-    p.resetSimulation()
-    p.setAdditionalSearchPath(pybullet_data.getDataPath())
-    p.setGravity(0, 0, -9.81)
+    gen_scenes.reset_world()
     p.setTimeStep(1.0 / HZ)
     plane = gen_scenes.table(rng, "test")
     p.changeDynamics(plane, -1, lateralFriction=0.8)

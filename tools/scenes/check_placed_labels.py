@@ -36,10 +36,7 @@ def main():
     camera = {"fx": gs.F, "fy": gs.F, "cx": (gs.W - 1) / 2, "cy": (gs.H - 1) / 2}
     placed = pca = n = 0
     for i in range(args.count):
-        p.resetSimulation()
-        gs.SOURCES.clear()
-        p.setAdditionalSearchPath(gs.pybullet_data.getDataPath())
-        p.setGravity(0, 0, -9.81)
+        gs.reset_world()
         gs.table(rng, args.split, 0.0, "all")
         bodies = gs.drop_pile(rng, args.split, int(rng.integers(3, 13)), (0.13, 0.1))
         _, depth, seg, view = gs.render(rng)

@@ -369,12 +369,17 @@ def rle(mask):
     return {"counts": [int(c) for c in counts], "size": [int(mask.shape[0]), int(mask.shape[1])]}
 
 
-def scene(idx, args, rng, coco):
-    """One top-down scene (the `top` style)."""
+def reset_world():
+    """An empty simulation (pybullet_data on the search path, gravity) and an empty SOURCES."""
     p.resetSimulation()
     SOURCES.clear()
     p.setAdditionalSearchPath(pybullet_data.getDataPath())
     p.setGravity(0, 0, -9.81)
+
+
+def scene(idx, args, rng, coco):
+    """One top-down scene (the `top` style)."""
+    reset_world()
     table(rng, args.split, args.cloth_prob, args.table_colours)
     spread = (0.13, 0.1)
     if args.tray_prob > 0 and rng.random() < args.tray_prob:
