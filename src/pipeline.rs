@@ -389,13 +389,25 @@ impl<B: Backend> Detector<B> {
         let masks: Vec<&[f32]> = objects.iter().map(|o| o.mask_prob.as_slice()).collect();
         let repeated = crate::segmentation::repeated_masks::repeated(&masks, w, thresh, self.opts.duplicate_overlap);
         let (params, lambda) = (&self.opts.decode, self.opts.lambda);
+        let prior = &self.opts.workspace;
+        let raised = support
+            .as_ref()
+            .filter(|_| prior.raised_grasp_centres)
+            .map(|plane| plane.raised(&frame.depth, w, intr, prior.min_height_m));
         let image_grasps: Vec<Option<ImageGrasp>> = (0..objects.len())
             .into_par_iter()
             .map(|i| {
                 let crop = &crops[i];
-                let cm: Vec<bool> = host[4].data()[i * s * s..(i + 1) * s * s].iter().map(|&v| v > 0.5).collect();
+                let mut cm: Vec<bool> = host[4].data()[i * s * s..(i + 1) * s * s].iter().map(|&v| v > 0.5).collect();
                 if repeated[i] || !cm.iter().any(|&v| v) {
                     return None;
+                }
+                if let Some(raised) = &raised {
+                    let on_raised: Vec<bool> =
+                        crop.sample_nearest(raised, w, h).iter().zip(&cm).map(|(&r, &m)| r && m).collect();
+                    if on_raised.iter().any(|&v| v) {
+                        cm = on_raised;
+                    }
                 }
                 object_grasp([&host[0], &host[1], &host[2], &host[3]], i, crop, &cm, params, lambda).1
             })

@@ -35,6 +35,10 @@ pub struct WorkspacePrior {
     pub depth_objects: bool,
     /// Smallest such patch, pixels at 640 x 480 (scaled with the frame's area).
     pub min_object_px: f64,
+    /// Put each grasp's centre on a pixel of its object that rises above the support (the table
+    /// seen through a ring or a handle, or a mask's spill onto the table, holds nothing); an
+    /// object with no such pixel in its mask keeps its whole mask.
+    pub raised_grasp_centres: bool,
 }
 
 impl Default for WorkspacePrior {
@@ -48,6 +52,7 @@ impl Default for WorkspacePrior {
             mask: None,
             depth_objects: true,
             min_object_px: 400.0,
+            raised_grasp_centres: true,
         }
     }
 }
@@ -97,6 +102,19 @@ impl SupportPlane {
     /// Signed height of camera-frame point `p` above the plane, metres.
     pub fn height(&self, p: &Point3<f64>) -> f64 {
         self.normal.dot(&p.coords) + self.offset
+    }
+
+    /// Per pixel of a depth map (metres, `width` wide): whether it rises more than `min_height`
+    /// metres above the plane; holes (0 / NaN: a dark or shiny surface) count as raised.
+    pub fn raised(&self, depth: &[f32], width: usize, intr: &Intrinsics, min_height: f64) -> Vec<bool> {
+        depth
+            .iter()
+            .enumerate()
+            .map(|(i, &d)| {
+                !(d.is_finite() && d > 0.0)
+                    || self.height(&intr.deproject((i % width) as f64, (i / width) as f64, d as f64)) > min_height
+            })
+            .collect()
     }
 
     /// Whether image point (x, y) lies inside the support region or within `margin` pixels of it.
@@ -606,6 +624,26 @@ mod tests {
 
     fn rect_mask(w: usize, h: usize, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>) -> Vec<bool> {
         (0..w * h).map(|i| xs.contains(&(i % w)) && ys.contains(&(i / w))).collect()
+    }
+
+    /// Raised: the box on the table and the depth holes; not the table, nor the floor below it.
+    #[test]
+    fn raised_pixels_are_the_objects_and_the_holes() {
+        let (mut d, intr, w, h) = scene();
+        d[60 * w + 50] = 0.0;
+        d[61 * w + 50] = f32::NAN;
+        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
+        let raised = plane.raised(&d, w, &intr, 0.012);
+        let expect = |x: usize, y: usize| {
+            (70..90).contains(&x) && (50..70).contains(&y) || (x, y) == (50, 60) || (x, y) == (50, 61)
+        };
+        for y in 0..h {
+            for x in 0..w {
+                assert_eq!(raised[y * w + x], expect(x, y), "pixel ({x}, {y}), depth {}", d[y * w + x]);
+            }
+        }
+        // The 5 cm box is raised at 4 cm, not at 6 cm.
+        assert!(!plane.raised(&d, w, &intr, 0.06)[60 * w + 80] && plane.raised(&d, w, &intr, 0.04)[60 * w + 80]);
     }
 
     #[test]

@@ -107,7 +107,7 @@ impl Detector {
     #[new]
     #[pyo3(signature = (seg_weights=None, grasp_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5,
         mask_thresh=0.5, detections=100, min_size=None, max_size=None, crop_size=224, lambda_=0.4,
-        duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, plane_tolerance=0.008, min_height=0.012,
+        duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, raised_grasp_centres=true, plane_tolerance=0.008, min_height=0.012,
         approach_offset=0.1, max_width=None, camera_frame_id="camera_color_optical_frame".to_string(),
         robot_frame_id="base_link".to_string()))]
     #[allow(clippy::too_many_arguments)]
@@ -127,6 +127,7 @@ impl Detector {
         duplicate_overlap: f32,
         workspace_prior: bool,
         depth_objects: bool,
+        raised_grasp_centres: bool,
         plane_tolerance: f64,
         min_height: f64,
         approach_offset: f64,
@@ -152,6 +153,7 @@ impl Detector {
             workspace: WorkspaceArgs {
                 no_workspace_prior: !workspace_prior,
                 no_depth_objects: !depth_objects,
+                grasp_anywhere_on_mask: !raised_grasp_centres,
                 workspace: None,
                 plane_tolerance,
                 min_height,

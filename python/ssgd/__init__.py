@@ -239,7 +239,9 @@ class Detector:
     adapter, a software one included) or ``"cpu"``. The options are the CLI's: ``score_thresh``
     (None: the weights' own), ``nms_thresh``, ``mask_thresh``, ``detections``, ``min_size`` /
     ``max_size`` (None: the weights' own), ``crop_size``, ``lambda_`` (closing / opening width),
-    ``duplicate_overlap``, ``workspace_prior`` and ``depth_objects`` (the support-plane prior),
+    ``duplicate_overlap``, ``workspace_prior``, ``depth_objects`` and ``raised_grasp_centres``
+    (the support-plane prior; the last puts grasp centres on the object's raised pixels, not on
+    the table seen through a ring),
     ``plane_tolerance`` and ``min_height`` (metres), ``approach_offset`` (pre-grasp standoff,
     metres), ``max_width`` (the gripper's largest opening, metres: wider grasps are dropped),
     ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names).
@@ -266,6 +268,7 @@ class Detector:
         duplicate_overlap: float = 0.6,
         workspace_prior: bool = True,
         depth_objects: bool = True,
+        raised_grasp_centres: bool = True,
         plane_tolerance: float = 0.008,
         min_height: float = 0.012,
         approach_offset: float = 0.1,
@@ -288,6 +291,7 @@ class Detector:
             duplicate_overlap=duplicate_overlap,
             workspace_prior=workspace_prior,
             depth_objects=depth_objects,
+            raised_grasp_centres=raised_grasp_centres,
             plane_tolerance=plane_tolerance,
             min_height=min_height,
             approach_offset=approach_offset,

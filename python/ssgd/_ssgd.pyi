@@ -23,6 +23,7 @@ class Detector:
         duplicate_overlap: float = 0.6,
         workspace_prior: bool = True,
         depth_objects: bool = True,
+        raised_grasp_centres: bool = True,
         plane_tolerance: float = 0.008,
         min_height: float = 0.012,
         approach_offset: float = 0.1,

@@ -232,6 +232,11 @@ pub struct WorkspaceArgs {
     /// detection covers (objects the segmentation missed; their grasps have "source": "depth").
     #[arg(long)]
     pub no_depth_objects: bool,
+    /// Let a grasp's centre lie anywhere on its object's mask; by default it lies on a mask pixel
+    /// that rises above the support plane (not on the table seen through a ring or a handle, or
+    /// where the mask spills onto the table), unless the mask has none.
+    #[arg(long)]
+    pub grasp_anywhere_on_mask: bool,
     /// Workspace mask image of the frame's size (non-zero = workspace, as GraspNet's
     /// workspace_mask.png): detections with less than half of their pixels inside are dropped.
     #[arg(long)]
@@ -260,6 +265,7 @@ impl WorkspaceArgs {
             min_height_m: self.min_height,
             mask,
             depth_objects: !self.no_depth_objects,
+            raised_grasp_centres: !self.grasp_anywhere_on_mask,
             ..WorkspacePrior::default()
         })
     }

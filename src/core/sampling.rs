@@ -158,11 +158,40 @@ impl Crop {
     pub fn to_frame(&self, u: f32, v: f32) -> (f32, f32) {
         (self.x0 + (u + 0.5) * self.scale - 0.5, self.y0 + (v + 0.5) * self.scale - 0.5)
     }
+
+    /// A frame-sized map (`frame_w x frame_h`, row-major) seen through the crop: each of the
+    /// `size x size` crop pixels takes the value of the frame pixel nearest to it (clamped into
+    /// the frame).
+    pub fn sample_nearest(&self, map: &[bool], frame_w: usize, frame_h: usize) -> Vec<bool> {
+        let at = |p: f32, n: usize| (p.round().max(0.0) as usize).min(n - 1);
+        (0..self.size * self.size)
+            .map(|i| {
+                let (x, y) = self.to_frame((i % self.size) as f32, (i / self.size) as f32);
+                map[at(y, frame_h) * frame_w + at(x, frame_w)]
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A crop of a frame-sized map takes each crop pixel's nearest frame pixel: at scale 1 the
+    /// window itself, at scale 2 every other pixel, and past the frame's edge the edge pixel.
+    #[test]
+    fn a_crop_samples_its_nearest_frame_pixels() {
+        let (w, h) = (8, 6);
+        let map: Vec<bool> = (0..w * h).map(|i| (i % w) >= 5 || (i / w) == 0).collect();
+        let one = Crop { x0: 4.0, y0: 0.0, scale: 1.0, size: 2 };
+        assert_eq!(one.sample_nearest(&map, w, h), vec![true, true, false, true]);
+        let two = Crop { x0: 0.0, y0: 0.0, scale: 2.0, size: 3 };
+        // Crop pixel (u, v) -> frame (2u + 0.5, 2v + 0.5), rounded up: columns and rows 1, 3, 5
+        // (row 0, all true, is never sampled).
+        assert_eq!(two.sample_nearest(&map, w, h), vec![false, false, true, false, false, true, false, false, true]);
+        let past = Crop { x0: 6.0, y0: 4.0, scale: 1.0, size: 3 };
+        assert_eq!(past.sample_nearest(&map, w, h), vec![true; 9], "clamped to the last column and row");
+    }
 
     /// The row-by-row paste equals the per-pixel sampler everywhere, for boxes inside, across
     /// the edges of and outside the image.
