@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Trains the SS-GD grasp network (tools/ref/grasp_models.py) on per-object Mask-D crops of
-generated scenes (tools/scenes/gen_scenes.py): Adam (lr 1e-3), smooth L1 on the quality, cos 2θ,
+generated scenes (tools/scenes/gen_scenes.py): Adam (lr 1e-3 unless --lr), smooth L1 on the quality, cos 2θ,
 sin 2θ and width maps (targets, tools/ref/grasp_targets.py: `--targets mask` from each object's
 mask, the minor-axis formula; `--targets executed` from all of its executed grasp labels, scenes
 written with gen_scenes --grasp-labels, objects without labels left out); resumable; prints
@@ -10,7 +10,7 @@ of them) and saves safetensors with the config in metadata.
 `--no-se` trains the ablation without SE blocks, `--rgbd` the ablation fed RGB-D (no mask).
 
 Usage: .venv/bin/python -m tools.train.train_grasp --train data/train --test data/test --out weights/ssgd_grasp.safetensors
-       [--channels 16] [--minutes 15] [--resume ckpt.pt] [--device cpu|cuda] [--targets executed]
+       [--channels 16] [--minutes 15] [--resume ckpt.pt | --init W.safetensors] [--lr 1e-3] [--device cpu|cuda] [--targets executed]
        .venv/bin/python -m tools.train.train_grasp --test data/test --evaluate weights/ssgd_grasp.safetensors
 """
 import argparse
@@ -116,6 +116,17 @@ def evaluate(net, root, rgbd):
     return metrics
 
 
+def load_exported(path):
+    """The SS-GD grasp net of an exported safetensors file, built from its ssgd.config, and that config."""
+    with safe_open(path, "pt") as f:
+        config = json.loads(f.metadata()["ssgd.config"])
+    net = SSGDGraspNet(channels=config["channels"], blocks=config["blocks"], use_se=config["se"], reduction=config["reduction"])
+    loaded = net.load_state_dict(load_file(path), strict=False)
+    if loaded.unexpected_keys or not all(k.endswith("num_batches_tracked") for k in loaded.missing_keys):
+        sys.exit(f"{path}: not an SS-GD grasp net of its ssgd.config ({loaded})")
+    return net, config
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--train", nargs="+", help="one or more scene folders")
@@ -129,7 +140,9 @@ def main():
     ap.add_argument("--rgbd", action="store_true")
     ap.add_argument("--targets", choices=["mask", "executed"], default="mask",
                     help="training maps from each mask's minor-axis rectangle, or from all executed grasp labels")
-    ap.add_argument("--resume")
+    ap.add_argument("--resume", help="continue from this checkpoint (model, optimiser, step)")
+    ap.add_argument("--init", metavar="WEIGHTS", help="start from these exported grasp weights (safetensors) with a fresh optimiser")
+    ap.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
     ap.add_argument("--checkpoint", default="data/grasp_ckpt.pt")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
@@ -137,20 +150,22 @@ def main():
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     if args.evaluate:
-        with safe_open(args.evaluate, "pt") as f:
-            config = json.loads(f.metadata()["ssgd.config"])
-        net = SSGDGraspNet(channels=config["channels"], blocks=config["blocks"], use_se=config["se"], reduction=config["reduction"])
-        loaded = net.load_state_dict(load_file(args.evaluate), strict=False)
-        if loaded.unexpected_keys or not all(k.endswith("num_batches_tracked") for k in loaded.missing_keys):
-            sys.exit(f"{args.evaluate}: not an SS-GD grasp net of its ssgd.config ({loaded})")
+        net, config = load_exported(args.evaluate)
         print(f"{args.evaluate} on {args.test}: {evaluate(net, args.test, config.get('input') == 'rgbd')}")
         return
     if not args.train or not args.out:
         ap.error("--train and --out are needed to train (or --evaluate WEIGHTS)")
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
-    net = SSGDGraspNet(channels=args.channels, use_se=not args.no_se).to(args.device)
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    if args.init:
+        net, config = load_exported(args.init)
+        if (config["channels"], config["se"], config.get("input") == "rgbd") != (args.channels, not args.no_se, args.rgbd):
+            sys.exit(f"{args.init}: its ssgd.config {config} differs from --channels / --no-se / --rgbd")
+        print(f"initialised from {args.init}")
+    else:
+        net = SSGDGraspNet(channels=args.channels, use_se=not args.no_se)
+    net = net.to(args.device)
+    opt = torch.optim.Adam(net.parameters(), lr=args.lr)
     step = 0
     if args.resume and os.path.exists(args.resume):
         ck = torch.load(args.resume, map_location=args.device)
@@ -185,7 +200,7 @@ def main():
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
     meta = {"ssgd.arch": "ssgd_grasp",
             "ssgd.config": json.dumps({"channels": args.channels, "blocks": 5, "se": not args.no_se, "reduction": 16, "input": "rgbd" if args.rgbd else "mask_d"}),
-            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": "Adam lr 1e-3", "loss": "smooth L1", "targets": args.targets,
+            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "init": args.init, "loss": "smooth L1", "targets": args.targets,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     save_file(state_dict_for_export(net), args.out, metadata=meta)
     print(f"wrote {args.out}")
