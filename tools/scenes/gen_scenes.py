@@ -35,7 +35,10 @@ tools/scenes/assets/SOURCES.md, with a fifth held out for the test split's table
 pybullet's EGL plugin and ER_BULLET_HARDWARE_OPENGL (OpenGL through Mesa's llvmpipe on a CPU, one
 thread: shadow map, specular highlights, random light direction), then adds D435-like depth
 errors and colour-camera effects (tools/scenes/real_sensor.py). --min/--max-objects, --tray-prob,
---cloth-prob, --table-colours, --check-grasps and --grasp-labels belong to the top style.
+--cloth-prob, --table-colours, --check-grasps and --grasp-labels belong to the top style;
+`--touch-prob` (arrangements pushed together, a small object laid in a bowl, mug or plate) and
+`--thin-prob` (pens, markers, books and phones lying flat) to the real style, off by default so
+that earlier seeds give the same scenes.
 
 Scene folders appear complete or not at all, and annotations.json is rewritten every 20 scenes,
 so the folder of a run still going is usable.
@@ -43,6 +46,7 @@ so the folder of a run still going is usable.
 Usage: .venv/bin/python -m tools.scenes.gen_scenes --out data/train --count 200 --split train --seed 0
        [--check-grasps] [--tray-prob 0.3] [--cloth-prob 0.3] [--grasp-labels data/grasp_labels]
        .venv/bin/python -m tools.scenes.gen_scenes --style real --out data/real_train --count 400 --split train --seed 7000
+       [--touch-prob 0.5] [--thin-prob 0.15]
 """
 import argparse
 import json
@@ -397,7 +401,7 @@ def scene(idx, args, rng, coco):
 
 def scene_real(idx, args, rng, coco, world):
     """One scene of the `real` style (tools/scenes/real_world.py, real_sensor.py)."""
-    bodies, cam, light = real_world.build_scene(rng, *world)
+    bodies, cam, light = real_world.build_scene(rng, *world, real_world.Variety(args.touch_prob, args.thin_prob))
     rgb, depth, seg = real_world.render(cam, light)
     empty = float((seg < 0).mean())
     if empty > 0.05:
@@ -514,7 +518,18 @@ def main():
                          "can carry executed labels; YCB models and primitives are drawn as before)")
     ap.add_argument("--style", choices=["top", "real"], default="top",
                     help="top: the top-down piles; real: oblique views of furnished rooms (see the docstring)")
+    ap.add_argument("--touch-prob", type=float, default=0.0,
+                    help="real style: share of arrangements whose objects touch, with a small object in an open container "
+                         "where one is drawn")
+    ap.add_argument("--thin-prob", type=float, default=0.0,
+                    help="real style: share of objects that are thin (pens and markers lying down, books, phones)")
     args = ap.parse_args()
+    for name in ("touch_prob", "thin_prob"):
+        v = getattr(args, name)
+        if not 0.0 <= v <= 1.0:
+            ap.error(f"--{name.replace('_', '-')} {v} must be in [0, 1]")
+        if v and args.style != "real":
+            ap.error(f"--{name.replace('_', '-')} is for --style real")
     if args.style == "real" and args.check_grasps:
         ap.error("--check-grasps needs the top-down camera of --style top")
     if args.style == "real" and args.grasp_labels:

@@ -19,6 +19,8 @@ PREPARED = os.path.join(paths.DATA, "assets", "ycb")
 SHARED = os.path.join(paths.SHARED, "ycb")
 # Held out besides gen_scenes.HELD_OUT_YCB (pear, scissors, power drill): models that only the
 # prepared set has.
+# Name keys (see `key`) of the open containers another object can lie in.
+CONTAINERS = ("bowl", "mug", "plate", "cups", "pitcherbase")
 HELD_OUT_EXTRA = {"pitcherbase", "windexbottle", "minisoccerball", "bcups", "btoyairplane", "dlegoduplo"}
 
 
@@ -89,7 +91,11 @@ class Objects:
         self.painter = Painter(textures)
         self.meshes = meshes
 
-    def load(self, rng, pos, orn):
+    def load(self, rng, pos, orn, thin_prob=0.0):
+        """A random object; with `thin_prob`, a thin one (a pen or marker lying down, a book, a
+        phone) in that share of the draws."""
+        if thin_prob and rng.random() < thin_prob:
+            return self.load_thin(rng, pos)
         r = rng.random()
         if r < 0.55 and self.ycb:
             return self.load_ycb(rng, pos, orn)
@@ -97,13 +103,38 @@ class Objects:
             return self.load_random_urdf(rng, pos, orn)
         return self.load_primitive(rng, pos, orn)
 
+    def load_container(self, rng, pos, orn):
+        """An open YCB container of this split (bowl, mug, plate, cup, pitcher), or None when the
+        catalogue has none."""
+        open_top = [m for m in self.ycb if any(k in key(os.path.basename(m[1])) for k in CONTAINERS)]
+        if not open_top:
+            return None
+        return self.load_ycb(rng, pos, orn, open_top)
+
+    def load_thin(self, rng, pos):
+        """A thin object lying on its side: a pen or marker (a cylinder 8-22 mm across), or a book,
+        phone or coaster (a box 6-16 mm tall)."""
+        yaw = rng.uniform(0, 2 * np.pi)
+        if rng.random() < 0.5:
+            r, length = rng.uniform(0.004, 0.011), rng.uniform(0.09, 0.16)
+            col = p.createCollisionShape(p.GEOM_CYLINDER, radius=r, height=length)
+            vis = self.visual(real_meshes.cylinder(r, length), rng)
+            orn = p.getQuaternionFromEuler([np.pi / 2, 0, yaw])
+        else:
+            half = [rng.uniform(0.03, 0.12), rng.uniform(0.03, 0.09), rng.uniform(0.003, 0.008)]
+            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half)
+            vis = self.visual(real_meshes.box(np.asarray(half), 2 * max(half)), rng)
+            orn = p.getQuaternionFromEuler([0, 0, yaw])
+        return p.createMultiBody(0.1, col, vis, pos, orn)
+
     def visual(self, mesh, rng, textured=True):
         """A visual shape from mesh arrays (real_meshes) with a random look."""
         tex, rgba, spec = self.painter.look(rng, textured)
         return p.createVisualShape(p.GEOM_MESH, fileName=self.meshes.write(*mesh, texture=tex), rgbaColor=rgba, specularColor=spec)
 
-    def load_ycb(self, rng, pos, orn):
-        kind, folder = self.ycb[int(rng.integers(0, len(self.ycb)))]
+    def load_ycb(self, rng, pos, orn, models=None):
+        models = models or self.ycb
+        kind, folder = models[int(rng.integers(0, len(models)))]
         if kind == "prepared":
             return p.loadURDF(os.path.join(folder, "model.urdf"), pos, orn)
         mesh, textured = shared_visual(folder)

@@ -243,33 +243,92 @@ def place_resting(body, x, y, top):
     p.resetBasePositionAndOrientation(body, [pos[0] + x - centre[0], pos[1] + y - centre[1], pos[2] - lo[2] + top + 0.003], orn)
 
 
-def arrangement(rng, objects, table, centre, half, n):
-    """A person's arrangement: objects set down upright (or lying) at separate spots."""
+@dataclass
+class Variety:
+    """Arrangements the plain generator seldom makes (all off by default, so that earlier seeds
+    give the same scenes): `touch_prob`, the share of arrangements whose objects are pushed
+    against a neighbour, with a small object laid in an open container (a bowl, a mug) where
+    one is drawn; `thin_prob`, the share of objects that are thin (pens, markers, books)."""
+    touch_prob: float = 0.0
+    thin_prob: float = 0.0
+
+
+def slide_into_contact(body, other, gap=0.002, step=0.004, max_steps=60):
+    """Moves `body` horizontally towards `other` until they are within `gap` metres (or would
+    overlap: then it stays at its last clear spot)."""
+    for _ in range(max_steps):
+        near = p.getClosestPoints(body, other, 0.5)
+        if not near:
+            return
+        d = min(c[8] for c in near)
+        if d <= gap:
+            return
+        pos, orn = p.getBasePositionAndOrientation(body)
+        v = np.array(p.getBasePositionAndOrientation(other)[0][:2]) - np.array(pos[:2])
+        if np.linalg.norm(v) < 1e-6:
+            return
+        move = v / np.linalg.norm(v) * min(step, d - gap / 2)
+        p.resetBasePositionAndOrientation(body, [pos[0] + move[0], pos[1] + move[1], pos[2]], orn)
+
+
+def nest(rng, objects, table, xy):
+    """An open container set down at `xy` with a small object dropped into it; the bodies (the
+    container alone when the object does not stay in it), or [] when there is no container."""
+    container = objects.load_container(rng, [xy[0], xy[1], table.top + 0.3], p.getQuaternionFromEuler([0, 0, rng.uniform(0, 2 * math.pi)]))
+    if container is None:
+        return []
+    place_resting(container, xy[0], xy[1], table.top)
+    settle(120)
+    lo, hi = p.getAABB(container)
+    inner = 0.5 * min(hi[0] - lo[0], hi[1] - lo[1])
+    for _ in range(10):
+        body = objects.load(rng, [xy[0], xy[1], hi[2] + 0.08], p.getQuaternionFromEuler(list(rng.uniform(0, 2 * math.pi, 3))))
+        blo, bhi = p.getAABB(body)
+        if max(bhi[0] - blo[0], bhi[1] - blo[1]) < 1.2 * inner:
+            break
+        p.removeBody(body)
+    else:
+        return [container]
+    settle(240)
+    return [container, body]
+
+
+def arrangement(rng, objects, table, centre, half, n, variety=Variety()):
+    """A person's arrangement: objects set down upright (or lying) at separate spots (with
+    `variety`, sometimes pushed together or one in a container)."""
     bodies, spots = [], []
     sep = rng.uniform(0.07, 0.13)
+    touching = variety.touch_prob and rng.random() < variety.touch_prob
+    if touching and rng.random() < 0.5:
+        xy = centre + rng.uniform(-half, half)
+        nested = nest(rng, objects, table, xy)
+        bodies.extend(nested)
+        spots.extend([xy] * len(nested))
     for _ in range(50 * n):
-        if len(bodies) == n:
+        if len(bodies) >= n:
             break
         xy = centre + rng.uniform(-half, half)
         if any(np.hypot(*(xy - s)) < sep for s in spots):
             continue
         upright = rng.random() < 0.75
         orn = p.getQuaternionFromEuler([0, 0, rng.uniform(0, 2 * math.pi)] if upright else list(rng.uniform(0, 2 * math.pi, 3)))
-        body = objects.load(rng, [xy[0], xy[1], table.top + 0.3], orn)
+        body = objects.load(rng, [xy[0], xy[1], table.top + 0.3], orn, variety.thin_prob)
         place_resting(body, xy[0], xy[1], table.top)
+        if touching and bodies:
+            slide_into_contact(body, bodies[int(np.argmin([np.hypot(*(xy - s)) for s in spots]))])
         bodies.append(body)
         spots.append(xy)
     settle(240)
     return bodies
 
 
-def heap(rng, objects, table, centre, half, n):
+def heap(rng, objects, table, centre, half, n, variety=Variety()):
     """A cluttered pile: objects dropped one by one in random poses from up to 30 cm."""
     bodies = []
     for _ in range(n):
         xy = centre + rng.uniform(-half, half)
         orn = p.getQuaternionFromEuler(list(rng.uniform(0, 2 * math.pi, 3)))
-        bodies.append(objects.load(rng, [xy[0], xy[1], table.top + rng.uniform(0.08, 0.3)], orn))
+        bodies.append(objects.load(rng, [xy[0], xy[1], table.top + rng.uniform(0.08, 0.3)], orn, variety.thin_prob))
         settle(60)
     settle(240)
     return bodies
@@ -282,14 +341,14 @@ def on_table(body, table):
     return abs(cx) < table.hx and abs(cy) < table.hy and lo[2] > table.top - 0.02
 
 
-def pile(rng, objects, table):
+def pile(rng, objects, table, variety=Variety()):
     """1-15 objects on the table top, half the time a sparse arrangement, else a heap; those that
     fell off are removed. Returns the bodies left and the pile's centre."""
     sparse = rng.random() < 0.5
     half = np.minimum(rng.uniform(0.12, 0.4, 2) if sparse else rng.uniform(0.06, 0.2, 2), [table.hx - 0.05, table.hy - 0.05])
     centre = rng.uniform(-1, 1, 2) * ([table.hx, table.hy] - half - 0.03)
     n = int(rng.integers(1, 11) if sparse else rng.integers(3, 16))
-    bodies = (arrangement if sparse else heap)(rng, objects, table, centre, half, n)
+    bodies = (arrangement if sparse else heap)(rng, objects, table, centre, half, n, variety)
     settle_still(bodies)
     kept = []
     for body in bodies:
@@ -307,14 +366,14 @@ def clear():
         p.removeBody(p.getBodyUniqueId(i))
 
 
-def build_scene(rng, textures, objects, meshes):
+def build_scene(rng, textures, objects, meshes, variety=Variety()):
     """A new world: returns (table-top bodies, Camera, light direction)."""
     clear()
     meshes.clear()
     build = Builder(textures, meshes)
     floor(rng, build)
     table = table_body(rng, build, rng.uniform(0.3, 0.9), rng.uniform(0.25, 0.5), rng.uniform(0.45, 0.8))
-    bodies, centre = pile(rng, objects, table)
+    bodies, centre = pile(rng, objects, table, variety)
     cam = sample_camera(rng, [centre[0], centre[1], table.top])
     walls(rng, build, cam, table)
     furniture(rng, build, table, cam.azimuth)
