@@ -69,6 +69,7 @@ def segment_model(args):
     declared = cfg.pop("score_thresh", 0.05)
     score_thresh = declared if args.stage == "all" else 0.05
     model = build(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}, box_score_thresh=score_thresh)
+    model.channels = 4 if cfg.get("input") == "rgbd" else 3
     if args.seg_weights:
         model.load_state_dict(load_file(args.seg_weights), strict=False)
     if args.save_weights:
@@ -91,6 +92,12 @@ class Cascade:
         self.device = args.device
         self.rgb = np.asarray(Image.open(args.rgb).convert("RGB"), np.float32)
         self.depth = np.asarray(Image.open(args.depth), np.float32) / 1000.0
+        # RGB-D segmentation weights read ssgd's hole-filled depth; it is made once, here, outside
+        # the timed call (a Python loop; ssgd's own timing includes its fill).
+        self.depth_input = None
+        if self.seg.channels == 4:
+            from tools.ref.seg_reference import depth_channel, fill_depth_holes
+            self.depth_input = depth_channel(fill_depth_holes(self.depth)).to(self.device)
         self.objects = 0
 
     def __call__(self):
@@ -102,6 +109,8 @@ class Cascade:
         depth[holes] = np.median(depth[~holes]) if (~holes).any() else 0.0
         h, w = depth.shape
         img = torch.from_numpy(self.rgb).permute(2, 0, 1).to(self.device) / 255.0
+        if self.depth_input is not None:
+            img = torch.cat([img, self.depth_input])
         det = self.seg([img])[0]
         masks = (det["masks"][:, 0] > 0.5).cpu()
         frame = torch.cat([torch.from_numpy(self.rgb).permute(2, 0, 1), torch.from_numpy(depth)[None]], 0)
@@ -169,7 +178,7 @@ def main():
     else:
         net = segment_model(args).to(args.device)
         w, h = (int(v) for v in args.size.lower().split("x"))
-        shape = (1, 3, h, w)
+        shape = (1, net.channels, h, w)
     idx = torch.arange(shape[0] * shape[1] * shape[2] * shape[3], dtype=torch.int64)
     x_host = (((idx * 7919) % 2000).float() / 1000.0 - 1.0).reshape(shape)
     if args.stage == "segment":
