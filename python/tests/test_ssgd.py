@@ -257,8 +257,9 @@ def cli_json(tmp_path, *args):
 
 def test_the_stages_alone_are_the_clis(tmp_path, frame):
     rgb, depth, _ = frame
-    seg = ssgd.segment(rgb, backend="cpu")
-    cli = cli_json(tmp_path, "segment", "--rgb", os.path.join(EX, "rgb.png"))
+    # The depth too: the shipped segmentation reads RGB-D.
+    seg = ssgd.segment(rgb, backend="cpu", depth=depth)
+    cli = cli_json(tmp_path, "segment", "--rgb", os.path.join(EX, "rgb.png"), "--depth", os.path.join(EX, "depth.png"))
     assert strip_timings(seg.to_dict()) == strip_timings(cli) and len(seg.objects) >= 10
     assert seg.labels.shape == depth.shape and seg.labels.max() == len(seg.objects)
     # One grasp per mask: the first two objects' masks from the label image, each grasp on its mask.
