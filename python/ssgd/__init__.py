@@ -377,8 +377,9 @@ def segment(
     depth_scale: float = 0.001,
 ) -> StageResult:
     """The segmentation alone (``ssgd segment``): every object's box, score and mask area, and
-    the label image. RGB-D weights (``"input": "rgbd"``) also need the ``depth`` (uint16 in units
-    of ``depth_scale`` metres, or float32 metres). Loads the model on each call: for frames in a
+    the label image. RGB-D weights (``"input": "rgbd"``, the shipped ones among them) also need
+    the ``depth`` (uint16 in units of ``depth_scale`` metres, or float32 metres); for RGB alone,
+    pass ``weights/candidates/ssgd_seg_rgb.safetensors``. Loads the model on each call: for frames in a
     loop, use a :class:`Detector`."""
     text, labels = _ssgd.segment(
         _rgb_array(rgb),
