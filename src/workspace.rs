@@ -104,17 +104,26 @@ impl SupportPlane {
         self.normal.dot(&p.coords) + self.offset
     }
 
-    /// Per pixel of a depth map (metres, `width` wide): whether it rises more than `min_height`
-    /// metres above the plane; holes (0 / NaN: a dark or shiny surface) count as raised.
-    pub fn raised(&self, depth: &[f32], width: usize, intr: &Intrinsics, min_height: f64) -> Vec<bool> {
+    /// Per pixel of a depth map (metres, `width` wide): its height above the plane, metres; NaN
+    /// at holes (0 / NaN / infinite depth).
+    pub fn heights(&self, depth: &[f32], width: usize, intr: &Intrinsics) -> Vec<f64> {
         depth
             .iter()
             .enumerate()
             .map(|(i, &d)| {
-                !(d.is_finite() && d > 0.0)
-                    || self.height(&intr.deproject((i % width) as f64, (i / width) as f64, d as f64)) > min_height
+                if d.is_finite() && d > 0.0 {
+                    self.height(&intr.deproject((i % width) as f64, (i / width) as f64, d as f64))
+                } else {
+                    f64::NAN
+                }
             })
             .collect()
+    }
+
+    /// Per pixel of a depth map (metres, `width` wide): whether it rises more than `min_height`
+    /// metres above the plane; holes (a dark or shiny surface) count as raised.
+    pub fn raised(&self, depth: &[f32], width: usize, intr: &Intrinsics, min_height: f64) -> Vec<bool> {
+        self.heights(depth, width, intr).into_iter().map(|h| h.is_nan() || h > min_height).collect()
     }
 
     /// Whether image point (x, y) lies inside the support region or within `margin` pixels of it.
@@ -483,17 +492,7 @@ impl WorkspacePrior {
     ) -> Vec<DepthObject> {
         let n = depth.len();
         let height = n / width.max(1);
-        let up: Vec<f64> = depth
-            .iter()
-            .enumerate()
-            .map(|(i, &d)| {
-                if d.is_finite() && d > 0.0 {
-                    plane.height(&intr.deproject((i % width) as f64, (i / width) as f64, d as f64))
-                } else {
-                    f64::NAN
-                }
-            })
-            .collect();
+        let up = plane.heights(depth, width, intr);
         let raised: Vec<bool> = up.iter().map(|&h| h > self.min_height_m).collect();
         let mut covered = vec![false; n];
         for (m, _) in detections {
