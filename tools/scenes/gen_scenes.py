@@ -41,7 +41,9 @@ errors and colour-camera effects (tools/scenes/real_sensor.py). --min/--max-obje
 that earlier seeds give the same scenes.
 
 Scene folders appear complete or not at all, and annotations.json is rewritten every 20 scenes,
-so the folder of a run still going is usable.
+so the folder of a run still going is usable. provenance.json records the command, the tools'
+commit and the package versions (tools/provenance.py): the same seed gives the same scenes only
+with the same generator and packages.
 
 Usage: .venv/bin/python -m tools.scenes.gen_scenes --out data/train --count 200 --split train --seed 0
        [--check-grasps] [--tray-prob 0.3] [--cloth-prob 0.3] [--grasp-labels data/grasp_labels]
@@ -64,7 +66,7 @@ import pybullet as p
 import pybullet_data
 from PIL import Image
 
-from tools import paths
+from tools import paths, provenance
 from tools.ref.grasp_targets import grasp_rectangle, rect_corners
 from tools.scenes.sim_gripper import Gripper, execute
 from tools.scenes import grasp_poses
@@ -546,6 +548,7 @@ def main():
         URDF_POOL[args.split] = labelled
         print(f"--labelled-only: {len(labelled)} labelled random_urdfs", flush=True)
     os.makedirs(args.out, exist_ok=True)
+    provenance.write(args.out)
     rng = np.random.default_rng(args.seed)
     if args.style != "real":
         p.connect(p.DIRECT)
