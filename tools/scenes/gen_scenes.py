@@ -537,7 +537,8 @@ def main():
     if args.style == "real" and args.grasp_labels:
         ap.error("--grasp-labels is written for --style top's objects (the real style's are not registered yet)")
     if args.grasp_labels and not os.path.isdir(os.path.join(args.grasp_labels, args.split)):
-        ap.error(f"--grasp-labels: no {args.split} labels under {args.grasp_labels} (run tools/scenes/grasp_labels.py)")
+        ap.error(f"--grasp-labels: no {args.split} labels under {args.grasp_labels} (unpack the committed ones with "
+                 f"`tar xzf tools/scenes/assets/grasp_labels.tar.gz -C data`, or run tools/scenes/grasp_labels.py)")
     if args.labelled_only:
         if not args.grasp_labels:
             ap.error("--labelled-only needs --grasp-labels")
