@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Writes again the git-ignored data folders that the figures of weights/README.md are measured on,
 # with the commands given there (data/ does not outlive a machine). Each folder that already holds
-# an annotations.json is left alone; each new one gets provenance.json (tools/provenance.py).
+# all its scenes is left alone; an unfinished one is written again (the same seed, the same scenes),
+# its generator's output in data/NAME.log; each new one gets provenance.json (tools/provenance.py).
 #
 #   bash tools/scenes/make_data.sh [eval] [labels] [grasp-train]    # default: eval labels
 #
@@ -18,26 +19,33 @@ GEN="$PY -m tools.scenes.gen_scenes"
 parts=("$@")
 [ ${#parts[@]} -eq 0 ] && parts=(eval labels)
 
-make_split() {  # make_split OUT ARGS...: one generator run, skipped when OUT is complete
-    local out=$1
-    shift
-    if [ -f "$out/annotations.json" ]; then
-        echo "make_data: $out exists, left alone"
+make_split() {  # make_split OUT COUNT ARGS...: one generator run, skipped when OUT holds COUNT scenes
+    local out=$1 count=$2
+    shift 2
+    # annotations.json alone does not mark a finished run: the generator rewrites it every 20 scenes.
+    if [ -f "$out/annotations.json" ] && [ "$(find "$out" -maxdepth 1 -name 'scene_*' -type d | wc -l)" -eq "$count" ]; then
+        echo "make_data: $out holds its $count scenes, left alone"
         return
     fi
-    echo "make_data: $out"
-    $GEN --out "$out" "$@" 2>/dev/null | tail -n 1
+    echo "make_data: $out ($count scenes, log in $out.log)"
+    mkdir -p "$(dirname "$out")"
+    if ! $GEN --out "$out" --count "$count" "$@" > "$out.log" 2>&1; then
+        echo "make_data: the generator failed on $out; the end of $out.log:" >&2
+        tail -n 5 "$out.log" >&2
+        exit 1
+    fi
+    grep '^scene ' "$out.log" | tail -n 1
 }
 
 for part in "${parts[@]}"; do
     case $part in
     eval)
-        make_split data/test --split test --seed 1000 --count 40
-        make_split data/val --split test --seed 2000 --count 24
-        make_split data/val2 --split test --seed 2100 --count 40
-        make_split data/real_val --style real --split test --seed 7200 --count 24
-        make_split data/real_val2 --style real --split test --seed 7210 --count 60
-        make_split data/real_val3 --style real --split test --seed 7220 --count 60 --touch-prob 0.5 --thin-prob 0.15
+        make_split data/test 40 --split test --seed 1000
+        make_split data/val 24 --split test --seed 2000
+        make_split data/val2 40 --split test --seed 2100
+        make_split data/real_val 24 --style real --split test --seed 7200
+        make_split data/real_val2 60 --style real --split test --seed 7210
+        make_split data/real_val3 60 --style real --split test --seed 7220 --touch-prob 0.5 --thin-prob 0.15
         ;;
     labels)
         mkdir -p data
@@ -46,9 +54,9 @@ for part in "${parts[@]}"; do
         ;;
     grasp-train)
         L=(--grasp-labels data/grasp_labels --labelled-only --cloth-prob 0.25 --tray-prob 0.2)
-        make_split data/train_exec_a --split train --seed 8000 --count 150 "${L[@]}"
-        make_split data/train_exec_b --split train --seed 8001 --count 150 "${L[@]}"
-        make_split data/test_exec --split test --seed 8100 --count 40 "${L[@]}"
+        make_split data/train_exec_a 150 --split train --seed 8000 "${L[@]}"
+        make_split data/train_exec_b 150 --split train --seed 8001 "${L[@]}"
+        make_split data/test_exec 40 --split test --seed 8100 "${L[@]}"
         ;;
     *)
         echo "make_data: unknown part '$part' (eval, labels, grasp-train)" >&2
