@@ -46,6 +46,8 @@ fn clutter_bench_clears_a_small_scene() {
             100.0 * t["cleared"].as_f64().unwrap()
         );
         assert!(attempts >= 1, "{method} attempted no grasp");
+        let causes: u64 = t["causes"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+        assert_eq!(causes, t["failures"].as_u64().unwrap(), "{method}: every failure has one cause");
         assert!(t["sr"].as_f64().unwrap() >= 0.0 && t["sr"].as_f64().unwrap() <= 1.0);
     }
     assert!(r["ssgd"]["light"]["total"]["successes"].as_u64().unwrap() >= 1, "SS-GD held no object of the pile");

@@ -22,7 +22,10 @@ that the gripper can open (`first_that_fits`):
 Reports the grasp success rate SR = SG / (SG + FG) over executed grasps, with its 95 % Wilson interval, (rounds where the method
 proposed no grasp are counted apart, `no_grasp`, and as failures in `sr_all_rounds`; they count
 towards the 3 consecutive failures) and the percentage of objects cleared, per scene and in total, and the mean time per grasp decision (the ssgd run's own inference time, and
-the wall time of the call). Seeded: the same seed gives the same scenes for every method.
+the wall time of the call), and each failure's cause: `no_grasp`; `off_object` (the camera sees no object
+at the grasp point); `too_wide` (an opening past the stroke); `missed_target` (the closed fingers
+touch nothing of the object at the grasp point); `slipped` (they closed on it, it did not stay).
+Seeded: the same seed gives the same scenes for every method.
 
 Usage: .venv/bin/python -m tools.bench.clutter_bench --methods ssgd grconvnet [--light 10] [--heavy 5]
        [--out data/clutter] [--ssgd target/release/ssgd] [--grasp-weights W] [--seg-weights W]
@@ -91,7 +94,14 @@ def build_scene(seed, n, spread):
     p.changeDynamics(plane, -1, lateralFriction=0.8)
     bodies = gen_scenes.drop_pile(rng, "test", n, (spread, spread * 0.8), top=0.3, ycb_prob=0.3, steps_each=40, steps_after=300,
                                   prepare=lambda b: p.changeDynamics(b, -1, lateralFriction=1.0, rollingFriction=0.001, spinningFriction=0.001))
-    return [b for b in bodies if in_workspace(b)], rng
+    # Objects that came to rest outside the workspace leave the world: in view they would be
+    # grasped first (the pile's highest) and count as failures, since they are not in the pile.
+    outside = [b for b in bodies if not in_workspace(b)]
+    for b in outside:
+        p.removeBody(b)
+    for _ in range(HZ // 2 if outside else 0):
+        p.stepSimulation()
+    return [b for b in bodies if b not in outside], rng
 
 
 def in_workspace(b):
@@ -157,6 +167,36 @@ def grconvnet_pose(args, out, depth):
     return {"xyz": list(xyz), "yaw": yaw, "w_open": g["width_open_px"] * m_per_px, "w_close": g["width_close_px"] * m_per_px}, total, wall
 
 
+def aimed_at(pose, bodies):
+    """The body the camera sees at the grasp point (a ray from the camera through it, 5 cm past):
+    the object the grasp is meant for, or None when the point lies on the table."""
+    eye = np.array([0.0, 0.0, CAM_HEIGHT])
+    point = np.asarray(pose["xyz"], np.float64)
+    ray = point - eye
+    hit = p.rayTest(eye.tolist(), (point + 0.05 * ray / max(np.linalg.norm(ray), 1e-9)).tolist())[0][0]
+    return hit if hit in bodies else None
+
+
+def failure_cause(pose, target, log):
+    """Why an executed grasp was not held: its centre off every object, an opening past the
+    gripper's stroke, fingers that closed on nothing of the target, or a target that slipped."""
+    if target is None:
+        return "off_object"
+    if pose["w_open"] > STROKE:
+        return "too_wide"
+    if target not in log.get("closed_on", []):
+        return "missed_target"
+    return "slipped"
+
+
+def model_name(body):
+    """The generator's key of a body's model (urdf-NNN, ycb-..., box-...)."""
+    return gen_scenes.SOURCES.get(body, (str(body),))[0]
+
+
+CAUSES = ("no_grasp", "off_object", "too_wide", "missed_target", "slipped")
+
+
 def run_scene(args, method, kind, idx, n, spread, seed):
     out = os.path.join(args.out, method, f"{kind}_{idx:02d}")
     os.makedirs(out, exist_ok=True)
@@ -165,6 +205,8 @@ def run_scene(args, method, kind, idx, n, spread, seed):
     start = len(bodies)
     grip = Gripper()
     sg = fg = consecutive = no_grasp = 0
+    causes = dict.fromkeys(CAUSES, 0)
+    log_rounds = []
     times, walls = [], []
     rounds = 0
     while bodies and consecutive < 3 and rounds < 2 * start + 5:
@@ -176,7 +218,9 @@ def run_scene(args, method, kind, idx, n, spread, seed):
             pose, ms, wall = ssgd_pose(args, method, out)
         times.append(ms)
         walls.append(wall)
-        got = execute(grip, bodies, pose) if pose else None
+        target = aimed_at(pose, bodies) if pose else None
+        log = {}
+        got = execute(grip, bodies, pose, log) if pose else None
         if got is not None:
             sg += 1
             consecutive = 0
@@ -190,11 +234,17 @@ def run_scene(args, method, kind, idx, n, spread, seed):
         for b in [b for b in bodies if not in_workspace(b)]:
             p.removeBody(b)
             bodies.remove(b)
-        outcome = "success" if got is not None else ("failure: no grasp" if pose is None else "failure: not held")
+        cause = None if got is not None else "no_grasp" if pose is None else failure_cause(pose, target, log)
+        if cause:
+            causes[cause] += 1
         no_grasp += pose is None
+        outcome = f"failure: {cause}" if cause else "success"
+        log_rounds.append({"outcome": cause or "success", "target": model_name(target) if target is not None else None,
+                           "closed_on": [model_name(b) for b in log.get("closed_on", [])],
+                           **({"w_open_mm": round(1000 * pose["w_open"], 1), "w_close_mm": round(1000 * pose["w_close"], 1)} if pose else {})})
         print(f"  {method} {kind} {idx}: round {rounds} {outcome} ({len(bodies)} left)", file=sys.stderr, flush=True)
     return {"scene": f"{kind}_{idx:02d}", "objects": start, "successes": sg, "failures": fg, "no_grasp": no_grasp, "cleared": sg,
-            "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
+            "causes": causes, "rounds": log_rounds, "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
 
 
 def wilson(k, n, z=1.96):
@@ -217,6 +267,7 @@ def summarise(rows):
     # still count towards the 3 consecutive failures that end a scene).
     return {"sr": sg / max(1, sg + fg - none), "sr_95": wilson(sg, sg + fg - none), "sr_all_rounds": sg / max(1, sg + fg), "cleared": sum(r["cleared"] for r in rows) / max(1, objs),
             "successes": sg, "failures": fg, "no_grasp": none, "objects": objs,
+            "causes": {c: sum(r.get("causes", {}).get(c, 0) for r in rows) for c in CAUSES},
             "mean_ms": float(np.mean(ms)) if ms else None}
 
 
@@ -254,9 +305,13 @@ def main():
         l, h = r["light"]["total"], r["heavy"]["total"]
         ms = [x for x in (l["mean_ms"], h["mean_ms"]) if x is not None]
         fmt = lambda v: f"{100 * v:.1f} %"  # noqa: E731
-        sr = lambda t: f"{100 * t['sr']:.1f} ({100 * t['sr_95'][0]:.0f}-{100 * t['sr_95'][1]:.0f}) %"  # noqa: E731
+        sr = lambda t: (f"{100 * t['sr']:.1f} ({100 * t['sr_95'][0]:.0f}-{100 * t['sr_95'][1]:.0f}) %"  # noqa: E731
+                        if t["successes"] + t["failures"] > t["no_grasp"] else "-")
         print(f"{m:<12}{sr(l):>24}{sr(h):>24}{fmt(l['cleared']):>11}{fmt(h['cleared']):>11}"
               f"{l['no_grasp'] + h['no_grasp']:>10}{(np.mean(ms) if ms else float('nan')):>13.0f}")
+    print(f"\nfailures by cause (light + heavy): {', '.join(CAUSES)}")
+    for m, r in results.items():
+        print(f"{m:<12}" + "".join(f"{r['light']['total']['causes'][c] + r['heavy']['total']['causes'][c]:>15}" for c in CAUSES))
     print(f"results: {os.path.join(args.out, 'results.json')}")
 
 

@@ -71,8 +71,9 @@ class Gripper:
         return {c[2] for c in p.getContactPoints(bodyA=self.body) if c[3] in (0, 1)}
 
 
-def execute(grip, bodies, pose):
-    """Approach, close, lift 15 cm, hold 1 s; returns the lifted object or None."""
+def execute(grip, bodies, pose, log=None):
+    """Approach, close, lift 15 cm, hold 1 s; returns the lifted object or None. With a `log`
+    dict, records in it `closed_on`: the bodies the fingers touch once closed, before the lift."""
     x, y, z = pose["xyz"]
     yaw, w_open, w_close = pose["yaw"], min(max(pose["w_open"], 0.01), STROKE), pose["w_close"]
     tip = grip.tip_offset()
@@ -88,6 +89,8 @@ def execute(grip, bodies, pose):
     grip.hold_fingers(max(min(w_close, w_open), 0.0), force=FINGER_FORCE)
     for _ in range(int(0.6 * HZ)):
         p.stepSimulation()
+    if log is not None:
+        log["closed_on"] = sorted(grip.contacts() & set(bodies))
     start_z = {b: p.getBasePositionAndOrientation(b)[0][2] for b in bodies}
     lifted = [at[0], at[1], at[2] + 0.15]
     grip.move(at, lifted, 1.0)

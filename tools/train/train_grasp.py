@@ -10,7 +10,7 @@ of them) and saves safetensors with the config in metadata.
 `--no-se` trains the ablation without SE blocks, `--rgbd` the ablation fed RGB-D (no mask).
 
 Usage: .venv/bin/python -m tools.train.train_grasp --train data/train --test data/test --out weights/ssgd_grasp.safetensors
-       [--channels 16] [--minutes 15] [--resume ckpt.pt | --init W.safetensors] [--lr 1e-3] [--device cpu|cuda] [--targets executed]
+       [--channels 16] [--minutes 15] [--steps N] [--resume ckpt.pt | --init W.safetensors] [--lr 1e-3] [--device cpu|cuda] [--targets executed]
        .venv/bin/python -m tools.train.train_grasp --test data/test --evaluate weights/ssgd_grasp.safetensors
 """
 import argparse
@@ -135,6 +135,8 @@ def main():
     ap.add_argument("--evaluate", metavar="WEIGHTS", help="only print the test metrics of these grasp weights (an exported safetensors)")
     ap.add_argument("--channels", type=int, default=16)
     ap.add_argument("--minutes", type=float, default=15)
+    ap.add_argument("--steps", type=int, help="stop at this step count (counted from the start or the resumed step) "
+                    "even before --minutes: a budget that does not depend on the machine's load")
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--no-se", action="store_true")
     ap.add_argument("--rgbd", action="store_true")
@@ -177,7 +179,7 @@ def main():
     print(f"{len(train)} training scenes")
     pool = []
     t0 = time.time()
-    while time.time() - t0 < args.minutes * 60:
+    while time.time() - t0 < args.minutes * 60 and (args.steps is None or step < args.steps):
         while len(pool) < 4 * args.batch:
             pool.extend(crops_of(train[rng.integers(0, len(train))], args.rgbd, args.targets))
         idx = rng.permutation(len(pool))[: args.batch]
