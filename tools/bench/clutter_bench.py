@@ -25,12 +25,14 @@ towards the 3 consecutive failures) and the percentage of objects cleared, per s
 the wall time of the call), and each failure's cause: `no_grasp`; `off_object` (the camera sees no object
 at the grasp point); `too_wide` (an opening past the stroke); `missed_target` (the closed fingers
 touch nothing of the object at the grasp point); `slipped` (they closed on it, it did not stay).
-Seeded: the same seed gives the same scenes for every method.
+Seeded: the same seed gives the same scenes for every method. The scene does not change after a
+failed grasp that left the object where it was, and every method is deterministic on it, so a
+failure repeats until the scene ends; `--skip-failed` runs a robot that moves on instead.
 
 Usage: .venv/bin/python -m tools.bench.clutter_bench --methods ssgd grconvnet [--light 10] [--heavy 5]
        [--out data/clutter] [--ssgd target/release/ssgd] [--grasp-weights W] [--seg-weights W]
        [--no-se-weights W] [--rgbd-weights W]
-       [--gui]
+       [--skip-failed] [--gui]
 """
 import argparse
 import json
@@ -109,14 +111,24 @@ def in_workspace(b):
     return abs(pos[0]) < 0.3 and abs(pos[1]) < 0.24 and pos[2] > -0.05
 
 
-def first_that_fits(grasps, width_m):
+def first_that_fits(grasps, width_m, near_failed=lambda g: False):
     """The robot's choice from a ranked list (SS-GD: highest object first; GR-ConvNet: best
     quality first): the first grasp whose opening the gripper can make (the labels open 1.2 x
-    the object, so up to 1.2 x the stroke), else the first."""
+    the object, so up to 1.2 x the stroke), else the first; grasps `near_failed` (--skip-failed)
+    come into question only when every grasp is."""
+    grasps = [g for g in grasps if not near_failed(g)] or grasps
     return next((g for g in grasps if width_m(g) <= 1.2 * STROKE), grasps[0])
 
 
-def ssgd_pose(args, method, out):
+SKIP_RADIUS_M = 0.02
+
+
+def near(points):
+    """Whether a world point lies within SKIP_RADIUS_M (horizontally) of one of `points`."""
+    return lambda xyz: any(math.hypot(xyz[0] - q[0], xyz[1] - q[1]) < SKIP_RADIUS_M for q in points)
+
+
+def ssgd_pose(args, method, out, failed):
     cmd = [args.ssgd, "detect", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
            "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json"]
     if args.seg_weights:
@@ -133,11 +145,11 @@ def ssgd_pose(args, method, out):
     r = json.load(open(f"{out}/result.json"))
     if not r["grasps"]:
         return None, r["timings_ms"]["total"], wall
-    g = first_that_fits(r["grasps"], lambda g: g["width_open_m"])
+    g = first_that_fits(r["grasps"], lambda g: g["width_open_m"], lambda g: near(failed)(g["robot_xyz_m"]))
     return {"xyz": g["robot_xyz_m"], "yaw": g["robot_yaw_rad"], "w_open": g["width_open_m"], "w_close": g["width_close_m"]}, r["timings_ms"]["total"], wall
 
 
-def grconvnet_pose(args, out, depth):
+def grconvnet_pose(args, out, depth, failed):
     cmd = [args.ssgd, "grasp", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
            "--grasp-weights", args.grconvnet_weights, "--max-grasps", "10", "--json", f"{out}/result.json"]
     t = time.time()
@@ -152,7 +164,10 @@ def grconvnet_pose(args, out, depth):
     def metres(g):
         z = d[int(g["pixel"]["y"]), int(g["pixel"]["x"])]
         return g["width_open_px"] * (z if z > 0 else CAM_HEIGHT) / F
-    g = first_that_fits(r["grasps"], metres)
+    def xyz_at_peak(g):
+        z = d[int(g["pixel"]["y"]), int(g["pixel"]["x"])]
+        return deproject(g["pixel"]["x"], g["pixel"]["y"], z if z > 0 else CAM_HEIGHT)
+    g = first_that_fits(r["grasps"], metres, lambda g: near(failed)(xyz_at_peak(g)))
     u, v = g["pixel"]["x"], g["pixel"]["y"]
     # The robot side of the baseline: median depth of the noisy map around the peak.
     win = d[max(0, int(v) - 2):int(v) + 3, max(0, int(u) - 2):int(u) + 3]
@@ -206,6 +221,7 @@ def run_scene(args, method, kind, idx, n, spread, seed):
     grip = Gripper()
     sg = fg = consecutive = no_grasp = 0
     causes = dict.fromkeys(CAUSES, 0)
+    failed = []  # with --skip-failed: the points of the failures since the last success
     log_rounds = []
     times, walls = [], []
     rounds = 0
@@ -213,9 +229,9 @@ def run_scene(args, method, kind, idx, n, spread, seed):
         rounds += 1
         depth = render(rng, out)
         if method == "grconvnet":
-            pose, ms, wall = grconvnet_pose(args, out, depth)
+            pose, ms, wall = grconvnet_pose(args, out, depth, failed)
         else:
-            pose, ms, wall = ssgd_pose(args, method, out)
+            pose, ms, wall = ssgd_pose(args, method, out, failed)
         times.append(ms)
         walls.append(wall)
         target = aimed_at(pose, bodies) if pose else None
@@ -224,11 +240,14 @@ def run_scene(args, method, kind, idx, n, spread, seed):
         if got is not None:
             sg += 1
             consecutive = 0
+            failed.clear()
             p.removeBody(got)
             bodies.remove(got)
         else:
             fg += 1
             consecutive += 1
+            if pose and args.skip_failed:
+                failed.append(pose["xyz"])
         for _ in range(HZ // 2):
             p.stepSimulation()
         for b in [b for b in bodies if not in_workspace(b)]:
@@ -286,6 +305,9 @@ def main():
     ap.add_argument("--no-se-weights", default="weights/ablations/ssgd_grasp_no_se.safetensors")
     ap.add_argument("--rgbd-weights", default="weights/ablations/ssgd_grasp_rgbd.safetensors")
     ap.add_argument("--grconvnet-weights", default=GRCONVNET)
+    ap.add_argument("--skip-failed", action="store_true",
+                    help="a robot that does not repeat a failure: after a failed grasp, grasps within 2 cm of a point that failed since "
+                         "the last success are taken only when nothing else is left (the paper's protocol repeats them: off by default)")
     ap.add_argument("--gui", action="store_true")
     args = ap.parse_args()
     p.connect(p.GUI if args.gui else p.DIRECT)
@@ -297,7 +319,7 @@ def main():
                 rows[kind].append(run_scene(args, method, kind, i, n, spread, args.seed + base + i))
                 r = rows[kind][-1]
                 print(f"{method} {r['scene']}: {r['successes']} / {r['successes'] + r['failures']} grasps, {r['cleared']} / {r['objects']} cleared", flush=True)
-        results[method] = {k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}
+        results[method] = {**{k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}, "skip_failed": args.skip_failed}
         os.makedirs(args.out, exist_ok=True)
         json.dump(results, open(os.path.join(args.out, "results.json"), "w"), indent=1)
     print(f"\n{'method':<12}{'light SR (95 %)':>24}{'heavy SR (95 %)':>24}{'light clr':>11}{'heavy clr':>11}{'no grasp':>10}{'ms/decision':>13}")
