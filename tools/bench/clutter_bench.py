@@ -123,9 +123,9 @@ def first_that_fits(grasps, width_m, near_failed=lambda g: False):
 SKIP_RADIUS_M = 0.02
 
 
-def near(points):
-    """Whether a world point lies within SKIP_RADIUS_M (horizontally) of one of `points`."""
-    return lambda xyz: any(math.hypot(xyz[0] - q[0], xyz[1] - q[1]) < SKIP_RADIUS_M for q in points)
+def near(xyz, points):
+    """Whether world point `xyz` lies within SKIP_RADIUS_M (horizontally) of one of `points`."""
+    return any(math.hypot(xyz[0] - q[0], xyz[1] - q[1]) < SKIP_RADIUS_M for q in points)
 
 
 def ssgd_pose(args, method, out, failed):
@@ -145,7 +145,7 @@ def ssgd_pose(args, method, out, failed):
     r = json.load(open(f"{out}/result.json"))
     if not r["grasps"]:
         return None, r["timings_ms"]["total"], wall
-    g = first_that_fits(r["grasps"], lambda g: g["width_open_m"], lambda g: near(failed)(g["robot_xyz_m"]))
+    g = first_that_fits(r["grasps"], lambda g: g["width_open_m"], lambda g: near(g["robot_xyz_m"], failed))
     return {"xyz": g["robot_xyz_m"], "yaw": g["robot_yaw_rad"], "w_open": g["width_open_m"], "w_close": g["width_close_m"]}, r["timings_ms"]["total"], wall
 
 
@@ -161,13 +161,11 @@ def grconvnet_pose(args, out, depth, failed):
         return None, total, wall
     d = np.asarray(Image.open(f"{out}/depth.png"), np.float64) / 1000.0
 
-    def metres(g):
+    def z_at_peak(g):
         z = d[int(g["pixel"]["y"]), int(g["pixel"]["x"])]
-        return g["width_open_px"] * (z if z > 0 else CAM_HEIGHT) / F
-    def xyz_at_peak(g):
-        z = d[int(g["pixel"]["y"]), int(g["pixel"]["x"])]
-        return deproject(g["pixel"]["x"], g["pixel"]["y"], z if z > 0 else CAM_HEIGHT)
-    g = first_that_fits(r["grasps"], metres, lambda g: near(failed)(xyz_at_peak(g)))
+        return z if z > 0 else CAM_HEIGHT
+    g = first_that_fits(r["grasps"], lambda g: g["width_open_px"] * z_at_peak(g) / F,
+                        lambda g: near(deproject(g["pixel"]["x"], g["pixel"]["y"], z_at_peak(g)), failed))
     u, v = g["pixel"]["x"], g["pixel"]["y"]
     # The robot side of the baseline: median depth of the noisy map around the peak.
     win = d[max(0, int(v) - 2):int(v) + 3, max(0, int(u) - 2):int(u) + 3]
@@ -219,7 +217,7 @@ def run_scene(args, method, kind, idx, n, spread, seed):
     bodies, rng = build_scene(seed, n, spread)
     start = len(bodies)
     grip = Gripper()
-    sg = fg = consecutive = no_grasp = 0
+    sg = fg = consecutive = 0
     causes = dict.fromkeys(CAUSES, 0)
     failed = []  # with --skip-failed: the points of the failures since the last success
     log_rounds = []
@@ -256,13 +254,12 @@ def run_scene(args, method, kind, idx, n, spread, seed):
         cause = None if got is not None else "no_grasp" if pose is None else failure_cause(pose, target, log)
         if cause:
             causes[cause] += 1
-        no_grasp += pose is None
         outcome = f"failure: {cause}" if cause else "success"
         log_rounds.append({"outcome": cause or "success", "target": model_name(target) if target is not None else None,
                            "closed_on": [model_name(b) for b in log.get("closed_on", [])],
                            **({"w_open_mm": round(1000 * pose["w_open"], 1), "w_close_mm": round(1000 * pose["w_close"], 1)} if pose else {})})
         print(f"  {method} {kind} {idx}: round {rounds} {outcome} ({len(bodies)} left)", file=sys.stderr, flush=True)
-    return {"scene": f"{kind}_{idx:02d}", "objects": start, "successes": sg, "failures": fg, "no_grasp": no_grasp, "cleared": sg,
+    return {"scene": f"{kind}_{idx:02d}", "objects": start, "successes": sg, "failures": fg, "no_grasp": causes["no_grasp"], "cleared": sg,
             "causes": causes, "rounds": log_rounds, "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
 
 
@@ -306,8 +303,8 @@ def main():
     ap.add_argument("--rgbd-weights", default="weights/ablations/ssgd_grasp_rgbd.safetensors")
     ap.add_argument("--grconvnet-weights", default=GRCONVNET)
     ap.add_argument("--skip-failed", action="store_true",
-                    help="a robot that does not repeat a failure: after a failed grasp, grasps within 2 cm of a point that failed since "
-                         "the last success are taken only when nothing else is left (the paper's protocol repeats them: off by default)")
+                    help="a robot that does not repeat a failure: after a failed grasp, grasps within "
+                         f"{100 * SKIP_RADIUS_M:g} cm of a point that failed since the last success are taken only when nothing else is left (the paper's protocol repeats them: off by default)")
     ap.add_argument("--gui", action="store_true")
     args = ap.parse_args()
     p.connect(p.GUI if args.gui else p.DIRECT)

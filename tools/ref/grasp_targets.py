@@ -65,12 +65,11 @@ def rectangles_maps(rects, shape, max_width_px=150.0):
     """(quality, angle, width_px) maps from grasp rectangles (x, y, angle, opening px, jaw px), as
     GR-ConvNet's GraspRectangles.draw: each rectangle's centre third along the opening axis (its
     full jaw width across) gets quality 1, its angle and its opening (clipped to max_width_px);
-    where rectangles overlap, the narrowest one's angle and width stand. (GR-ConvNet lets the
-    later one stand; with an object's hundred executed grasps of random yaw that is a random one
-    per pixel, and the net, regressing, learns their mean: an angle near one grasp's and a width
-    near the mean of all, wider than the grasp at that angle needs, so that the closing width,
-    0.4 x the opening, stops short of the object.) Same conventions as grasp_maps (opening axis
-    along (cos θ, -sin θ))."""
+    where rectangles overlap, the narrowest one's angle and width stand, so that each pixel's
+    angle and width belong to one grasp. (GR-ConvNet lets the later one stand; with an object's
+    many executed grasps of random yaw that is a random one per pixel, and the net, regressing,
+    learns the mean of their angles.) Same conventions as grasp_maps (opening axis along
+    (cos θ, -sin θ))."""
     from skimage.draw import polygon
     h, w = shape
     q = np.zeros((h, w), np.float32)
