@@ -24,7 +24,10 @@ proposed no grasp are counted apart, `no_grasp`, and as failures in `sr_all_roun
 towards the 3 consecutive failures) and the percentage of objects cleared, per scene and in total, and the mean time per grasp decision (the ssgd run's own inference time, and
 the wall time of the call), and each failure's cause: `no_grasp`; `off_object` (the camera sees no object
 at the grasp point); `too_wide` (an opening past the stroke); `missed_target` (the closed fingers
-touch nothing of the object at the grasp point); `slipped` (they closed on it, it did not stay).
+touch nothing of the object at the grasp point); `landed_on` (on the way down the fingers landed on
+something and stopped over 1 cm high: an opening too narrow); `not_squeezed` (they touched the
+object but closed to w_close without squeezing it: a closing width too wide for it); `slipped`
+(they squeezed it, it did not stay).
 Seeded: the same seed gives the same scenes for every method. The scene does not change after a
 failed grasp that left the object where it was, and every method is deterministic on it, so a
 failure repeats until the scene ends; `--skip-failed` runs a robot that moves on instead.
@@ -190,15 +193,26 @@ def aimed_at(pose, bodies):
     return hit if hit in bodies else None
 
 
+LANDED_M = 0.01     # the palm stopped this far above the grasp height: the fingers landed on something
+SQUEEZE_M = 0.002   # pads within this of w_close once closed: they reached their target, squeezing nothing
+
+
 def failure_cause(pose, target, log):
     """Why an executed grasp was not held: its centre off every object, an opening past the
-    gripper's stroke, fingers that closed on nothing of the target, or a target that slipped."""
+    gripper's stroke, fingers that closed on nothing of the target, fingers that landed on top of
+    something on the way down (an opening too narrow), fingers that touched the target but closed
+    to w_close without squeezing it (a closing width too wide for it), or a squeezed target that
+    slipped."""
     if target is None:
         return "off_object"
     if pose["w_open"] > STROKE:
         return "too_wide"
     if target not in log.get("closed_on", []):
         return "missed_target"
+    if log.get("stopped_above_m", 0.0) > LANDED_M:
+        return "landed_on"
+    if log.get("gap_m", 1.0) <= max(min(pose["w_close"], pose["w_open"]), 0.0) + SQUEEZE_M:
+        return "not_squeezed"
     return "slipped"
 
 
@@ -207,7 +221,7 @@ def model_name(body):
     return gen_scenes.SOURCES.get(body, (str(body),))[0]
 
 
-CAUSES = ("no_grasp", "off_object", "too_wide", "missed_target", "slipped")
+CAUSES = ("no_grasp", "off_object", "too_wide", "missed_target", "landed_on", "not_squeezed", "slipped")
 
 
 def run_scene(args, method, kind, idx, n, spread, seed):
@@ -257,7 +271,8 @@ def run_scene(args, method, kind, idx, n, spread, seed):
         outcome = f"failure: {cause}" if cause else "success"
         log_rounds.append({"outcome": cause or "success", "target": model_name(target) if target is not None else None,
                            "closed_on": [model_name(b) for b in log.get("closed_on", [])],
-                           **({"w_open_mm": round(1000 * pose["w_open"], 1), "w_close_mm": round(1000 * pose["w_close"], 1)} if pose else {})})
+                           **({"w_open_mm": round(1000 * pose["w_open"], 1), "w_close_mm": round(1000 * pose["w_close"], 1),
+                              "stopped_above_mm": round(1000 * log["stopped_above_m"], 1), "gap_mm": round(1000 * log["gap_m"], 1)} if pose else {})})
         print(f"  {method} {kind} {idx}: round {rounds} {outcome} ({len(bodies)} left)", file=sys.stderr, flush=True)
     return {"scene": f"{kind}_{idx:02d}", "objects": start, "successes": sg, "failures": fg, "no_grasp": causes["no_grasp"], "cleared": sg,
             "causes": causes, "rounds": log_rounds, "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}

@@ -71,9 +71,17 @@ class Gripper:
         return {c[2] for c in p.getContactPoints(bodyA=self.body) if c[3] in (0, 1)}
 
 
+def pad_gap(grip):
+    """The gap in metres between the fingers' inner faces now."""
+    return p.getJointState(grip.body, 0)[0] - p.getJointState(grip.body, 1)[0] - FINGER_T
+
+
 def execute(grip, bodies, pose, log=None):
     """Approach, close, lift 15 cm, hold 1 s; returns the lifted object or None. With a `log`
-    dict, records in it `closed_on`: the bodies the fingers touch once closed, before the lift."""
+    dict, records in it `closed_on` (the bodies the fingers touch once closed, before the lift),
+    `stopped_above_m` (how far above the grasp height the palm stopped on the way down: an opening
+    too narrow lands the fingers on the object) and `gap_m` (the gap between the pads once closed:
+    at w_close, they reached their target and squeeze nothing)."""
     x, y, z = pose["xyz"]
     yaw, w_open, w_close = pose["yaw"], min(max(pose["w_open"], 0.01), STROKE), pose["w_close"]
     tip = grip.tip_offset()
@@ -85,12 +93,15 @@ def execute(grip, bodies, pose, log=None):
     for _ in range(20):
         p.stepSimulation()
     grip.move(above, at, 0.6)
+    if log is not None:
+        log["stopped_above_m"] = p.getBasePositionAndOrientation(grip.body)[0][2] - at[2]
     # Force-limited close, no further than w_close.
     grip.hold_fingers(max(min(w_close, w_open), 0.0), force=FINGER_FORCE)
     for _ in range(int(0.6 * HZ)):
         p.stepSimulation()
     if log is not None:
         log["closed_on"] = sorted(grip.contacts() & set(bodies))
+        log["gap_m"] = pad_gap(grip)
     start_z = {b: p.getBasePositionAndOrientation(b)[0][2] for b in bodies}
     lifted = [at[0], at[1], at[2] + 0.15]
     grip.move(at, lifted, 1.0)
