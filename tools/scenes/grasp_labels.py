@@ -362,8 +362,13 @@ class ShakeGripper(Gripper):
         return super().contacts()
 
 
+MAX_EXTENT_M = 1.0   # a settled body larger than this blew up in the simulation
+
+
 def label_pose(model, pos, orn, args, rng):
-    """Labels one stable pose: settles the model there, samples and executes candidates."""
+    """Labels one stable pose: settles the model there, samples and executes candidates; None
+    when the body does not settle into something measurable (its bounding box not finite or
+    over MAX_EXTENT_M, or no ray from above hits it: the simulation blew up or lost it)."""
     t0 = time.time()
     new_world()
     body = load_model(model, (0, 0, pos[2] + 0.002), orn)
@@ -372,7 +377,12 @@ def label_pose(model, pos, orn, args, rng):
     p.resetBasePositionAndOrientation(body, [0, 0, pos_s[2]], orn_s)
     p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
     p.performCollisionDetection()    # the broadphase learns the reset pose before the ray casts
+    lo, hi = p.getAABB(body)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and max(np.subtract(hi, lo)) < MAX_EXTENT_M):
+        return None
     hm = HeightMap(body, args.res)
+    if not hm.obj.any():
+        return None
     cands, skipped = sample_candidates(hm, args.candidates, rng, args.margin)
     grip = ShakeGripper()
     grip.amp, grip.target = args.shake, body
@@ -406,13 +416,17 @@ def label_model(model, args):
     poses = [q for q in poses if q[2] >= args.min_freq]
     if args.max_poses:
         poses = poses[:args.max_poses]
-    out = []
+    out, unsettled = [], 0
     for pos, orn, freq, count in poses:
         rec = label_pose(model, pos, orn, args, rng)
+        if rec is None:
+            unsettled += 1
+            print(f"  {model['key']}: a stable pose (frequency {freq:.2f}) did not settle again; left unlabelled", flush=True)
+            continue
         rec["frequency"], rec["drops"] = round(freq, 4), count
         out.append(rec)
     return {"version": LABEL_VERSION, "model": model["key"], "kind": model["kind"], "source": model.get("path") or model.get("dims"), "split": args.split,
-            "symmetry": symmetry(model), "drops": args.drops, "settled": settled, "found": found,
+            "symmetry": symmetry(model), "drops": args.drops, "settled": settled, "found": found, "unsettled": unsettled,
             "candidates": sum(r["candidates"] for r in out), "successes": sum(r["successes"] for r in out),
             "too_wide": sum(r["too_wide"] for r in out), "seconds": round(time.time() - t0, 2),
             "settings": {k: getattr(args, k) for k in ("candidates", "pose_tol", "res", "margin", "pos_noise", "yaw_noise", "shake",

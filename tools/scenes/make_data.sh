@@ -4,14 +4,18 @@
 # all its scenes is left alone; an unfinished one is written again (the same seed, the same scenes),
 # its generator's output in data/NAME.log; each new one gets provenance.json (tools/provenance.py).
 #
-#   bash tools/scenes/make_data.sh [eval] [labels] [grasp-train]    # default: eval labels
+#   bash tools/scenes/make_data.sh [eval] [labels] [grasp-train] [grasp-train-c04]    # default: eval labels
 #
 #   eval         the test split and the five validation splits (data/test, data/val, data/real_val,
 #                data/val2, data/real_val2, data/real_val3), about 6 minutes on one core
 #   labels       the executed grasp labels, unpacked from tools/scenes/assets/grasp_labels.tar.gz
-#                into data/grasp_labels (seconds; tools/scenes/grasp_labels.py makes them anew)
+#                into data/grasp_labels (fingers closed fully) and from grasp_labels_c04.tar.gz into
+#                data/grasp_labels_c04 (fingers closed to 0.4 x the opening, as the cascade's
+#                closing width; more models); seconds; tools/scenes/grasp_labels.py makes them anew
 #   grasp-train  the scenes with executed labels (data/train_exec_a, data/train_exec_b,
 #                data/test_exec; needs the labels), about 10 minutes
+#   grasp-train-c04  the same from the 0.4-closing labels (data/train_exec_c04_a, _b, _c,
+#                data/test_exec_c04), about 14 minutes
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PY=${PYTHON:-.venv/bin/python}
@@ -49,8 +53,10 @@ for part in "${parts[@]}"; do
         ;;
     labels)
         mkdir -p data
-        tar xzf tools/scenes/assets/grasp_labels.tar.gz -C data
-        echo "make_data: data/grasp_labels ($(ls data/grasp_labels/train | wc -l) train, $(ls data/grasp_labels/test | wc -l) test models)"
+        for cache in grasp_labels grasp_labels_c04; do
+            tar xzf tools/scenes/assets/$cache.tar.gz -C data
+            echo "make_data: data/$cache ($(ls data/$cache/train | wc -l) train, $(ls data/$cache/test | wc -l) test models)"
+        done
         ;;
     grasp-train)
         L=(--grasp-labels data/grasp_labels --labelled-only --cloth-prob 0.25 --tray-prob 0.2)
@@ -58,8 +64,15 @@ for part in "${parts[@]}"; do
         make_split data/train_exec_b 150 --split train --seed 8001 "${L[@]}"
         make_split data/test_exec 40 --split test --seed 8100 "${L[@]}"
         ;;
+    grasp-train-c04)
+        L=(--grasp-labels data/grasp_labels_c04 --labelled-only --cloth-prob 0.25 --tray-prob 0.2)
+        make_split data/train_exec_c04_a 150 --split train --seed 8000 "${L[@]}"
+        make_split data/train_exec_c04_b 150 --split train --seed 8001 "${L[@]}"
+        make_split data/train_exec_c04_c 150 --split train --seed 8002 "${L[@]}"
+        make_split data/test_exec_c04 40 --split test --seed 8100 "${L[@]}"
+        ;;
     *)
-        echo "make_data: unknown part '$part' (eval, labels, grasp-train)" >&2
+        echo "make_data: unknown part '$part' (eval, labels, grasp-train, grasp-train-c04)" >&2
         exit 2
         ;;
     esac
