@@ -30,12 +30,13 @@ object but closed to w_close without squeezing it: a closing width too wide for 
 (they squeezed it, it did not stay).
 Seeded: the same seed gives the same scenes for every method. The scene does not change after a
 failed grasp that left the object where it was, and every method is deterministic on it, so a
-failure repeats until the scene ends; `--skip-failed` runs a robot that moves on instead.
+failure repeats until the scene ends; `--skip-failed` runs a robot that moves on instead, and
+`--min-quality Q` one that takes grasps of predicted quality below Q only when nothing else is left.
 
 Usage: .venv/bin/python -m tools.bench.clutter_bench --methods ssgd grconvnet [--light 10] [--heavy 5]
        [--out data/clutter] [--ssgd target/release/ssgd] [--grasp-weights W] [--seg-weights W]
        [--no-se-weights W] [--rgbd-weights W]
-       [--skip-failed] [--gui]
+       [--skip-failed] [--min-quality Q] [--gui]
 """
 import argparse
 import json
@@ -114,12 +115,12 @@ def in_workspace(b):
     return abs(pos[0]) < 0.3 and abs(pos[1]) < 0.24 and pos[2] > -0.05
 
 
-def first_that_fits(grasps, width_m, near_failed=lambda g: False):
+def first_that_fits(grasps, width_m, deferred=lambda g: False):
     """The robot's choice from a ranked list (SS-GD: highest object first; GR-ConvNet: best
     quality first): the first grasp whose opening the gripper can make (the labels open 1.2 x
-    the object, so up to 1.2 x the stroke), else the first; grasps `near_failed` (--skip-failed)
-    come into question only when every grasp is."""
-    grasps = [g for g in grasps if not near_failed(g)] or grasps
+    the object, so up to 1.2 x the stroke), else the first; `deferred` grasps (near a failure
+    with --skip-failed, below --min-quality) come into question only when every grasp is."""
+    grasps = [g for g in grasps if not deferred(g)] or grasps
     return next((g for g in grasps if width_m(g) <= 1.2 * STROKE), grasps[0])
 
 
@@ -148,8 +149,10 @@ def ssgd_pose(args, method, out, failed):
     r = json.load(open(f"{out}/result.json"))
     if not r["grasps"]:
         return None, r["timings_ms"]["total"], wall
-    g = first_that_fits(r["grasps"], lambda g: g["width_open_m"], lambda g: near(g["robot_xyz_m"], failed))
-    return {"xyz": g["robot_xyz_m"], "yaw": g["robot_yaw_rad"], "w_open": g["width_open_m"], "w_close": g["width_close_m"]}, r["timings_ms"]["total"], wall
+    g = first_that_fits(r["grasps"], lambda g: g["width_open_m"],
+                        lambda g: near(g["robot_xyz_m"], failed) or g["quality"] < args.min_quality)
+    return ({"xyz": g["robot_xyz_m"], "yaw": g["robot_yaw_rad"], "w_open": g["width_open_m"], "w_close": g["width_close_m"],
+             "quality": g["quality"]}, r["timings_ms"]["total"], wall)
 
 
 def grconvnet_pose(args, out, depth, failed):
@@ -168,7 +171,7 @@ def grconvnet_pose(args, out, depth, failed):
         z = d[int(g["pixel"]["y"]), int(g["pixel"]["x"])]
         return z if z > 0 else CAM_HEIGHT
     g = first_that_fits(r["grasps"], lambda g: g["width_open_px"] * z_at_peak(g) / F,
-                        lambda g: near(deproject(g["pixel"]["x"], g["pixel"]["y"], z_at_peak(g)), failed))
+                        lambda g: near(deproject(g["pixel"]["x"], g["pixel"]["y"], z_at_peak(g)), failed) or g["quality"] < args.min_quality)
     u, v = g["pixel"]["x"], g["pixel"]["y"]
     # The robot side of the baseline: median depth of the noisy map around the peak.
     win = d[max(0, int(v) - 2):int(v) + 3, max(0, int(u) - 2):int(u) + 3]
@@ -180,7 +183,8 @@ def grconvnet_pose(args, out, depth, failed):
     yaw = math.atan2(math.sin(a), math.cos(a))
     yaw = (yaw + math.pi / 2) % math.pi - math.pi / 2
     m_per_px = z / F
-    return {"xyz": list(xyz), "yaw": yaw, "w_open": g["width_open_px"] * m_per_px, "w_close": g["width_close_px"] * m_per_px}, total, wall
+    return ({"xyz": list(xyz), "yaw": yaw, "w_open": g["width_open_px"] * m_per_px, "w_close": g["width_close_px"] * m_per_px,
+             "quality": g["quality"]}, total, wall)
 
 
 def aimed_at(pose, bodies):
@@ -272,7 +276,8 @@ def run_scene(args, method, kind, idx, n, spread, seed):
         log_rounds.append({"outcome": cause or "success", "target": model_name(target) if target is not None else None,
                            "closed_on": [model_name(b) for b in log.get("closed_on", [])],
                            **({"w_open_mm": round(1000 * pose["w_open"], 1), "w_close_mm": round(1000 * pose["w_close"], 1),
-                              "stopped_above_mm": round(1000 * log["stopped_above_m"], 1), "gap_mm": round(1000 * log["gap_m"], 1)} if pose else {})})
+                              "stopped_above_mm": round(1000 * log["stopped_above_m"], 1), "gap_mm": round(1000 * log["gap_m"], 1),
+                              "quality": round(pose["quality"], 3)} if pose else {})})
         print(f"  {method} {kind} {idx}: round {rounds} {outcome} ({len(bodies)} left)", file=sys.stderr, flush=True)
     return {"scene": f"{kind}_{idx:02d}", "objects": start, "successes": sg, "failures": fg, "no_grasp": causes["no_grasp"], "cleared": sg,
             "causes": causes, "rounds": log_rounds, "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
@@ -320,6 +325,9 @@ def main():
     ap.add_argument("--skip-failed", action="store_true",
                     help="a robot that does not repeat a failure: after a failed grasp, grasps within "
                          f"{100 * SKIP_RADIUS_M:g} cm of a point that failed since the last success are taken only when nothing else is left (the paper's protocol repeats them: off by default)")
+    ap.add_argument("--min-quality", type=float, default=0.0,
+                    help="a robot that passes over weak grasps: grasps of predicted quality below this are taken only when "
+                         "every grasp is (0: none passed over, the paper's protocol)")
     ap.add_argument("--gui", action="store_true")
     args = ap.parse_args()
     p.connect(p.GUI if args.gui else p.DIRECT)
@@ -331,7 +339,8 @@ def main():
                 rows[kind].append(run_scene(args, method, kind, i, n, spread, args.seed + base + i))
                 r = rows[kind][-1]
                 print(f"{method} {r['scene']}: {r['successes']} / {r['successes'] + r['failures']} grasps, {r['cleared']} / {r['objects']} cleared", flush=True)
-        results[method] = {**{k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}, "skip_failed": args.skip_failed}
+        results[method] = {**{k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}, "skip_failed": args.skip_failed,
+                           "min_quality": args.min_quality}
         os.makedirs(args.out, exist_ok=True)
         json.dump(results, open(os.path.join(args.out, "results.json"), "w"), indent=1)
     print(f"\n{'method':<12}{'light SR (95 %)':>24}{'heavy SR (95 %)':>24}{'light clr':>11}{'heavy clr':>11}{'no grasp':>10}{'ms/decision':>13}")
