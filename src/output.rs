@@ -66,6 +66,7 @@ pub fn detections_json(d: &Detections, pose: &PoseOptions, backend: &str, adapte
             "support_plane": d.support.as_ref().map(|s| json!({ "normal": [s.normal.x, s.normal.y, s.normal.z], "camera_height_m": s.offset })),
         },
         "max_width_m": pose.max_width_m,
+        "fit_opening": pose.fit_opening,
         "dropped_over_max_width": d.dropped_over_max_width,
         "depth_holes_filled": d.depth_holes_filled,
         "timings_ms": timings_json(&d.timings_ms),

@@ -32,6 +32,7 @@ use crate::core::shapes::{MaskD, SliceAxis};
 use crate::frame::RgbdFrame;
 use crate::grasp::decode::{object_grasp, DecodeParams};
 use crate::grasp::input::crops_tensor;
+use crate::grasp::opening;
 use crate::grasp::pose::Pose;
 use crate::grasp::{ImageGrasp, DEFAULT_LAMBDA};
 use crate::models::segmentation::{Detection, SegConfig, SegmentationModel};
@@ -80,6 +81,10 @@ pub struct PoseOptions {
     /// The gripper's largest opening, metres: grasps wider than this are dropped (and counted in
     /// [`Detections::dropped_over_max_width`]). None: no limit.
     pub max_width_m: Option<f64>,
+    /// Narrow an opening whose closing width would not reach the object (wider than
+    /// [`crate::grasp::opening::CLOSE_FRACTION_OF_WIDTH`] of its width along the grasp axis on its
+    /// mask) to one that does ([`crate::grasp::opening::fit`]); false: the network's opening.
+    pub fit_opening: bool,
     /// The camera frame's name (OpenCV optical: x right, y down, z forward).
     pub camera_frame_id: String,
     /// The robot frame's name (the frame `T_robot_camera` maps into).
@@ -91,6 +96,7 @@ impl Default for PoseOptions {
         PoseOptions {
             approach_offset_m: 0.1,
             max_width_m: None,
+            fit_opening: true,
             camera_frame_id: "camera_color_optical_frame".into(),
             robot_frame_id: "base_link".into(),
         }
@@ -537,6 +543,12 @@ impl<B: Backend> Detector<B> {
             yaw += std::f64::consts::PI;
         }
         let metres_per_px = z * ((ct / intr.fx).powi(2) + (st / intr.fy).powi(2)).sqrt();
+        let chord =
+            self.opts.pose.fit_opening.then(|| opening::chord_px(&d.mask_prob, self.opts.seg.mask_thresh, w, h, &g));
+        let g = match chord.flatten() {
+            Some(chord) => opening::fit(&g, chord, (opening::MIN_CLEARANCE_M / metres_per_px) as f32, self.opts.lambda),
+            None => g,
+        };
         let camera_pose = Pose::in_camera(&pc, g.angle as f64, intr);
         let robot_pose = camera_pose.transformed(&self.opts.extrinsic);
         let offset = self.opts.pose.approach_offset_m;

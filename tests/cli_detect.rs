@@ -123,6 +123,26 @@ fn max_width_drops_the_grasps_the_gripper_cannot_open() {
 }
 
 #[test]
+fn the_opening_fit_only_narrows_and_moves_nothing() {
+    let fitted = detect_with("cpu", &["--approach-offset", "0.1"]);
+    let predicted = detect_with("cpu", &["--approach-offset", "0.1", "--opening-as-predicted"]);
+    assert_eq!((&fitted["fit_opening"], &predicted["fit_opening"]), (&Value::Bool(true), &Value::Bool(false)));
+    let (a, b) = (fitted["grasps"].as_array().unwrap(), predicted["grasps"].as_array().unwrap());
+    assert!(!a.is_empty() && a.len() == b.len(), "{fitted}\n{predicted}");
+    let mut narrowed = 0;
+    for (g, p) in a.iter().zip(b) {
+        assert_eq!(
+            (&g["object"], &g["robot_xyz_m"], &g["robot_yaw_rad"]),
+            (&p["object"], &p["robot_xyz_m"], &p["robot_yaw_rad"])
+        );
+        assert!(f(&g["width_open_m"]) <= f(&p["width_open_m"]) + 1e-12, "{g}\n{p}");
+        assert!((f(&g["width_close_m"]) - 0.4 * f(&g["width_open_m"])).abs() < 1e-9);
+        narrowed += (f(&g["width_open_m"]) < f(&p["width_open_m"])) as usize;
+    }
+    println!("{narrowed} of {} openings narrowed", a.len());
+}
+
+#[test]
 fn grasps_are_equal_on_both_backends_and_in_the_robot_frame() {
     let cpu = detect("cpu");
     let gs = cpu["grasps"].as_array().unwrap();

@@ -108,7 +108,7 @@ impl Detector {
     #[pyo3(signature = (seg_weights=None, grasp_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5,
         mask_thresh=0.5, detections=100, min_size=None, max_size=None, crop_size=224, lambda_=0.4,
         duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, raised_grasp_centres=true, plane_tolerance=0.008, min_height=0.012,
-        approach_offset=0.1, max_width=None, camera_frame_id="camera_color_optical_frame".to_string(),
+        approach_offset=0.1, max_width=None, fit_opening=true, camera_frame_id="camera_color_optical_frame".to_string(),
         robot_frame_id="base_link".to_string()))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -132,6 +132,7 @@ impl Detector {
         min_height: f64,
         approach_offset: f64,
         max_width: Option<f64>,
+        fit_opening: bool,
         camera_frame_id: String,
         robot_frame_id: String,
     ) -> PyResult<Self> {
@@ -160,8 +161,13 @@ impl Detector {
             },
             backend: BackendArgs { backend: choice },
         };
-        let pose =
-            PoseOptions { approach_offset_m: approach_offset, max_width_m: max_width, camera_frame_id, robot_frame_id };
+        let pose = PoseOptions {
+            approach_offset_m: approach_offset,
+            max_width_m: max_width,
+            fit_opening,
+            camera_frame_id,
+            robot_frame_id,
+        };
         py.allow_threads(|| {
             let seg = cascade.seg_weights.open()?;
             let grasp = cascade.grasp.open()?;

@@ -244,6 +244,8 @@ class Detector:
     the table seen through a ring),
     ``plane_tolerance`` and ``min_height`` (metres), ``approach_offset`` (pre-grasp standoff,
     metres), ``max_width`` (the gripper's largest opening, metres: wider grasps are dropped),
+    ``fit_opening`` (narrow an opening whose closing width would not reach the object; False:
+    the network's opening, the CLI's ``--opening-as-predicted``),
     ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names).
 
     A Detector is used from one thread at a time (a second thread calling :meth:`detect` while
@@ -273,6 +275,7 @@ class Detector:
         min_height: float = 0.012,
         approach_offset: float = 0.1,
         max_width: Optional[float] = None,
+        fit_opening: bool = True,
         camera_frame_id: str = "camera_color_optical_frame",
         robot_frame_id: str = "base_link",
     ):
@@ -296,6 +299,7 @@ class Detector:
             min_height=min_height,
             approach_offset=approach_offset,
             max_width=max_width,
+            fit_opening=fit_opening,
             camera_frame_id=camera_frame_id,
             robot_frame_id=robot_frame_id,
         )

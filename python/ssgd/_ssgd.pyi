@@ -28,6 +28,7 @@ class Detector:
         min_height: float = 0.012,
         approach_offset: float = 0.1,
         max_width: Optional[float] = None,
+        fit_opening: bool = True,
         camera_frame_id: str = "camera_color_optical_frame",
         robot_frame_id: str = "base_link",
     ) -> None: ...

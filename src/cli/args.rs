@@ -281,6 +281,12 @@ pub struct PoseArgs {
     /// "dropped_over_max_width"); default: no limit.
     #[arg(long, value_parser = positive::<f64>)]
     pub max_width: Option<f64>,
+    /// Keep the grasp network's opening even where its closing width (0.4 x the opening) would
+    /// stay wider than the object and never squeeze it; by default such an opening is narrowed
+    /// until the closing width is 0.8 x the object's width along the grasp axis on its mask
+    /// (leaving at least 5 mm beside each finger).
+    #[arg(long)]
+    pub opening_as_predicted: bool,
     /// The camera frame's name in the poses (OpenCV optical frame: x right, y down, z forward).
     #[arg(long, default_value = "camera_color_optical_frame")]
     pub camera_frame_id: String,
@@ -295,6 +301,7 @@ impl PoseArgs {
         PoseOptions {
             approach_offset_m: self.approach_offset,
             max_width_m: self.max_width,
+            fit_opening: !self.opening_as_predicted,
             camera_frame_id: self.camera_frame_id.clone(),
             robot_frame_id: self.robot_frame_id.clone(),
         }

@@ -12,12 +12,16 @@
 //!    hand-eye transform (`G_r`: position in camera and robot frames, yaw, widths in metres),
 //!    what the cascade returns, with the full gripper pose of [`pose::Pose`] in both frames.
 //!
+//! The cascade narrows an opening too wide to squeeze its object ([`opening::fit`], on the
+//! object's mask) before the deprojection.
+//!
 //! Beside them, for evaluation: [`rectangle::Rect`] is GR-ConvNet's `Grasp` (centre, angle,
 //! length, width; `From<&ImageGrasp>`), and [`rectangle::GraspPolygon`] its four corners with the
 //! rectangle metric's angle and IoU.
 
 pub mod decode;
 pub mod input;
+pub mod opening;
 pub mod pose;
 pub mod rectangle;
 pub mod stage;

@@ -1,0 +1,120 @@
+//! The opening fitted to the object: an opening so wide that its closing width (`λ · w_open`)
+//! stays wider than the object between the fingers never squeezes it. The fit measures the
+//! object's width along the grasp axis through the grasp centre on its mask, and narrows such an
+//! opening so that the closing width is at most [`CLOSE_FRACTION_OF_WIDTH`] of it.
+
+use super::ImageGrasp;
+
+/// The closing width a fitted opening gives, as a fraction of the object's measured width: the
+/// fingers close 20 % past the width the mask shows, so a mask a little wider than the object
+/// still squeezes it.
+pub const CLOSE_FRACTION_OF_WIDTH: f32 = 0.8;
+
+/// The least room a fitted opening leaves around a thin object, metres: 5 mm per finger, the
+/// clearance the executed grasp labels open with (`tools/scenes/grasp_labels.py --margin`).
+pub const MIN_CLEARANCE_M: f64 = 0.010;
+
+/// Mask-free samples a chord bridges (holes in a mask, a handle's gap are not its end), pixels.
+const BRIDGE_PX: f32 = 3.0;
+
+/// Sample step along the chord, pixels.
+const STEP_PX: f32 = 0.5;
+
+/// The length in pixels of the mask's chord through the centre of `g` along its opening axis
+/// (`(cos θ, -sin θ)` in image coordinates, rows growing downwards), gaps of up to
+/// [`BRIDGE_PX`] bridged; None when the centre is not on the mask. The mask is the pixels of
+/// `mask_prob` (`height * width`, row-major) above `thresh`.
+pub fn chord_px(mask_prob: &[f32], thresh: f32, width: usize, height: usize, g: &ImageGrasp) -> Option<f32> {
+    let (x, y, angle) = (g.x, g.y, g.angle);
+    let on = |px: f32, py: f32| {
+        let (c, r) = (px.round(), py.round());
+        c >= 0.0
+            && r >= 0.0
+            && (c as usize) < width
+            && (r as usize) < height
+            && mask_prob[r as usize * width + c as usize] > thresh
+    };
+    if !on(x, y) {
+        return None;
+    }
+    let (dx, dy) = (angle.cos(), -angle.sin());
+    let reach = |sign: f32| {
+        let (mut last, mut t) = (0.0f32, STEP_PX);
+        while t - last <= BRIDGE_PX && t <= (width + height) as f32 {
+            if on(x + sign * t * dx, y + sign * t * dy) {
+                last = t;
+            }
+            t += STEP_PX;
+        }
+        last
+    };
+    // One pixel for the centre sample's own extent.
+    Some(reach(1.0) + reach(-1.0) + 1.0)
+}
+
+/// `g` with its opening narrowed, where needed, so that its closing width (`lambda` of the
+/// opening) is at most [`CLOSE_FRACTION_OF_WIDTH`] of the object's width `chord` (pixels), but
+/// never below `chord + min_clearance_px` (a thin object keeps room for the fingers); `g` as it
+/// is when its opening already fits.
+pub fn fit(g: &ImageGrasp, chord: f32, min_clearance_px: f32, lambda: f32) -> ImageGrasp {
+    let limit = (CLOSE_FRACTION_OF_WIDTH * chord / lambda).max(chord + min_clearance_px);
+    if g.width_open <= limit {
+        return g.clone();
+    }
+    ImageGrasp::new(g.y, g.x, g.angle, limit, g.quality, lambda)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `w x h` mask with the columns `c0..c1` of rows `r0..r1` set.
+    fn rect(w: usize, h: usize, (c0, c1): (usize, usize), (r0, r1): (usize, usize)) -> Vec<f32> {
+        (0..w * h).map(|i| ((c0..c1).contains(&(i % w)) && (r0..r1).contains(&(i / w))) as u8 as f32).collect()
+    }
+
+    /// A grasp at column x, row y, opening axis at `angle`.
+    fn at(x: f32, y: f32, angle: f32) -> ImageGrasp {
+        ImageGrasp::new(y, x, angle, 30.0, 1.0, 0.4)
+    }
+
+    #[test]
+    fn the_chord_is_the_width_along_the_axis() {
+        // A bar 20 columns wide and 40 rows tall.
+        let m = rect(100, 80, (40, 60), (20, 60));
+        let across = chord_px(&m, 0.5, 100, 80, &at(50.0, 40.0, 0.0)).unwrap();
+        assert!((across - 20.0).abs() <= 1.0, "across {across}");
+        let along = chord_px(&m, 0.5, 100, 80, &at(50.0, 40.0, std::f32::consts::FRAC_PI_2)).unwrap();
+        assert!((along - 40.0).abs() <= 1.0, "along {along}");
+        // At 45 degrees the chord ends on the bar's side: 20 * sqrt(2).
+        let diagonal = chord_px(&m, 0.5, 100, 80, &at(50.0, 40.0, std::f32::consts::FRAC_PI_4)).unwrap();
+        assert!((diagonal - 20.0 * 2f32.sqrt()).abs() <= 1.5, "diagonal {diagonal}");
+        assert_eq!(chord_px(&m, 0.5, 100, 80, &at(10.0, 10.0, 0.0)), None, "off the mask");
+    }
+
+    #[test]
+    fn small_gaps_are_bridged_and_wide_ones_end_the_chord() {
+        let mut m = rect(100, 10, (20, 80), (0, 10));
+        for c in 49..51 {
+            m[5 * 100 + c] = 0.0; // a 2-pixel hole
+        }
+        assert!((chord_px(&m, 0.5, 100, 10, &at(30.0, 5.0, 0.0)).unwrap() - 60.0).abs() <= 1.0);
+        for c in 45..55 {
+            m[5 * 100 + c] = 0.0; // a 10-pixel gap: two parts
+        }
+        assert!((chord_px(&m, 0.5, 100, 10, &at(30.0, 5.0, 0.0)).unwrap() - 25.0).abs() <= 1.0);
+    }
+
+    #[test]
+    fn only_an_opening_too_wide_to_squeeze_is_narrowed() {
+        let g = ImageGrasp::new(40.0, 50.0, 0.3, 65.0, 0.9, 0.4);
+        // Width 27: closing 0.4 x 65 = 26 would not squeeze it; narrowed to 0.8 x 27 / 0.4 = 54.
+        let f = fit(&g, 27.0, 10.0, 0.4);
+        assert!((f.width_open - 54.0).abs() < 1e-4 && (f.width_close - 0.4 * 54.0).abs() < 1e-4);
+        assert_eq!((f.x, f.y, f.angle, f.quality, f.jaw), (g.x, g.y, g.angle, g.quality, 27.0));
+        // Width 60: 65 fits (closing 26).
+        assert_eq!(fit(&g, 60.0, 10.0, 0.4), g);
+        // Width 5: 2 x 5 = 10 leaves no room for the fingers; chord + clearance, 15, stands.
+        assert!((fit(&g, 5.0, 10.0, 0.4).width_open - 15.0).abs() < 1e-4);
+    }
+}
