@@ -132,6 +132,12 @@ def near(xyz, points):
     return any(math.hypot(xyz[0] - q[0], xyz[1] - q[1]) < SKIP_RADIUS_M for q in points)
 
 
+def deferred(args, xyz, quality, failed):
+    """Whether the robot leaves a grasp at world point `xyz` for last: near a point that failed
+    (`failed` stays empty without --skip-failed) or of predicted quality below --min-quality."""
+    return near(xyz, failed) or quality < args.min_quality
+
+
 def ssgd_pose(args, method, out, failed):
     cmd = [args.ssgd, "detect", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
            "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json"]
@@ -150,7 +156,7 @@ def ssgd_pose(args, method, out, failed):
     if not r["grasps"]:
         return None, r["timings_ms"]["total"], wall
     g = first_that_fits(r["grasps"], lambda g: g["width_open_m"],
-                        lambda g: near(g["robot_xyz_m"], failed) or g["quality"] < args.min_quality)
+                        lambda g: deferred(args, g["robot_xyz_m"], g["quality"], failed))
     return ({"xyz": g["robot_xyz_m"], "yaw": g["robot_yaw_rad"], "w_open": g["width_open_m"], "w_close": g["width_close_m"],
              "quality": g["quality"]}, r["timings_ms"]["total"], wall)
 
@@ -171,7 +177,7 @@ def grconvnet_pose(args, out, depth, failed):
         z = d[int(g["pixel"]["y"]), int(g["pixel"]["x"])]
         return z if z > 0 else CAM_HEIGHT
     g = first_that_fits(r["grasps"], lambda g: g["width_open_px"] * z_at_peak(g) / F,
-                        lambda g: near(deproject(g["pixel"]["x"], g["pixel"]["y"], z_at_peak(g)), failed) or g["quality"] < args.min_quality)
+                        lambda g: deferred(args, deproject(g["pixel"]["x"], g["pixel"]["y"], z_at_peak(g)), g["quality"], failed))
     u, v = g["pixel"]["x"], g["pixel"]["y"]
     # The robot side of the baseline: median depth of the noisy map around the peak.
     win = d[max(0, int(v) - 2):int(v) + 3, max(0, int(u) - 2):int(u) + 3]
