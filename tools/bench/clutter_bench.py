@@ -10,6 +10,10 @@ simulated parallel-jaw gripper (Robotiq 2F-85-like: 85 mm stroke, force-limited 
 from above at the grasp pose, open to w_open, close no further than w_close, lift 15 cm, hold 1 s.
 A grasp succeeds when an object is still between the fingers after the hold; it is removed. A
 scene ends when it is cleared or after 3 consecutive failures (or 2 x objects + 5 rounds).
+Objects that came to rest outside the workspace, and shapes no top-down grasp can hold where they
+lie (a box or cylinder whose every width seen from above is past the stroke less the labels' 2 x 5
+mm clearance: the paper's piles are of objects its gripper can hold), leave the world after the
+drop; `--keep-unholdable` keeps the latter, as the benchmark did before 2026-12-21.
 
 Methods (all through the ssgd CLI, CPU backend); each executes the first grasp of its ranking
 that the gripper can open (`first_that_fits`):
@@ -36,7 +40,7 @@ failure repeats until the scene ends; `--skip-failed` runs a robot that moves on
 Usage: .venv/bin/python -m tools.bench.clutter_bench --methods ssgd grconvnet [--light 10] [--heavy 5]
        [--out data/clutter] [--ssgd target/release/ssgd] [--grasp-weights W] [--seg-weights W]
        [--no-se-weights W] [--rgbd-weights W]
-       [--skip-failed] [--min-quality Q] [--gui]
+       [--skip-failed] [--min-quality Q] [--keep-unholdable] [--gui]
 """
 import argparse
 import json
@@ -92,7 +96,7 @@ def render(rng, out):
     return depth
 
 
-def build_scene(seed, n, spread):
+def build_scene(seed, n, spread, keep_unholdable=False):
     rng = np.random.default_rng(seed)
     gen_scenes.reset_world()
     p.setTimeStep(1.0 / HZ)
@@ -102,12 +106,50 @@ def build_scene(seed, n, spread):
                                   prepare=lambda b: p.changeDynamics(b, -1, lateralFriction=1.0, rollingFriction=0.001, spinningFriction=0.001))
     # Objects that came to rest outside the workspace leave the world: in view they would be
     # grasped first (the pile's highest) and count as failures, since they are not in the pile.
-    outside = [b for b in bodies if not in_workspace(b)]
+    # So do shapes that no top-down grasp of the gripper can hold where they came to rest (a box
+    # lying with every width seen from above past the stroke): the paper's piles are of objects
+    # its gripper can hold, and every method fails on these alike.
+    unholdable = [b for b in bodies if in_workspace(b) and not (keep_unholdable or holdable(b))]
+    outside = [b for b in bodies if not in_workspace(b)] + unholdable
     for b in outside:
         p.removeBody(b)
     for _ in range(HZ // 2 if outside else 0):
         p.stepSimulation()
-    return [b for b in bodies if b not in outside], rng
+    return [b for b in bodies if b not in outside], rng, len(unholdable)
+
+
+# The label generator's clearance between each finger and the object (grasp_labels --margin): an
+# object wider than the stroke less twice this gets no candidate there either.
+LABEL_MARGIN = 0.005
+
+
+def top_down_width(b):
+    """The narrowest width of primitive body `b` seen from above, metres (the least extent of its
+    outline over the horizontal directions, a parallel-jaw gripper's smallest opening onto it from
+    above); None for a mesh model, whose executed labels hold it in a stable pose."""
+    kind, dims = p.getCollisionShapeData(b, -1)[0][2:4]
+    if kind == p.GEOM_SPHERE:
+        return 2 * dims[0]
+    if kind == p.GEOM_BOX:
+        pts = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * np.array(dims) / 2
+    elif kind == p.GEOM_CYLINDER:
+        a = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+        rim = np.stack([dims[1] * np.cos(a), dims[1] * np.sin(a)], 1)
+        pts = np.concatenate([np.column_stack([rim, np.full(64, z)]) for z in (-dims[0] / 2, dims[0] / 2)])
+    else:
+        return None
+    rot = np.array(p.getMatrixFromQuaternion(p.getBasePositionAndOrientation(b)[1])).reshape(3, 3)
+    xy = (pts @ rot.T)[:, :2]
+    dirs = np.linspace(0, np.pi, 180, endpoint=False)
+    extents = xy @ np.stack([np.cos(dirs), np.sin(dirs)])
+    return float((extents.max(0) - extents.min(0)).min())
+
+
+def holdable(b):
+    """Whether some top-down grasp of the gripper could hold body `b` where it lies: its narrowest
+    width from above leaves the label generator's clearance within the stroke."""
+    w = top_down_width(b)
+    return w is None or w <= STROKE - 2 * LABEL_MARGIN
 
 
 def in_workspace(b):
@@ -238,7 +280,7 @@ def run_scene(args, method, kind, idx, n, spread, seed):
     out = os.path.join(args.out, method, f"{kind}_{idx:02d}")
     os.makedirs(out, exist_ok=True)
     camera_files(out)
-    bodies, rng = build_scene(seed, n, spread)
+    bodies, rng, unholdable = build_scene(seed, n, spread, args.keep_unholdable)
     start = len(bodies)
     grip = Gripper()
     sg = fg = consecutive = 0
@@ -285,7 +327,7 @@ def run_scene(args, method, kind, idx, n, spread, seed):
                               "stopped_above_mm": round(1000 * log["stopped_above_m"], 1), "gap_mm": round(1000 * log["gap_m"], 1),
                               "quality": round(pose["quality"], 3)} if pose else {})})
         print(f"  {method} {kind} {idx}: round {rounds} {outcome} ({len(bodies)} left)", file=sys.stderr, flush=True)
-    return {"scene": f"{kind}_{idx:02d}", "objects": start, "successes": sg, "failures": fg, "no_grasp": causes["no_grasp"], "cleared": sg,
+    return {"scene": f"{kind}_{idx:02d}", "objects": start, "unholdable_removed": unholdable, "successes": sg, "failures": fg, "no_grasp": causes["no_grasp"], "cleared": sg,
             "causes": causes, "rounds": log_rounds, "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
 
 
@@ -334,6 +376,10 @@ def main():
     ap.add_argument("--min-quality", type=float, default=0.0,
                     help="a robot that passes over weak grasps: grasps of predicted quality below this are taken only when "
                          "every grasp is (0: none passed over, the paper's protocol)")
+    ap.add_argument("--keep-unholdable", action="store_true",
+                    help="leave in the pile the shapes no top-down grasp can hold where they lie (every width from above past "
+                         "the stroke less 2 x 5 mm), as the benchmark did before 2026-12-21; by default they leave the world "
+                         "after the drop")
     ap.add_argument("--gui", action="store_true")
     args = ap.parse_args()
     p.connect(p.GUI if args.gui else p.DIRECT)
@@ -345,7 +391,7 @@ def main():
                 rows[kind].append(run_scene(args, method, kind, i, n, spread, args.seed + base + i))
                 r = rows[kind][-1]
                 print(f"{method} {r['scene']}: {r['successes']} / {r['successes'] + r['failures']} grasps, {r['cleared']} / {r['objects']} cleared", flush=True)
-        results[method] = {**{k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}, "skip_failed": args.skip_failed,
+        results[method] = {**{k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}, "skip_failed": args.skip_failed, "keep_unholdable": args.keep_unholdable,
                            "min_quality": args.min_quality}
         os.makedirs(args.out, exist_ok=True)
         json.dump(results, open(os.path.join(args.out, "results.json"), "w"), indent=1)
