@@ -53,3 +53,30 @@ fn clutter_bench_clears_a_small_scene() {
     assert!(r["ssgd"]["light"]["total"]["successes"].as_u64().unwrap() >= 1, "SS-GD held no object of the pile");
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The benchmark's test of what the gripper can hold (`holdable`): the narrowest width seen from
+/// above of boxes and cylinders in known poses, against hand-worked values.
+#[test]
+#[ignore = "needs .venv with pybullet; run by hand as above"]
+fn shapes_are_measured_from_above() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let check = r#"
+import math, pybullet as p
+from tools.bench.clutter_bench import holdable, top_down_width
+p.connect(p.DIRECT)
+def body(kind, orn, **dims):
+    col = p.createCollisionShape(kind, **dims)
+    return p.createMultiBody(baseMass=0.1, baseCollisionShapeIndex=col, baseOrientation=p.getQuaternionFromEuler(orn))
+flat = body(p.GEOM_BOX, [0, 0, 0.5], halfExtents=[0.045, 0.048, 0.015])   # 90 x 96 x 30 mm, lying flat, turned
+edge = body(p.GEOM_BOX, [math.pi / 2, 0, 0], halfExtents=[0.045, 0.048, 0.015])   # on its long edge: 30 wide
+lying = body(p.GEOM_CYLINDER, [math.pi / 2, 0, 0.3], radius=0.025, height=0.12)   # 50 mm across, lying
+standing = body(p.GEOM_CYLINDER, [0, 0, 0], radius=0.04, height=0.05)   # 80 mm across, standing
+widths = [top_down_width(b) for b in (flat, edge, lying, standing)]
+for w, want in zip(widths, (0.090, 0.030, 0.050, 0.080)):
+    assert abs(w - want) < 0.0015, (widths, want)
+assert [holdable(b) for b in (flat, edge, lying, standing)] == [False, True, True, False]
+print("widths from above (mm):", [round(1000 * w, 1) for w in widths])
+"#;
+    let status = Command::new(root.join(".venv/bin/python")).current_dir(root).args(["-c", check]).status().unwrap();
+    assert!(status.success(), "top_down_width / holdable disagree with the hand-worked widths");
+}
