@@ -543,8 +543,16 @@ impl<B: Backend> Detector<B> {
             yaw += std::f64::consts::PI;
         }
         let metres_per_px = z * ((ct / intr.fx).powi(2) + (st / intr.fy).powi(2)).sqrt();
-        let chord =
-            self.opts.pose.fit_opening.then(|| opening::chord_px(&d.mask_prob, self.opts.seg.mask_thresh, w, h, &g));
+        // The pixels within the fingers' reach: no deeper than it below the grasp point along
+        // the approach (the camera's axis, as `camera_pose`); a pixel without depth counts as
+        // its mask says.
+        let reach = z + opening::FINGER_REACH_M as f64;
+        let within = |i: usize| !(raw[i].is_finite() && raw[i] > 0.0) || raw[i] as f64 <= reach;
+        let chord = self
+            .opts
+            .pose
+            .fit_opening
+            .then(|| opening::chord_px(&d.mask_prob, self.opts.seg.mask_thresh, w, h, &g, within));
         let g = match chord.flatten() {
             Some(chord) => opening::fit(&g, chord, (opening::MIN_CLEARANCE_M / metres_per_px) as f32, self.opts.lambda),
             None => g,

@@ -283,8 +283,9 @@ pub struct PoseArgs {
     pub max_width: Option<f64>,
     /// Keep the grasp network's opening even where its closing width (0.4 x the opening) would
     /// stay wider than the object and never squeeze it; by default such an opening is narrowed
-    /// until the closing width is 0.8 x the object's width along the grasp axis on its mask
-    /// (leaving at least 5 mm beside each finger).
+    /// until the closing width is 0.8 x the object's width along the grasp axis on its mask,
+    /// within the 20 mm of depth past the grasp point where the fingertips close (leaving at
+    /// least 5 mm beside each finger).
     #[arg(long)]
     pub opening_as_predicted: bool,
     /// The camera frame's name in the poses (OpenCV optical frame: x right, y down, z forward).

@@ -1,7 +1,9 @@
 //! The opening fitted to the object: an opening so wide that its closing width (`λ · w_open`)
 //! stays wider than the object between the fingers never squeezes it. The fit measures the
-//! object's width along the grasp axis through the grasp centre on its mask, and narrows such an
-//! opening so that the closing width is at most [`CLOSE_FRACTION_OF_WIDTH`] of it.
+//! object's width along the grasp axis through the grasp centre on its mask, over the pixels
+//! within the fingers' reach below the grasp point (not the sides of a tall object that the
+//! camera sees below its top), and narrows such an opening so that the closing width is at most
+//! [`CLOSE_FRACTION_OF_WIDTH`] of it.
 
 use super::ImageGrasp;
 
@@ -14,6 +16,12 @@ pub const CLOSE_FRACTION_OF_WIDTH: f32 = 0.8;
 /// clearance the executed grasp labels open with (`tools/scenes/grasp_labels.py --margin`).
 pub const MIN_CLEARANCE_M: f64 = 0.010;
 
+/// How far past the grasp point's surface, along the approach (the camera's axis), the
+/// fingertips close, metres (the clutter benchmark's gripper: 20 mm, `tools/scenes/sim_gripper.py`):
+/// the pixels of a mask deeper than this below the grasp centre are parts of the object the
+/// fingers do not reach, such as the sides of a tall box that the camera sees beside its top.
+pub const FINGER_REACH_M: f32 = 0.02;
+
 /// Mask-free samples a chord bridges (holes in a mask, a handle's gap are not its end), pixels.
 const BRIDGE_PX: f32 = 3.0;
 
@@ -23,16 +31,24 @@ const STEP_PX: f32 = 0.5;
 /// The length in pixels of the mask's chord through the centre of `g` along its opening axis
 /// (`(cos θ, -sin θ)` in image coordinates, rows growing downwards), gaps of up to
 /// [`BRIDGE_PX`] bridged; None when the centre is not on the mask. The mask is the pixels of
-/// `mask_prob` (`height * width`, row-major) above `thresh`.
-pub fn chord_px(mask_prob: &[f32], thresh: f32, width: usize, height: usize, g: &ImageGrasp) -> Option<f32> {
+/// `mask_prob` (`height * width`, row-major) above `thresh` for whose index `within` holds (the
+/// pixels within the fingers' reach, [`FINGER_REACH_M`]).
+pub fn chord_px(
+    mask_prob: &[f32],
+    thresh: f32,
+    width: usize,
+    height: usize,
+    g: &ImageGrasp,
+    within: impl Fn(usize) -> bool,
+) -> Option<f32> {
     let (x, y, angle) = (g.x, g.y, g.angle);
     let on = |px: f32, py: f32| {
         let (c, r) = (px.round(), py.round());
-        c >= 0.0
-            && r >= 0.0
-            && (c as usize) < width
-            && (r as usize) < height
-            && mask_prob[r as usize * width + c as usize] > thresh
+        if c < 0.0 || r < 0.0 || c as usize >= width || r as usize >= height {
+            return false;
+        }
+        let i = r as usize * width + c as usize;
+        mask_prob[i] > thresh && within(i)
     };
     if !on(x, y) {
         return None;
@@ -78,18 +94,23 @@ mod tests {
         ImageGrasp::new(y, x, angle, 30.0, 1.0, 0.4)
     }
 
+    /// The chord over a flat object (every pixel within reach).
+    fn flat_chord(m: &[f32], w: usize, h: usize, g: &ImageGrasp) -> Option<f32> {
+        chord_px(m, 0.5, w, h, g, |_| true)
+    }
+
     #[test]
     fn the_chord_is_the_width_along_the_axis() {
         // A bar 20 columns wide and 40 rows tall.
         let m = rect(100, 80, (40, 60), (20, 60));
-        let across = chord_px(&m, 0.5, 100, 80, &at(50.0, 40.0, 0.0)).unwrap();
+        let across = flat_chord(&m, 100, 80, &at(50.0, 40.0, 0.0)).unwrap();
         assert!((across - 20.0).abs() <= 1.0, "across {across}");
-        let along = chord_px(&m, 0.5, 100, 80, &at(50.0, 40.0, std::f32::consts::FRAC_PI_2)).unwrap();
+        let along = flat_chord(&m, 100, 80, &at(50.0, 40.0, std::f32::consts::FRAC_PI_2)).unwrap();
         assert!((along - 40.0).abs() <= 1.0, "along {along}");
         // At 45 degrees the chord ends on the bar's side: 20 * sqrt(2).
-        let diagonal = chord_px(&m, 0.5, 100, 80, &at(50.0, 40.0, std::f32::consts::FRAC_PI_4)).unwrap();
+        let diagonal = flat_chord(&m, 100, 80, &at(50.0, 40.0, std::f32::consts::FRAC_PI_4)).unwrap();
         assert!((diagonal - 20.0 * 2f32.sqrt()).abs() <= 1.5, "diagonal {diagonal}");
-        assert_eq!(chord_px(&m, 0.5, 100, 80, &at(10.0, 10.0, 0.0)), None, "off the mask");
+        assert_eq!(flat_chord(&m, 100, 80, &at(10.0, 10.0, 0.0)), None, "off the mask");
     }
 
     #[test]
@@ -98,11 +119,27 @@ mod tests {
         for c in 49..51 {
             m[5 * 100 + c] = 0.0; // a 2-pixel hole
         }
-        assert!((chord_px(&m, 0.5, 100, 10, &at(30.0, 5.0, 0.0)).unwrap() - 60.0).abs() <= 1.0);
+        assert!((flat_chord(&m, 100, 10, &at(30.0, 5.0, 0.0)).unwrap() - 60.0).abs() <= 1.0);
         for c in 45..55 {
             m[5 * 100 + c] = 0.0; // a 10-pixel gap: two parts
         }
-        assert!((chord_px(&m, 0.5, 100, 10, &at(30.0, 5.0, 0.0)).unwrap() - 25.0).abs() <= 1.0);
+        assert!((flat_chord(&m, 100, 10, &at(30.0, 5.0, 0.0)).unwrap() - 25.0).abs() <= 1.0);
+    }
+
+    #[test]
+    fn the_sides_below_the_fingers_reach_are_not_the_width() {
+        // A box 60 mm tall seen off-axis: its top (columns 40..60, 0.60 m away) and one side the
+        // camera sees beside it (columns 60..75, 4 mm deeper a column), one mask.
+        let (w, h) = (100, 20);
+        let m = rect(w, h, (40, 75), (0, h));
+        let depth = |i: usize| match i % w {
+            c if c < 60 => 0.60,
+            c => 0.60 + 0.004 * (c - 59) as f32,
+        };
+        let g = at(50.0, 10.0, 0.0);
+        let chord = chord_px(&m, 0.5, w, h, &g, |i| depth(i) <= 0.60 + FINGER_REACH_M + 1e-6).unwrap();
+        // The top and the 20 mm of side within reach (5 columns): 25, not the mask's 35.
+        assert!((chord - 25.0).abs() <= 1.0, "chord {chord}");
     }
 
     #[test]
