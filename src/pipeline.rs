@@ -78,7 +78,9 @@ pub struct DetectorOptions {
 pub struct PoseOptions {
     /// Pre-grasp standoff along the approach axis, metres ([`RobotGrasp::pre_grasp_camera_xyz_m`]).
     pub approach_offset_m: f64,
-    /// The gripper's largest opening, metres: grasps wider than this are dropped (and counted in
+    /// The gripper's largest opening, metres: with `fit_opening`, a wider opening is narrowed to
+    /// it where the object's width on its mask, with the fit's clearance, fits within it
+    /// ([`crate::grasp::opening::within_stroke`]); grasps still wider are dropped (and counted in
     /// [`Detections::dropped_over_max_width`]). None: no limit.
     pub max_width_m: Option<f64>,
     /// Narrow an opening whose closing width would not reach the object (wider than
@@ -553,8 +555,19 @@ impl<B: Backend> Detector<B> {
             .pose
             .fit_opening
             .then(|| opening::chord_px(&d.mask_prob, self.opts.seg.mask_thresh, w, h, &g, within));
+        let clearance_px = (opening::MIN_CLEARANCE_M / metres_per_px) as f32;
         let g = match chord.flatten() {
-            Some(chord) => opening::fit(&g, chord, (opening::MIN_CLEARANCE_M / metres_per_px) as f32, self.opts.lambda),
+            Some(chord) => {
+                let g = opening::fit(&g, chord, clearance_px, self.opts.lambda);
+                match self.opts.pose.max_width_m {
+                    // A hair under the stroke, so that the round trip through pixels keeps it within.
+                    Some(max) => {
+                        let max_px = (max / metres_per_px) as f32 * (1.0 - 1e-5);
+                        opening::within_stroke(&g, chord, clearance_px, max_px, self.opts.lambda)
+                    }
+                    None => g,
+                }
+            }
             None => g,
         };
         let camera_pose = Pose::in_camera(&pc, g.angle as f64, intr);

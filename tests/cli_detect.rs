@@ -105,7 +105,8 @@ fn rotation(q: &Value) -> [[f64; 3]; 3] {
 
 #[test]
 fn max_width_drops_the_grasps_the_gripper_cannot_open() {
-    let all = detect_with("cpu", &["--approach-offset", "0.05"]);
+    // The network's openings, none narrowed to the limit: every wider one is dropped.
+    let all = detect_with("cpu", &["--approach-offset", "0.05", "--opening-as-predicted"]);
     let widths: Vec<f64> = all["grasps"].as_array().unwrap().iter().map(|g| f(&g["width_open_m"])).collect();
     assert!(widths.len() >= 2, "{all}");
     // Half the widest: at least that one is dropped.
@@ -113,13 +114,34 @@ fn max_width_drops_the_grasps_the_gripper_cannot_open() {
     assert!(limit > 0.0, "{widths:?}");
     let wider = widths.iter().filter(|&&w| w > limit).count();
     let max_width = format!("--max-width={limit}");
-    let limited = detect_with("cpu", &["--approach-offset", "0.05", &max_width]);
+    let limited = detect_with("cpu", &["--approach-offset", "0.05", "--opening-as-predicted", &max_width]);
     let kept = limited["grasps"].as_array().unwrap();
     assert_eq!(kept.len(), widths.len() - wider, "{limited}");
     assert!(kept.iter().all(|g| f(&g["width_open_m"]) <= limit));
     assert_eq!(limited["dropped_over_max_width"], wider);
     assert_eq!(f(&limited["max_width_m"]), limit);
     assert_eq!(f(&kept[0]["pre_grasp"]["approach_offset_m"]), 0.05);
+
+    // With the opening fitted, a wider grasp is either narrowed to the limit (its centre and angle
+    // kept) or dropped; none is kept wider.
+    let fitted = detect_with("cpu", &["--approach-offset", "0.05"]);
+    let limited = detect_with("cpu", &["--approach-offset", "0.05", &max_width]);
+    let (before, after) = (fitted["grasps"].as_array().unwrap(), limited["grasps"].as_array().unwrap());
+    assert_eq!(after.len() + limited["dropped_over_max_width"].as_u64().unwrap() as usize, before.len());
+    let mut narrowed = 0;
+    for g in after {
+        let w = f(&g["width_open_m"]);
+        assert!(w <= limit, "{w} > {limit}");
+        let same = before
+            .iter()
+            .find(|b| b["pixel"] == g["pixel"] && b["angle_rad"] == g["angle_rad"])
+            .expect("a grasp moved");
+        if f(&same["width_open_m"]) > limit {
+            assert!(w > limit * 0.999, "narrowed to {w}, not to the limit {limit}");
+            narrowed += 1;
+        }
+    }
+    println!("--max-width {limit}: {narrowed} narrowed to it, {} dropped", limited["dropped_over_max_width"]);
 }
 
 #[test]

@@ -243,7 +243,8 @@ class Detector:
     (the support-plane prior; the last puts grasp centres on the object's raised pixels, not on
     the table seen through a ring),
     ``plane_tolerance`` and ``min_height`` (metres), ``approach_offset`` (pre-grasp standoff,
-    metres), ``max_width`` (the gripper's largest opening, metres: wider grasps are dropped),
+    metres), ``max_width`` (the gripper's largest opening, metres: a wider opening is narrowed
+    to it where the object fits within it, else the grasp is dropped),
     ``fit_opening`` (narrow an opening whose closing width would not reach the object; False:
     the network's opening, the CLI's ``--opening-as-predicted``),
     ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names).

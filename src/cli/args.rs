@@ -277,7 +277,9 @@ pub struct PoseArgs {
     /// Pre-grasp standoff along the approach axis, metres (each grasp's "pre_grasp" position).
     #[arg(long, default_value_t = 0.1, value_parser = non_negative)]
     pub approach_offset: f64,
-    /// The gripper's largest opening, metres: wider grasps are dropped (and counted in
+    /// The gripper's largest opening, metres: a wider opening is narrowed to it where the
+    /// object's width along the grasp axis on its mask, with 5 mm beside each finger, fits within
+    /// it (not with --opening-as-predicted); grasps still wider are dropped (and counted in
     /// "dropped_over_max_width"); default: no limit.
     #[arg(long, value_parser = positive::<f64>)]
     pub max_width: Option<f64>,

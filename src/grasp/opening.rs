@@ -80,6 +80,16 @@ pub fn fit(g: &ImageGrasp, chord: f32, min_clearance_px: f32, lambda: f32) -> Im
     ImageGrasp::new(g.y, g.x, g.angle, limit, g.quality, lambda)
 }
 
+/// `g` with its opening narrowed to the gripper's largest, `max_px`, where it is wider and the
+/// object's width `chord` (pixels) with `min_clearance_px` fits within that; `g` as it is
+/// otherwise (a grasp the gripper cannot open stays, for the caller to drop).
+pub fn within_stroke(g: &ImageGrasp, chord: f32, min_clearance_px: f32, max_px: f32, lambda: f32) -> ImageGrasp {
+    if g.width_open <= max_px || chord + min_clearance_px > max_px {
+        return g.clone();
+    }
+    ImageGrasp::new(g.y, g.x, g.angle, max_px, g.quality, lambda)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -153,5 +163,18 @@ mod tests {
         assert_eq!(fit(&g, 60.0, 10.0, 0.4), g);
         // Width 5: 2 x 5 = 10 leaves no room for the fingers; chord + clearance, 15, stands.
         assert!((fit(&g, 5.0, 10.0, 0.4).width_open - 15.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn an_opening_past_the_stroke_is_narrowed_only_when_the_object_fits() {
+        let g = ImageGrasp::new(40.0, 50.0, 0.3, 100.0, 0.9, 0.4);
+        // Stroke 85: an object 70 wide with 10 of clearance fits; the opening becomes 85.
+        let n = within_stroke(&g, 70.0, 10.0, 85.0, 0.4);
+        assert!((n.width_open - 85.0).abs() < 1e-4 && (n.width_close - 34.0).abs() < 1e-4);
+        assert_eq!((n.x, n.y, n.angle, n.quality), (g.x, g.y, g.angle, g.quality));
+        // 80 + 10 does not: left as it is (for the caller to drop).
+        assert_eq!(within_stroke(&g, 80.0, 10.0, 85.0, 0.4), g);
+        // Already within the stroke: untouched.
+        assert_eq!(within_stroke(&g, 70.0, 10.0, 120.0, 0.4), g);
     }
 }

@@ -40,7 +40,7 @@ failure repeats until the scene ends; `--skip-failed` runs a robot that moves on
 Usage: .venv/bin/python -m tools.bench.clutter_bench --methods ssgd grconvnet [--light 10] [--heavy 5]
        [--out data/clutter] [--ssgd target/release/ssgd] [--grasp-weights W] [--seg-weights W]
        [--no-se-weights W] [--rgbd-weights W]
-       [--skip-failed] [--min-quality Q] [--keep-unholdable] [--gui]
+       [--skip-failed] [--min-quality Q] [--max-width M] [--keep-unholdable] [--gui]
 """
 import argparse
 import json
@@ -185,6 +185,8 @@ def ssgd_pose(args, method, out, failed):
            "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json"]
     if args.seg_weights:
         cmd += ["--seg-weights", args.seg_weights]
+    if args.max_width:
+        cmd += ["--max-width", str(args.max_width)]
     if method == "ssgd" and args.grasp_weights:
         cmd += ["--grasp-weights", args.grasp_weights]
     if method == "ssgd_no_se":
@@ -376,6 +378,9 @@ def main():
     ap.add_argument("--min-quality", type=float, default=0.0,
                     help="a robot that passes over weak grasps: grasps of predicted quality below this are taken only when "
                          "every grasp is (0: none passed over, the paper's protocol)")
+    ap.add_argument("--max-width", type=float,
+                    help="tell the ssgd methods the gripper's largest opening (`ssgd detect --max-width`; 0.085, the stroke): "
+                         "wider openings are narrowed to it where the object fits, else dropped; default: not told")
     ap.add_argument("--keep-unholdable", action="store_true",
                     help="leave in the pile the shapes no top-down grasp can hold where they lie (every width from above past "
                          "the stroke less 2 x 5 mm), as the benchmark did before 2026-12-21; by default they leave the world "
@@ -392,6 +397,7 @@ def main():
                 r = rows[kind][-1]
                 print(f"{method} {r['scene']}: {r['successes']} / {r['successes'] + r['failures']} grasps, {r['cleared']} / {r['objects']} cleared", flush=True)
         results[method] = {**{k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}, "skip_failed": args.skip_failed, "keep_unholdable": args.keep_unholdable,
+                           "max_width": args.max_width,
                            "min_quality": args.min_quality}
         os.makedirs(args.out, exist_ok=True)
         json.dump(results, open(os.path.join(args.out, "results.json"), "w"), indent=1)
