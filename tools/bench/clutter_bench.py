@@ -55,7 +55,7 @@ import pybullet as p
 from PIL import Image
 
 from tools import paths
-from tools.scenes import gen_scenes
+from tools.scenes import gen_scenes, grasp_labels
 from tools.scenes.sim_gripper import HZ, STROKE, Gripper, execute
 
 W, H, F = gen_scenes.W, gen_scenes.H, gen_scenes.F
@@ -110,17 +110,12 @@ def build_scene(seed, n, spread, keep_unholdable=False):
     # lying with every width seen from above past the stroke): the paper's piles are of objects
     # its gripper can hold, and every method fails on these alike.
     unholdable = [b for b in bodies if in_workspace(b) and not (keep_unholdable or holdable(b))]
-    outside = [b for b in bodies if not in_workspace(b)] + unholdable
-    for b in outside:
+    leaving = [b for b in bodies if not in_workspace(b)] + unholdable
+    for b in leaving:
         p.removeBody(b)
-    for _ in range(HZ // 2 if outside else 0):
+    for _ in range(HZ // 2 if leaving else 0):
         p.stepSimulation()
-    return [b for b in bodies if b not in outside], rng, len(unholdable)
-
-
-# The label generator's clearance between each finger and the object (grasp_labels --margin): an
-# object wider than the stroke less twice this gets no candidate there either.
-LABEL_MARGIN = 0.005
+    return [b for b in bodies if b not in leaving], rng, len(unholdable)
 
 
 def top_down_width(b):
@@ -147,9 +142,10 @@ def top_down_width(b):
 
 def holdable(b):
     """Whether some top-down grasp of the gripper could hold body `b` where it lies: its narrowest
-    width from above leaves the label generator's clearance within the stroke."""
+    width from above leaves the label generator's clearance within the stroke (an object wider
+    than that gets no candidate there either)."""
     w = top_down_width(b)
-    return w is None or w <= STROKE - 2 * LABEL_MARGIN
+    return w is None or w <= STROKE - 2 * grasp_labels.MARGIN
 
 
 def in_workspace(b):

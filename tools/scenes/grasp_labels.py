@@ -98,6 +98,7 @@ from tools.scenes.sim_gripper import FINGER_HALF, FINGER_T, HZ, STROKE, Gripper,
 URDFS = os.path.join(pybullet_data.getDataPath(), "random_urdfs")
 LABEL_VERSION = 2
 FIELDS = ["x", "y", "z", "yaw", "width", "jaw", "extent", "slip_m", "slip_deg"]
+MARGIN = 0.005   # default clearance between each finger and the object when open, metres
 
 
 # ---------------------------------------------------------------- models
@@ -459,7 +460,7 @@ def main():
     ap.add_argument("--max-poses", type=int, default=0, help="label at most the N most frequent stable poses (0: all)")
     ap.add_argument("--candidates", type=int, default=200, help="executed candidates per stable pose")
     ap.add_argument("--res", type=float, default=0.0015, help="height-map cell in metres")
-    ap.add_argument("--margin", type=float, default=0.005, help="clearance in metres between each finger and the object when open")
+    ap.add_argument("--margin", type=float, default=MARGIN, help="clearance in metres between each finger and the object when open")
     ap.add_argument("--pos-noise", type=float, default=0.003, help="radius in metres of the random position error of each trial")
     ap.add_argument("--yaw-noise", type=float, default=5.0, help="random yaw error of each trial, +- degrees")
     ap.add_argument("--shake", type=float, default=0.02, help="shake amplitude in metres after the hold (0: no shake)")
