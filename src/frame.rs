@@ -56,7 +56,7 @@ impl RgbdFrame {
     /// millimetres. The median is that of an even sample of at most 16,384 valid pixels.
     pub fn check_depth_units(&self) -> Result<()> {
         let step = (self.depth.len() / 16_384).max(1);
-        let mut v: Vec<f32> = self.depth.iter().step_by(step).copied().filter(|d| d.is_finite() && *d > 0.0).collect();
+        let mut v: Vec<f32> = self.depth.iter().step_by(step).copied().filter(|&d| has_depth(d)).collect();
         if v.is_empty() {
             return Err(Error::Input("the depth has no valid pixel (all zero or NaN)".into()));
         }
@@ -158,12 +158,17 @@ pub fn rgbd_image_tensor(width: usize, height: usize, rgb: &[u8], filled_depth: 
     })
 }
 
+/// Whether a depth value (metres) is a measurement: finite and positive (0, NaN and infinity
+/// are holes).
+pub fn has_depth(d: f32) -> bool {
+    d.is_finite() && d > 0.0
+}
+
 /// Fills depth holes (0, NaN or infinite) from their nearest valid neighbours, in breadth-first
 /// order from the valid pixels (each hole takes the mean of its already-known 4-neighbours).
 /// Returns the number of pixels filled; fails when the map has no valid depth at all.
 pub fn fill_depth_holes(depth: &mut [f32], width: usize, height: usize) -> Result<usize> {
-    let valid = |d: f32| d.is_finite() && d > 0.0;
-    let mut known: Vec<bool> = depth.iter().map(|&d| valid(d)).collect();
+    let mut known: Vec<bool> = depth.iter().map(|&d| has_depth(d)).collect();
     if !known.iter().any(|&k| k) {
         return Err(Error::Input("the depth map has no valid pixel (all zero or NaN)".into()));
     }
@@ -214,7 +219,7 @@ mod tests {
         let mut d = vec![1.0, 0.0, f32::NAN, 3.0, 1.0, 0.0];
         let n = fill_depth_holes(&mut d, 3, 2).unwrap();
         assert_eq!(n, 3);
-        assert!(d.iter().all(|v| v.is_finite() && *v > 0.0), "{d:?}");
+        assert!(d.iter().all(|&v| has_depth(v)), "{d:?}");
         assert_eq!(d[1], 1.0);
         assert!(fill_depth_holes(&mut [0.0, f32::NAN], 2, 1).is_err());
     }

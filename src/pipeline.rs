@@ -29,7 +29,7 @@ use crate::camera::{Extrinsic, Intrinsics};
 use crate::core::error::{Error, Result};
 use crate::core::sampling::Crop;
 use crate::core::shapes::{MaskD, SliceAxis};
-use crate::frame::RgbdFrame;
+use crate::frame::{has_depth, RgbdFrame};
 use crate::grasp::decode::{object_grasp, DecodeParams};
 use crate::grasp::input::crops_tensor;
 use crate::grasp::opening;
@@ -215,7 +215,7 @@ fn robust_depth(raw: &[f32], w: usize, h: usize, x: usize, y: usize) -> Option<f
     for yy in y.saturating_sub(2)..(y + 3).min(h) {
         for xx in x.saturating_sub(2)..(x + 3).min(w) {
             let d = raw[yy * w + xx];
-            if d.is_finite() && d > 0.0 {
+            if has_depth(d) {
                 v.push(d);
             }
         }
@@ -549,7 +549,7 @@ impl<B: Backend> Detector<B> {
         // the approach (the camera's axis, as `camera_pose`); a pixel without depth counts as
         // its mask says.
         let reach = z + opening::FINGER_REACH_M as f64;
-        let within = |i: usize| !(raw[i].is_finite() && raw[i] > 0.0) || raw[i] as f64 <= reach;
+        let within = |i: usize| !has_depth(raw[i]) || raw[i] as f64 <= reach;
         let chord = self
             .opts
             .pose

@@ -14,6 +14,7 @@
 use crate::camera::{Extrinsic, Intrinsics};
 use crate::core::sampling::four_neighbours;
 use crate::core::seeded::Uniform;
+use crate::frame::has_depth;
 use nalgebra::{Matrix3, Point3, Vector3};
 
 /// Settings of the workspace prior (on by default).
@@ -111,7 +112,7 @@ impl SupportPlane {
             .iter()
             .enumerate()
             .map(|(i, &d)| {
-                if d.is_finite() && d > 0.0 {
+                if has_depth(d) {
                     self.height(&intr.deproject((i % width) as f64, (i / width) as f64, d as f64))
                 } else {
                     f64::NAN
@@ -157,7 +158,7 @@ impl SupportPlane {
             for gx in 0..gw {
                 let (x, y) = (gx * STRIDE, gy * STRIDE);
                 let d = depth[y * width + x];
-                if d.is_finite() && d > 0.0 {
+                if has_depth(d) {
                     grid[gy * gw + gx] = Some(intr.deproject(x as f64, y as f64, d as f64));
                 }
             }
@@ -395,7 +396,7 @@ impl WorkspacePrior {
         let (mut valid, mut above) = (0usize, Vec::new());
         for (i, _) in mask.iter().enumerate().filter(|(_, &m)| m) {
             let d = depth[i];
-            if d.is_finite() && d > 0.0 {
+            if has_depth(d) {
                 valid += 1;
                 let p = intr.deproject((i % width) as f64, (i / width) as f64, d as f64);
                 if plane.height(&p) > self.min_height_m {

@@ -2,7 +2,7 @@
 //! mask images and whole RGB-D frames; writing PNGs atomically.
 
 use crate::core::error::{Error, Result};
-use crate::frame::{check_side, Mask, RgbdFrame, MAX_SIDE};
+use crate::frame::{check_side, has_depth, Mask, RgbdFrame, MAX_SIDE};
 use std::io::Cursor;
 use std::path::Path;
 
@@ -144,7 +144,7 @@ pub fn read_depth_of(depth: &Path, depth_scale: f32, size: (usize, usize), rgb: 
             depth.display()
         )));
     }
-    if !d.iter().any(|v| v.is_finite() && *v > 0.0) {
+    if !d.iter().any(|&v| has_depth(v)) {
         return Err(Error::Input(format!("depth {} has no valid pixel (all zero or NaN)", depth.display())));
     }
     Ok(d)
