@@ -403,7 +403,7 @@ def scene(idx, args, rng, coco):
 
 def scene_real(idx, args, rng, coco, world):
     """One scene of the `real` style (tools/scenes/real_world.py, real_sensor.py)."""
-    bodies, cam, light = real_world.build_scene(rng, *world, real_world.Variety(args.touch_prob, args.thin_prob))
+    bodies, cam, light = real_world.build_scene(rng, *world, real_world.Variety(args.touch_prob, args.thin_prob), args.sensor)
     rgb, depth, seg = real_world.render(cam, light)
     empty = float((seg < 0).mean())
     if empty > 0.05:
@@ -424,7 +424,7 @@ def write_scene(root, idx, rgb, depth_noisy, seg, bodies, camera, coco, check=No
     name = f"scene_{idx:05d}"
     out = os.path.join(root, f".tmp_{name}")
     os.makedirs(out, exist_ok=True)
-    inst = np.zeros((H, W), np.uint16)
+    inst = np.zeros(seg.shape, np.uint16)
     grasps = []
     cpos, cneg, epos = [], [], []
     k = 0
@@ -450,7 +450,7 @@ def write_scene(root, idx, rgb, depth_noisy, seg, bodies, camera, coco, check=No
         (cpos if ok else cneg).extend(f"{x:.2f} {y:.2f}" for x, y in rect_corners(cx, cy, ang, wo, jaw))
         coco["annotations"].append({"id": len(coco["annotations"]) + 1, "image_id": idx, "category_id": 1, "bbox": bbox,
                                     "area": int(m.sum()), "iscrowd": 0, "segmentation": rle(m)})
-    coco["images"].append({"id": idx, "file_name": f"{name}/rgb.png", "width": W, "height": H})
+    coco["images"].append({"id": idx, "file_name": f"{name}/rgb.png", "width": seg.shape[1], "height": seg.shape[0]})
     Image.fromarray(rgb).save(os.path.join(out, "rgb.png"))
     Image.fromarray(np.clip(np.round(depth_noisy * 1000), 0, 65535).astype(np.uint16)).save(os.path.join(out, "depth.png"))
     Image.fromarray(inst).save(os.path.join(out, "mask.png"))
@@ -525,7 +525,23 @@ def main():
                          "where one is drawn")
     ap.add_argument("--thin-prob", type=float, default=0.0,
                     help="real style: share of objects that are thin (pens and markers lying down, books, phones)")
+    ap.add_argument("--resolution", default="640x480", metavar="WxH",
+                    help="real style: the camera's image size; its focal length scales with the height (a RealSense at "
+                         "1280x720 has fx 900-945) unless --focal says otherwise")
+    ap.add_argument("--focal", type=float, nargs=2, metavar=("LO", "HI"),
+                    help="real style: draw fx = fy from [LO, HI] pixels (e.g. 600 640 for a wide-angle 1280x720 camera)")
     args = ap.parse_args()
+    try:
+        width, height = (int(v) for v in args.resolution.lower().split("x"))
+        if width < 64 or height < 64:
+            raise ValueError
+    except ValueError:
+        ap.error(f"--resolution {args.resolution!r}: expected WxH, both at least 64 (e.g. 1280x720)")
+    if args.focal and not 0 < args.focal[0] <= args.focal[1]:
+        ap.error(f"--focal {args.focal[0]} {args.focal[1]}: expected 0 < LO <= HI")
+    if (args.resolution != "640x480" or args.focal) and args.style != "real":
+        ap.error("--resolution and --focal are for --style real")
+    args.sensor = real_world.Sensor.at(width, height, args.focal)
     for name in ("touch_prob", "thin_prob"):
         v = getattr(args, name)
         if not 0.0 <= v <= 1.0:

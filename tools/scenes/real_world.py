@@ -13,8 +13,24 @@ import pybullet as p
 from tools.scenes import real_meshes
 from tools.scenes.real_textures import tint
 
-W, H = 640, 480
 NEAR, FAR = 0.05, 40.0
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """The colour camera's mode: image size and the range its focal length fx = fy is drawn
+    from (pixels). The default is a RealSense D4xx at 640 x 480; `at` gives the same sensor at
+    another size of the same height-to-focal ratio (1280 x 720: fx 900-945) unless told a focal
+    range (a wide-angle camera such as a Kinect at 1280 x 720 has fx near 600)."""
+    width: int = 640
+    height: int = 480
+    focal: tuple = (600.0, 630.0)
+
+    @staticmethod
+    def at(width, height, focal=None):
+        if focal is None:
+            focal = tuple(f * height / 480 for f in Sensor.focal)
+        return Sensor(width, height, tuple(focal))
 
 
 @dataclass
@@ -33,13 +49,15 @@ class Camera:
     cy: float
     azimuth: float      # direction from the look-at point towards the camera, radians
     eye: np.ndarray
+    width: int = Sensor.width
+    height: int = Sensor.height
 
     def intrinsics(self):
-        return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy, "width": W, "height": H}
+        return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy, "width": self.width, "height": self.height}
 
     def projection(self):
         """OpenGL projection of the pinhole (fx, fy, cx, cy), cx and cy in pixel-centre units."""
-        u0, v0 = self.cx + 0.5, self.cy + 0.5
+        u0, v0, W, H = self.cx + 0.5, self.cy + 0.5, self.width, self.height
         m = np.array([[2 * self.fx / W, 0, 1 - 2 * u0 / W, 0], [0, 2 * self.fy / H, 2 * v0 / H - 1, 0],
                       [0, 0, -(FAR + NEAR) / (FAR - NEAR), -2 * FAR * NEAR / (FAR - NEAR)], [0, 0, -1, 0]])
         return m.T.reshape(-1).tolist()
@@ -202,10 +220,10 @@ def furniture(rng, build, table, cam_azimuth):
         cable(rng, build, pos)
 
 
-def sample_camera(rng, target):
+def sample_camera(rng, target, sensor=Sensor()):
     """Elevation 30-90 degrees above the table plane (three in four between 35 and 70), 0.4-1.5 m
-    from a point near the pile, roll up to 10 degrees; fx = fy in 600-630 px and the principal
-    point within a few pixels of the centre. The azimuth is any, or (six in ten) within 45
+    from a point near the pile, roll up to 10 degrees; fx = fy in the sensor's focal range
+    (600-630 px at 640 x 480) and the principal point within a few pixels of the centre. The azimuth is any, or (six in ten) within 45
     degrees of looking from the table's centre out through the pile, so that the table's edge
     and the floor beyond are in view, as when someone stands at a table."""
     el = math.radians(rng.uniform(35, 70) if rng.random() < 0.75 else rng.uniform(30, 90))
@@ -218,8 +236,9 @@ def sample_camera(rng, target):
     up = up * math.cos(roll) + np.cross(-back, up) * math.sin(roll)
     eye = look + dist * back
     view = p.computeViewMatrix(list(eye), list(look), list(up))
-    f = rng.uniform(600, 630)
-    return Camera(view, f, f, (W - 1) / 2 + rng.uniform(-8, 8), (H - 1) / 2 + rng.uniform(-6, 6), az, eye)
+    f = rng.uniform(*sensor.focal)
+    W, H = sensor.width, sensor.height
+    return Camera(view, f, f, (W - 1) / 2 + rng.uniform(-8, 8), (H - 1) / 2 + rng.uniform(-6, 6), az, eye, W, H)
 
 
 def settle(steps):
@@ -366,15 +385,15 @@ def clear():
         p.removeBody(p.getBodyUniqueId(i))
 
 
-def build_scene(rng, textures, objects, meshes, variety=Variety()):
-    """A new world: returns (table-top bodies, Camera, light direction)."""
+def build_scene(rng, textures, objects, meshes, variety=Variety(), sensor=Sensor()):
+    """A new world seen by `sensor`: returns (table-top bodies, Camera, light direction)."""
     clear()
     meshes.clear()
     build = Builder(textures, meshes)
     floor(rng, build)
     table = table_body(rng, build, rng.uniform(0.3, 0.9), rng.uniform(0.25, 0.5), rng.uniform(0.45, 0.8))
     bodies, centre = pile(rng, objects, table, variety)
-    cam = sample_camera(rng, [centre[0], centre[1], table.top])
+    cam = sample_camera(rng, [centre[0], centre[1], table.top], sensor)
     walls(rng, build, cam, table)
     furniture(rng, build, table, cam.azimuth)
     return bodies, cam, sample_light(rng)
@@ -391,6 +410,7 @@ def render(cam, light):
     """(rgb uint8, optical depth in metres, body-id map) through pybullet's EGL renderer (it
     always draws shadows, ignoring getCameraImage's `shadow`, but only from its third frame on:
     see `warm_up`)."""
+    W, H = cam.width, cam.height
     _, _, rgba, zbuf, seg = p.getCameraImage(W, H, cam.view, cam.projection(), renderer=p.ER_BULLET_HARDWARE_OPENGL,
                                              lightDirection=light)
     rgb = np.asarray(rgba, np.uint8).reshape(H, W, 4)[..., :3]
@@ -401,6 +421,7 @@ def render(cam, light):
 
 def warm_up():
     """Two throw-away frames: the EGL renderer's first two have no shadows."""
+    W, H = Sensor.width, Sensor.height
     cam = Camera(p.computeViewMatrix([0, -1, 1], [0, 0, 0], [0, 0, 1]), 615.0, 615.0, (W - 1) / 2, (H - 1) / 2, 0.0, None)
     for _ in range(2):
         render(cam, [1.0, 1.0, 3.0])
