@@ -71,6 +71,10 @@ const MIN_LEVEL_GAP_M: f64 = 0.25;
 const PARALLEL_DEG: f64 = 12.0;
 /// With a hand-eye transform, a support plane's normal lies within this angle of robot +z.
 const UPRIGHT_DEG: f64 = 30.0;
+/// Without one, the camera is taken as upright to within 90 degrees of roll, looking down at the
+/// support: a support plane's normal (towards the camera) points down the image (+y) by at most
+/// this angle. The wall a camera faces, seen from above, is the plane whose normal does.
+const FACING_DOWN_DEG: f64 = 10.0;
 /// Neighbouring pixels belong to one raised patch when their depths differ by less (metres).
 const DEPTH_STEP_M: f32 = 0.015;
 /// A raised patch is already detected when the detections' masks cover this fraction of it.
@@ -143,7 +147,10 @@ impl SupportPlane {
 
     /// Fits the support plane of a depth map (metres, 0 / NaN = hole; `width * height`), or None
     /// when the depth holds no plane. With a non-identity `extrinsic`, only planes whose normal
-    /// lies within 30 degrees of robot +z are considered.
+    /// lies within 30 degrees of robot +z are considered; without one, none whose normal points
+    /// down the image by more than 10 degrees (a wall facing the camera). The support is the
+    /// plane of most points, or a parallel one at least 0.25 m nearer the camera that holds 8 % of
+    /// them (a table above the floor).
     pub fn fit(
         depth: &[f32],
         width: usize,
@@ -169,16 +176,20 @@ impl SupportPlane {
             return None;
         }
         let up = (!extrinsic.is_identity()).then(|| extrinsic.0.inverse().rotation * Vector3::z());
-        let upright = |n: &Vector3<f64>| up.is_none_or(|u| n.dot(&u) >= UPRIGHT_DEG.to_radians().cos());
-        let first = ransac(&points, tolerance, 1, &upright)?;
+        let upright = |n: &Vector3<f64>| match up {
+            Some(u) => n.dot(&u) >= UPRIGHT_DEG.to_radians().cos(),
+            None => n.y <= FACING_DOWN_DEG.to_radians().sin(),
+        };
+        let first = ransac(&points, tolerance, 1, None, &upright)?;
         let rest: Vec<(usize, Point3<f64>)> =
             points.iter().filter(|(_, p)| first.distance(p) > tolerance).copied().collect();
         let mut support = first;
-        if let Some(second) = ransac(&rest, tolerance, 2, &upright) {
-            let parallel = second.normal.dot(&first.normal).abs() >= PARALLEL_DEG.to_radians().cos();
+        // A table above the floor: the best plane parallel to the first (walls and the sides of
+        // furniture, which may hold more points, are not candidates).
+        let parallel = |n: &Vector3<f64>| upright(n) && n.dot(&first.normal).abs() >= PARALLEL_DEG.to_radians().cos();
+        if let Some(second) = ransac(&rest, tolerance, 2, Some(first.normal), &parallel) {
             let held = rest.iter().filter(|(_, p)| second.distance(p) <= tolerance).count();
-            if parallel
-                && held as f64 >= MIN_SECOND_FRACTION * points.len() as f64
+            if held as f64 >= MIN_SECOND_FRACTION * points.len() as f64
                 && second.offset < first.offset - MIN_LEVEL_GAP_M
             {
                 support = second;
@@ -237,12 +248,14 @@ impl Plane {
     }
 }
 
-/// The plane with the most points within `tolerance` (deterministic hypotheses from `seed`),
-/// refined by least squares on its inliers; only `upright` normals count.
+/// The plane with the most points within `tolerance` (deterministic hypotheses from `seed`:
+/// through three points, or of normal `normal` through one), refined by least squares on its
+/// inliers; only `upright` normals count.
 fn ransac(
     points: &[(usize, Point3<f64>)],
     tolerance: f64,
     seed: u64,
+    normal: Option<Vector3<f64>>,
     upright: &dyn Fn(&Vector3<f64>) -> bool,
 ) -> Option<Plane> {
     if points.len() < 3 {
@@ -253,8 +266,14 @@ fn ransac(
     let count = |pl: &Plane| points.iter().filter(|(_, p)| pl.distance(p) <= tolerance).count();
     let mut best: Option<(usize, Plane)> = None;
     for _ in 0..ITERATIONS {
-        let (a, b, c) = (pick(), pick(), pick());
-        let Some(pl) = Plane::through(&points[a].1, &points[b].1, &points[c].1) else { continue };
+        let hypothesis = match normal {
+            Some(n) => Some(Plane::facing_camera(n, &points[pick()].1)),
+            None => {
+                let (a, b, c) = (pick(), pick(), pick());
+                Plane::through(&points[a].1, &points[b].1, &points[c].1)
+            }
+        };
+        let Some(pl) = hypothesis else { continue };
         if !upright(&pl.normal) {
             continue;
         }
@@ -644,6 +663,38 @@ mod tests {
         }
         // The 5 cm box is raised at 4 cm, not at 6 cm.
         assert!(!plane.raised(&d, w, &intr, 0.06)[60 * w + 80] && plane.raised(&d, w, &intr, 0.04)[60 * w + 80]);
+    }
+
+    /// An upright 160 x 120 camera 1.4 m above the floor, pitched 40 degrees down, facing a wall
+    /// 1.6 m ahead, with a table top 0.75 m tall before it: wall 8256 pixels, floor 7008, table
+    /// 3936.
+    #[test]
+    fn the_table_is_the_support_not_the_wall_the_camera_faces() {
+        let (w, h) = (160, 120);
+        let intr = Intrinsics { fx: 120.0, fy: 120.0, cx: 79.5, cy: 59.5, width: w, height: h };
+        let a = 40f64.to_radians();
+        let up = Vector3::new(0.0, -a.cos(), -a.sin());
+        let ahead = Vector3::new(0.0, -a.sin(), a.cos());
+        let mut d = vec![0f32; w * h];
+        let mut counts = [0usize; 3];
+        for (i, v) in d.iter_mut().enumerate() {
+            let r = Vector3::new(((i % w) as f64 - 79.5) / 120.0, ((i / w) as f64 - 59.5) / 120.0, 1.0);
+            let mut hits = vec![(1.6 / r.dot(&ahead), 0)];
+            if r.dot(&up) < 0.0 {
+                hits.push((-1.4 / r.dot(&up), 1));
+                let t = -0.65 / r.dot(&up);
+                let p = r * t;
+                if p.x.abs() < 0.35 && (0.5..1.1).contains(&p.dot(&ahead)) {
+                    hits.push((t, 2));
+                }
+            }
+            let (t, k) = hits.into_iter().filter(|(t, _)| *t > 0.0).min_by(|a, b| a.0.total_cmp(&b.0)).expect("a hit");
+            *v = t as f32;
+            counts[k] += 1;
+        }
+        assert_eq!(counts, [8256, 7008, 3936], "wall, floor, table pixels");
+        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
+        assert!((plane.offset - 0.65).abs() < 1e-3 && plane.normal.dot(&up) > 0.9999, "{plane:?}");
     }
 
     #[test]
