@@ -52,6 +52,11 @@ pub struct DetectorOptions {
     pub seg: SegConfig,
     /// Grasp crop side (a multiple of 8).
     pub crop_size: usize,
+    /// The focal lengths the grasp network was trained at, in pixels of its crops (its weights'
+    /// `focal_px`). Given, an object's crop covers at least `crop_size x fx / fx'` frame pixels,
+    /// fx' being the camera's fx brought into this range, so that the network sees objects at
+    /// the scale it learnt on any camera; None: at least `crop_size` frame pixels.
+    pub crop_focal_px: Option<[f64; 2]>,
     /// Closing width / opening width.
     pub lambda: f32,
     /// Grasp map smoothing.
@@ -110,6 +115,7 @@ impl Default for DetectorOptions {
         DetectorOptions {
             seg: SegConfig::default(),
             crop_size: 224,
+            crop_focal_px: None,
             lambda: DEFAULT_LAMBDA,
             decode: DecodeParams::default(),
             camera: None,
@@ -119,6 +125,16 @@ impl Default for DetectorOptions {
             pose: PoseOptions::default(),
             keep_tensors: false,
         }
+    }
+}
+
+/// The least side, in frame pixels, of a grasp crop resampled to `size` pixels for a network
+/// trained at focal lengths `trained` (None: `size`) on a camera of focal length `fx`: the
+/// crop's pixels then have the trained focal length (`size` itself when `fx` is in the range).
+pub fn crop_side(size: usize, trained: Option<[f64; 2]>, fx: f64) -> usize {
+    match trained {
+        Some([lo, hi]) if fx > 0.0 => ((size as f64) * fx / fx.clamp(lo, hi)).round().max(1.0) as usize,
+        _ => size,
     }
 }
 
@@ -265,20 +281,27 @@ impl<B: Backend> Detector<B> {
         self.grasp.arch()
     }
 
-    /// Runs the cascade on one frame. Its `timings_ms` end with `total`: the whole call, the
-    /// release of its intermediate tensors included.
+    /// Runs the cascade on one frame from the detector's camera ([`DetectorOptions::camera`]).
+    /// Its `timings_ms` end with `total`: the whole call, the release of its intermediate
+    /// tensors included.
     pub fn detect(&self, frame: &RgbdFrame) -> Result<Detections> {
+        let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(frame.width, frame.height));
+        self.detect_seen_by(frame, &intr)
+    }
+
+    /// [`Self::detect`] on a frame from camera `intr` (a data set whose frames each have their
+    /// own intrinsics).
+    pub fn detect_seen_by(&self, frame: &RgbdFrame, intr: &Intrinsics) -> Result<Detections> {
         let (w, h) = (frame.width, frame.height);
         let t_all = Instant::now();
         frame.check_depth_units()?;
-        let intr = self.opts.camera.unwrap_or_else(|| Intrinsics::default_for(w, h));
         if (intr.width, intr.height) != (w, h) {
             return Err(Error::Input(format!(
                 "camera intrinsics are for {} x {}, the image is {w} x {h}",
                 intr.width, intr.height
             )));
         }
-        let mut d = self.cascade(frame, &intr)?;
+        let mut d = self.cascade(frame, intr)?;
         d.timings_ms.push(("total".to_string(), ms(t_all)));
         Ok(d)
     }
@@ -294,7 +317,7 @@ impl<B: Backend> Detector<B> {
 
         let t = Instant::now();
         let image = self.seg.image(w, h, &frame.rgb, Some(&depth))?;
-        let (seg, device_masks) = self.seg.forward_keeping_masks(b, &image, self.opts.keep_tensors)?;
+        let (seg, device_masks) = self.seg.forward_keeping_masks(b, &image, Some(intr.fx), self.opts.keep_tensors)?;
         timings.push(("segmentation".to_string(), ms(t)));
         for (k, v) in &seg.timings_ms {
             timings.push((format!("segmentation.{k}"), *v));
@@ -352,6 +375,7 @@ impl<B: Backend> Detector<B> {
         // Mask-D on the backend from the masks still there, then one batched grasp pass.
         let t = Instant::now();
         let s = self.opts.crop_size;
+        let min_side = crop_side(s, self.opts.crop_focal_px, intr.fx);
         let crops: Vec<Crop> = objects
             .iter()
             .map(|d| {
@@ -362,7 +386,7 @@ impl<B: Backend> Detector<B> {
                     (d.bbox[3].ceil() as usize).clamp(1, h) - 1,
                 ];
                 let bb = [bb[0].min(bb[2]), bb[1].min(bb[3]), bb[2], bb[3]];
-                Crop::around(bb, w, h, s)
+                Crop::around(bb, w, h, s, min_side)
             })
             .collect();
         let boxes = Tensor::new(&[objects.len(), 4], objects.iter().flat_map(|d| d.bbox).collect())?;

@@ -156,6 +156,21 @@ impl Weights {
         self.meta("ssgd.config").and_then(|c| serde_json::from_str(c).ok())
     }
 
+    /// The focal lengths the model was trained at, in pixels of its input (`ssgd.config`
+    /// `focal_px`: `[lo, hi]`, 0 < lo <= hi), if declared.
+    pub fn focal_px(&self) -> Result<Option<[f64; 2]>> {
+        let Some(v) = self.config().map(|c| c["focal_px"].clone()).filter(|v| !v.is_null()) else {
+            return Ok(None);
+        };
+        match v.as_array().map(|a| a.iter().map(serde_json::Value::as_f64).collect::<Option<Vec<f64>>>()) {
+            Some(Some(r)) if r.len() == 2 && r[0] > 0.0 && r[0] <= r[1] && r[1].is_finite() => Ok(Some([r[0], r[1]])),
+            _ => Err(Error::Weights(format!(
+                "{}: ssgd.config focal_px is {v}, expected [lo, hi] pixels with 0 < lo <= hi",
+                self.source
+            ))),
+        }
+    }
+
     /// Tensor `name` as f32 (f16 and bf16 widened).
     pub fn get(&self, name: &str) -> Result<Tensor> {
         let info = self

@@ -76,6 +76,68 @@ fn the_example_pile_gets_one_grasp_per_visible_object_each_on_its_object() {
     assert_eq!(eval["visible_objects"].as_u64().unwrap() as usize, tally.visible(MIN_VISIBLE_PX).len());
 }
 
+/// How many of the example's visible objects a detect result grasps, and its grasps off every
+/// object and second grasps, on the instance ids `ids` of its `w`-wide frame.
+fn tally(result: &Value, ids: &[u32], w: usize) -> (usize, usize, usize) {
+    let centres: Vec<(f32, f32)> = result["grasps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| (g["pixel"]["x"].as_f64().unwrap() as f32, g["pixel"]["y"].as_f64().unwrap() as f32))
+        .collect();
+    let t = SceneGrasps::new(ids, w, &centres);
+    (t.visible_grasped(MIN_VISIBLE_PX), t.off_object(), t.duplicates())
+}
+
+/// The example seen by a 1280 x 720 camera of the same focal length (the frame padded with its
+/// edge pixels: more table around the pile; with `--no-depth-objects`, as the depth noise
+/// smeared over the padding makes raised streaks that no camera sees). By default (`--resize focal`) the segmentation sees
+/// the objects at the size it was trained at, as in the 640 x 480 frame, and every visible object
+/// gets one grasp; torchvision's sizes alone (`--resize size`) would shrink the frame to 320 x 180
+/// and the objects to half their size.
+#[test]
+fn a_wider_frame_of_the_same_camera_is_seen_at_the_trained_scale() {
+    let (px, py, w, h) = (320u32, 120u32, 1280u32, 720u32);
+    let rgb = image::open(example("rgb.png")).unwrap().to_rgb8();
+    let depth = image::open(example("depth.png")).unwrap().to_luma16();
+    let at = |x: u32, y: u32| (x.saturating_sub(px).min(639), y.saturating_sub(py).min(479));
+    let wide_rgb = image::RgbImage::from_fn(w, h, |x, y| *rgb.get_pixel(at(x, y).0, at(x, y).1));
+    let wide_depth =
+        image::ImageBuffer::<image::Luma<u16>, _>::from_fn(w, h, |x, y| *depth.get_pixel(at(x, y).0, at(x, y).1));
+    let dir = std::env::temp_dir().join(format!("ssgd-wide-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    wide_rgb.save(dir.join("rgb.png")).unwrap();
+    wide_depth.save(dir.join("depth.png")).unwrap();
+    let camera = r#"{"fx": 615.0, "fy": 615.0, "cx": 639.5, "cy": 359.5, "width": 1280, "height": 720}"#;
+    std::fs::write(dir.join("camera.json"), camera).unwrap();
+    let ids0 = ssgd::io::image::read_ids(&example("mask.png"), 640, 480).unwrap();
+    let ids: Vec<u32> = (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let inside = (px..px + 640).contains(&x) && (py..py + 480).contains(&y);
+            if inside {
+                ids0[((y - py) * 640 + x - px) as usize]
+            } else {
+                0
+            }
+        })
+        .collect();
+    let s = |n: &str| dir.join(n).to_str().unwrap().to_string();
+    let detect = |extra: &[&str]| {
+        let mut a = vec!["detect", "--backend", "cpu", "--no-depth-objects"];
+        let (r, d, c) = (s("rgb.png"), s("depth.png"), s("camera.json"));
+        a.extend(["--rgb", &r, "--depth", &d, "--camera", &c]);
+        a.extend(extra);
+        ssgd(&a)
+    };
+    let visible = SceneGrasps::new(&ids, w as usize, &[]).visible(MIN_VISIBLE_PX).len();
+    let focal = tally(&detect(&[]), &ids, w as usize);
+    let sizes = tally(&detect(&["--resize", "size"]), &ids, w as usize);
+    println!("{visible} visible objects; grasped, off, second: focal {focal:?}, sizes {sizes:?}");
+    assert_eq!(focal, (visible, 0, 0), "--resize focal: one grasp on every visible object");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// The grasps of a detect result, timings left out.
 fn grasps_of(out: &std::process::Output) -> Value {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -100,11 +100,24 @@ fn rectangle_and_closing_width_by_hand() {
 
 #[test]
 fn crops_clamp_and_scale() {
-    let c = Crop::around([10, 10, 19, 19], 640, 480, 224);
+    let c = Crop::around([10, 10, 19, 19], 640, 480, 224, 224);
     assert_eq!((c.x0, c.y0, c.scale), (0.0, 0.0, 1.0), "clamped at the top-left corner");
-    let c = Crop::around([300, 200, 339, 259], 640, 480, 224);
+    let c = Crop::around([300, 200, 339, 259], 640, 480, 224, 224);
     assert_eq!((c.x0, c.y0), (208.0, 118.0));
-    let c = Crop::around([0, 0, 447, 299], 640, 480, 224);
+    let c = Crop::around([0, 0, 447, 299], 640, 480, 224, 224);
     assert_eq!(c.scale, 2.0, "a 448-pixel object is scaled down by 2");
     assert_eq!(c.to_frame(0.0, 0.0), (c.x0 + 0.5, c.y0 + 0.5));
+    let c = Crop::around([300, 200, 339, 259], 1280, 720, 224, 336);
+    assert_eq!((c.x0, c.y0, c.scale), (152.0, 62.0, 1.5), "a 336-pixel window centred on the box, seen at 224");
+}
+
+#[test]
+fn crop_sides_follow_the_focal_length_trained_at() {
+    use ssgd::pipeline::crop_side;
+    assert_eq!(crop_side(224, None, 924.0), 224, "no declared focal length: the crop's own size");
+    for fx in [600.0, 613.0, 630.0] {
+        assert_eq!(crop_side(224, Some([600.0, 630.0]), fx), 224, "fx {fx} is in the trained range");
+    }
+    assert_eq!(crop_side(224, Some([600.0, 630.0]), 945.0), 336, "1.5 x the range's top: 1.5 x the pixels");
+    assert_eq!(crop_side(224, Some([600.0, 630.0]), 300.0), 112, "half the range's bottom: half the pixels");
 }

@@ -129,3 +129,22 @@ fn weights_must_declare_what_their_patch_embedding_reads() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `--resize focal`: a frame whose camera, resized by the sizes, falls in the weights' trained
+/// focal lengths keeps torchvision's factor; others are brought to the nearest end of the range.
+#[test]
+fn frames_are_resized_to_the_focal_lengths_trained_at() {
+    let c = SegConfig { min_size: 240, max_size: 320, focal_px: Some([300.0, 315.0]), ..SegConfig::default() };
+    for fx in [None, Some(600.0), Some(613.0), Some(630.0)] {
+        assert_eq!(c.resize_scale(480, 640, fx), 0.5, "640 x 480, fx {fx:?}: the sizes' factor");
+    }
+    // A 1280 x 720 RealSense (fx 924): the sizes shrink it 4 times, to a focal length of 231.
+    let hd = c.resize_scale(720, 1280, Some(924.0));
+    assert!((hd * 924.0 - 300.0).abs() < 1e-9, "brought up to 300 px: {hd}");
+    // A wide-angle 1280 x 720 camera (fx 600) is resized as a 640 x 480 one of fx 600 would be.
+    assert!((c.resize_scale(720, 1280, Some(600.0)) - 0.5).abs() < 1e-12);
+    // A long lens at 640 x 480 (fx 1200: 600 after the sizes) is brought down to 315.
+    assert!((c.resize_scale(480, 640, Some(1200.0)) * 1200.0 - 315.0).abs() < 1e-9);
+    let sizes = SegConfig { focal_px: None, ..c };
+    assert_eq!(sizes.resize_scale(720, 1280, Some(924.0)), 0.25, "--resize size: the sizes alone");
+}

@@ -10,7 +10,7 @@ use ssgd::backend::choice::{backend_labels, AnyBackend, BackendChoice};
 use ssgd::backend::cpu::CpuBackend;
 use ssgd::backend::gpu::GpuBackend;
 use ssgd::camera::{Extrinsic, Intrinsics};
-use ssgd::cli::args::{BackendArgs, CascadeArgs, GraspOptions, SegOptions, SegWeightsArgs, WorkspaceArgs};
+use ssgd::cli::args::{BackendArgs, CascadeArgs, GraspOptions, Resize, SegOptions, SegWeightsArgs, WorkspaceArgs};
 use ssgd::frame::RgbdFrame;
 use ssgd::models::segmentation::SegmentationModel;
 use ssgd::pipeline::{Detections, DetectorOptions, PoseOptions};
@@ -77,6 +77,14 @@ fn backend_choice(name: &str) -> PyResult<BackendChoice> {
     }
 }
 
+fn resize_rule(name: &str) -> PyResult<Resize> {
+    match name {
+        "focal" => Ok(Resize::Focal),
+        "size" => Ok(Resize::Size),
+        other => Err(PyValueError::new_err(format!("resize {other:?}: expected \"focal\" or \"size\""))),
+    }
+}
+
 /// The intrinsics of a 3 x 3 camera matrix for `width x height` images.
 fn intrinsics(k: &PyReadonlyArray2<f64>, width: usize, height: usize) -> PyResult<Intrinsics> {
     if k.shape() != [3, 3] {
@@ -106,7 +114,7 @@ fn extrinsic(t: Option<PyReadonlyArray2<f64>>) -> PyResult<Extrinsic> {
 impl Detector {
     #[new]
     #[pyo3(signature = (seg_weights=None, grasp_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5,
-        mask_thresh=0.5, detections=100, min_size=None, max_size=None, crop_size=224, lambda_=0.4,
+        mask_thresh=0.5, detections=100, resize="focal", min_size=None, max_size=None, crop_size=224, lambda_=0.4,
         duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, raised_grasp_centres=true, plane_tolerance=0.008, min_height=0.012,
         approach_offset=0.1, max_width=None, fit_opening=true, camera_frame_id="camera_color_optical_frame".to_string(),
         robot_frame_id="base_link".to_string()))]
@@ -120,6 +128,7 @@ impl Detector {
         nms_thresh: f32,
         mask_thresh: f32,
         detections: usize,
+        resize: &str,
         min_size: Option<usize>,
         max_size: Option<usize>,
         crop_size: usize,
@@ -149,7 +158,15 @@ impl Detector {
         // The CLI's argument groups, so that the checks and their messages are the CLI's.
         let cascade = CascadeArgs {
             seg_weights: SegWeightsArgs { seg_weights },
-            seg: SegOptions { min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh },
+            seg: SegOptions {
+                resize: resize_rule(resize)?,
+                min_size,
+                max_size,
+                score_thresh,
+                nms_thresh,
+                detections,
+                mask_thresh,
+            },
             grasp: GraspOptions { grasp_weights, crop_size, lambda: lambda_ },
             workspace: WorkspaceArgs {
                 no_workspace_prior: !workspace_prior,
@@ -171,7 +188,7 @@ impl Detector {
         py.allow_threads(|| {
             let seg = cascade.seg_weights.open()?;
             let grasp = cascade.grasp.open()?;
-            let opts = DetectorOptions { duplicate_overlap, pose, ..cascade.options(&seg, 0, 0, None)? };
+            let opts = DetectorOptions { duplicate_overlap, pose, ..cascade.options(&seg, &grasp, 0, 0, None)? };
             let engine = match AnyBackend::select(choice)? {
                 AnyBackend::Cpu(b) => Engine::Cpu(ssgd::pipeline::Detector::new(b, &seg, &grasp, opts)?),
                 AnyBackend::Gpu(b) => Engine::Gpu(ssgd::pipeline::Detector::new(*b, &seg, &grasp, opts)?),
@@ -315,7 +332,9 @@ fn segment<'py>(
     } else {
         None
     };
-    let seg = SegOptions { min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh };
+    // No camera here: the sizes alone.
+    let seg =
+        SegOptions { resize: Resize::Size, min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh };
     let weights = SegWeightsArgs { seg_weights };
     let (json, labels) = py
         .allow_threads(|| -> ssgd::Result<(String, Vec<u16>)> {

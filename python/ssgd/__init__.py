@@ -237,8 +237,10 @@ class Detector:
     ``seg_weights`` / ``grasp_weights``: safetensors files, or None for the shipped models (built
     into the package). ``backend``: ``"auto"`` (a hardware GPU, else the CPU), ``"gpu"`` (any
     adapter, a software one included) or ``"cpu"``. The options are the CLI's: ``score_thresh``
-    (None: the weights' own), ``nms_thresh``, ``mask_thresh``, ``detections``, ``min_size`` /
-    ``max_size`` (None: the weights' own), ``crop_size``, ``lambda_`` (closing / opening width),
+    (None: the weights' own), ``nms_thresh``, ``mask_thresh``, ``detections``, ``resize``
+    (``"focal"``: frames are scaled so that the camera's focal length, from the ``K`` given to
+    :meth:`detect`, is the one the weights were trained at; ``"size"``: by ``min_size`` /
+    ``max_size`` alone), ``min_size`` / ``max_size`` (None: the weights' own), ``crop_size``, ``lambda_`` (closing / opening width),
     ``duplicate_overlap``, ``workspace_prior``, ``depth_objects`` and ``raised_grasp_centres``
     (the support-plane prior; the last puts grasp centres on the object's raised pixels, not on
     the table seen through a ring),
@@ -264,6 +266,7 @@ class Detector:
         nms_thresh: float = 0.5,
         mask_thresh: float = 0.5,
         detections: int = 100,
+        resize: str = "focal",
         min_size: Optional[int] = None,
         max_size: Optional[int] = None,
         crop_size: int = 224,
@@ -288,6 +291,7 @@ class Detector:
             nms_thresh=nms_thresh,
             mask_thresh=mask_thresh,
             detections=detections,
+            resize=resize,
             min_size=min_size,
             max_size=max_size,
             crop_size=crop_size,

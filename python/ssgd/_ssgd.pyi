@@ -16,6 +16,7 @@ class Detector:
         nms_thresh: float = 0.5,
         mask_thresh: float = 0.5,
         detections: int = 100,
+        resize: str = "focal",
         min_size: Optional[int] = None,
         max_size: Optional[int] = None,
         crop_size: int = 224,

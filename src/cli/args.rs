@@ -22,6 +22,22 @@ pub fn weights_or_shipped(path: Option<&std::path::Path>, shipped: Shipped) -> R
     }
 }
 
+/// `--camera`: the frame's intrinsics.
+#[derive(clap::Args, Clone)]
+pub struct CameraArgs {
+    /// Intrinsics JSON {"fx","fy","cx","cy","width","height"}; default: the example scenes'
+    /// camera (fx = fy = 615 at 640 x 480) scaled to the image.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+}
+
+impl CameraArgs {
+    /// The intrinsics, read and checked (None when not given).
+    pub fn load(&self) -> Result<Option<Intrinsics>> {
+        self.camera.as_deref().map(Intrinsics::load).transpose()
+    }
+}
+
 /// `--backend`: where to run.
 #[derive(clap::Args, Clone)]
 pub struct BackendArgs {
@@ -115,9 +131,29 @@ impl SegWeightsArgs {
     }
 }
 
+/// How a frame is scaled for the networks (`--resize`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Resize {
+    /// To the focal lengths the weights were trained at (their `ssgd.config` `focal_px`), from
+    /// the camera's intrinsics: objects keep the size in pixels the networks learnt, whatever
+    /// the camera's resolution and field of view. A frame already in that range, or weights
+    /// that declare none, are resized by the sizes.
+    Focal,
+    /// By the sizes alone (torchvision's --min-size / --max-size rule), the grasp crops at the
+    /// frame's own pixels.
+    Size,
+}
+
 /// Segmentation thresholds shared by `segment`, `detect` and the cascade evaluations.
 #[derive(clap::Args, Clone)]
 pub struct SegOptions {
+    /// How frames are scaled for the segmentation and, in the cascade, the grasp crops:
+    /// `focal` brings the camera's focal length to the one the weights were trained at (a
+    /// 1280 x 720 frame is not shrunk to --max-size as a 640 x 480 one is), `size` uses the
+    /// sizes alone. Frames of the cameras the weights were trained at (fx 600-630 at 640 x 480)
+    /// come out the same either way.
+    #[arg(long, value_enum, default_value_t = Resize::Focal)]
+    pub resize: Resize,
     /// Resize so that the shorter side is this (unless the longer would pass --max-size);
     /// default: the weights' `ssgd.config` min_size, else torchvision's 800.
     #[arg(long)]
@@ -145,6 +181,7 @@ impl SegOptions {
     /// sizes the weights declare.
     pub fn detection() -> Self {
         SegOptions {
+            resize: Resize::Focal,
             min_size: None,
             max_size: None,
             score_thresh: None,
@@ -184,9 +221,14 @@ impl SegOptions {
                 return Err(Error::Input(format!("{name} {v} must be in [0, 1]")));
             }
         }
+        let focal_px = match self.resize {
+            Resize::Focal => weights.focal_px()?,
+            Resize::Size => None,
+        };
         Ok(SegConfig {
             min_size,
             max_size,
+            focal_px,
             box_score_thresh: score_thresh,
             box_nms_thresh: self.nms_thresh,
             detections_per_img: self.detections,
@@ -334,10 +376,12 @@ pub struct CascadeArgs {
 
 impl CascadeArgs {
     /// The detector options for `width x height` frames seen through `camera` (default
-    /// intrinsics when None), with the weights' declared sizes and score threshold.
+    /// intrinsics when None), with the weights' declared sizes, score threshold and focal
+    /// lengths.
     pub fn options(
         &self,
         seg: &Weights,
+        grasp: &Weights,
         width: usize,
         height: usize,
         camera: Option<Intrinsics>,
@@ -346,6 +390,10 @@ impl CascadeArgs {
             seg: self.seg.config(seg)?,
             workspace: self.workspace.prior(width, height)?,
             crop_size: self.grasp.crop_size,
+            crop_focal_px: match self.seg.resize {
+                Resize::Focal => grasp.focal_px()?,
+                Resize::Size => None,
+            },
             lambda: self.grasp.lambda,
             camera,
             ..Default::default()
@@ -353,15 +401,15 @@ impl CascadeArgs {
     }
 
     /// Opens both weight files, then the backend, and hands them to `f` with a detector built
-    /// on that backend from `opts(seg weights)`.
+    /// on that backend from `opts(seg weights, grasp weights)`.
     pub fn with_detector<T>(
         &self,
-        opts: impl FnOnce(&Weights) -> Result<DetectorOptions>,
+        opts: impl FnOnce(&Weights, &Weights) -> Result<DetectorOptions>,
         f: impl FnOnce(&dyn Cascade) -> Result<T>,
     ) -> Result<T> {
         let seg = self.seg_weights.open()?;
         let grasp = self.grasp.open()?;
-        let opts = opts(&seg)?;
+        let opts = opts(&seg, &grasp)?;
         match AnyBackend::select(self.backend.backend)? {
             AnyBackend::Cpu(b) => f(&Detector::new(b, &seg, &grasp, opts)?),
             AnyBackend::Gpu(b) => f(&Detector::new(*b, &seg, &grasp, opts)?),
@@ -371,8 +419,10 @@ impl CascadeArgs {
 
 /// A detector on whichever backend was chosen.
 pub trait Cascade {
-    /// Runs the cascade on one frame.
+    /// Runs the cascade on one frame from the detector's camera.
     fn detect(&self, frame: &RgbdFrame) -> Result<Detections>;
+    /// Runs the cascade on one frame from camera `camera`.
+    fn detect_seen_by(&self, frame: &RgbdFrame, camera: &Intrinsics) -> Result<Detections>;
     /// `"cpu"` or `"gpu"`, and the adapter name.
     fn labels(&self) -> (&'static str, String);
 }
@@ -380,6 +430,9 @@ pub trait Cascade {
 impl<B: Backend> Cascade for Detector<B> {
     fn detect(&self, frame: &RgbdFrame) -> Result<Detections> {
         Detector::detect(self, frame)
+    }
+    fn detect_seen_by(&self, frame: &RgbdFrame, camera: &Intrinsics) -> Result<Detections> {
+        Detector::detect_seen_by(self, frame, camera)
     }
     fn labels(&self) -> (&'static str, String) {
         backend_labels(self.backend())

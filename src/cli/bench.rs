@@ -2,7 +2,7 @@
 //! throughput, FLOPs and GFLOP/s, memory (host RSS, GPU buffers) and, on adapters with
 //! `TIMESTAMP_QUERY`, GPU time per kernel, on either backend.
 
-use super::args::{weights_or_shipped, BackendArgs, JsonArgs, SegOptions};
+use super::args::{weights_or_shipped, BackendArgs, CameraArgs, JsonArgs, SegOptions};
 use super::emit_json;
 use super::grasp::ModelChoice;
 use crate::backend::choice::{backend_labels, AnyBackend};
@@ -78,6 +78,9 @@ pub struct BenchArgs {
     /// Depth (16-bit PNG in mm, float TIFF or .npy in m) for `--stage all`.
     #[arg(long, default_value = "examples/scene_pile/depth.png")]
     pub depth: PathBuf,
+    /// The camera of `--rgb` / `--depth` for `--stage all`.
+    #[command(flatten)]
+    pub camera: CameraArgs,
     /// CPU threads of the CPU backend (rayon's pool; also `RAYON_NUM_THREADS`); default: all cores.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -310,8 +313,15 @@ fn time_all<B: Backend + DeviceStats>(
     let frame = crate::io::image::read_frame(&a.rgb, &a.depth, 0.001)?;
     // `ssgd detect`'s defaults: the score threshold the weights declare.
     let seg_opts = SegOptions::detection();
-    let opts =
-        || -> Result<DetectorOptions> { Ok(DetectorOptions { seg: seg_opts.config(seg)?, ..Default::default() }) };
+    let camera = a.camera.load()?;
+    let opts = || -> Result<DetectorOptions> {
+        Ok(DetectorOptions {
+            seg: seg_opts.config(seg)?,
+            crop_focal_px: grasp.focal_px()?,
+            camera,
+            ..Default::default()
+        })
+    };
     let det = Detector::new(b, seg, grasp, opts()?)?;
     let mut steps = Vec::new();
     let (mut objects, mut grasps) = (0, 0);

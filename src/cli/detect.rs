@@ -1,8 +1,8 @@
 //! `ssgd detect`: the full cascade on an RGB-D frame.
 
-use super::args::{CascadeArgs, FrameArgs, JsonArgs, PoseArgs};
+use super::args::{CameraArgs, CascadeArgs, FrameArgs, JsonArgs, PoseArgs};
 use super::{dump, emit_json};
-use crate::camera::{Extrinsic, Intrinsics};
+use crate::camera::Extrinsic;
 use crate::core::error::Result;
 use crate::io::image;
 use crate::output::detections_json;
@@ -17,10 +17,9 @@ pub struct DetectArgs {
     /// The RGB-D input.
     #[command(flatten)]
     pub frame: FrameArgs,
-    /// Intrinsics JSON {"fx","fy","cx","cy","width","height"}; default: the example scenes'
-    /// camera (fx = fy = 615 at 640 x 480) scaled to the image.
-    #[arg(long)]
-    pub camera: Option<PathBuf>,
+    /// The camera's intrinsics.
+    #[command(flatten)]
+    pub camera: CameraArgs,
     /// Hand-eye JSON: {"T_robot_camera": 4x4 row-major}, {"translation": [x, y, z],
     /// "quaternion_xyzw": [x, y, z, w]} or TF's {"translation": {x, y, z}, "rotation": {x, y, z,
     /// w}} (metres); default: identity (robot frame = camera frame).
@@ -46,11 +45,11 @@ pub struct DetectArgs {
 /// Runs `ssgd detect`.
 pub fn run(a: &DetectArgs) -> Result<()> {
     let frame = a.frame.load()?;
-    let camera = a.camera.as_deref().map(Intrinsics::load).transpose()?;
+    let camera = a.camera.load()?;
     let pose = a.pose.options();
     let extrinsic = a.extrinsic.as_deref().map(Extrinsic::load).transpose()?.unwrap_or_default();
-    let options = |seg: &Weights| {
-        let opts = a.cascade.options(seg, frame.width, frame.height, camera)?;
+    let options = |seg: &Weights, grasp: &Weights| {
+        let opts = a.cascade.options(seg, grasp, frame.width, frame.height, camera)?;
         Ok(DetectorOptions { extrinsic, pose: pose.clone(), keep_tensors: a.dump_dir.is_some(), ..opts })
     };
     let (d, (backend, adapter)) = a.cascade.with_detector(options, |det| Ok((det.detect(&frame)?, det.labels())))?;

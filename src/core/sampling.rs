@@ -124,19 +124,20 @@ pub struct Crop {
     pub x0: f32,
     /// Top row of the window in the frame.
     pub y0: f32,
-    /// Frame pixels per crop pixel (1 unless the object is larger than the crop).
+    /// Frame pixels per crop pixel (`min_side / size` of [`Crop::around`] unless the object is
+    /// larger).
     pub scale: f32,
     /// Crop side, pixels.
     pub size: usize,
 }
 
 impl Crop {
-    /// The crop of side `size` centred on `bbox` (`[x0, y0, x1, y1]` inclusive), its window
-    /// enlarged to the box's longer side when that exceeds `size`, and shifted to stay inside
-    /// the frame where the frame is large enough.
-    pub fn around(bbox: [usize; 4], frame_w: usize, frame_h: usize, size: usize) -> Self {
+    /// The crop of side `size` over a window of `min_side` frame pixels centred on `bbox`
+    /// (`[x0, y0, x1, y1]` inclusive), enlarged to the box's longer side when that exceeds
+    /// `min_side`, and shifted to stay inside the frame where the frame is large enough.
+    pub fn around(bbox: [usize; 4], frame_w: usize, frame_h: usize, size: usize, min_side: usize) -> Self {
         let (bw, bh) = (bbox[2] + 1 - bbox[0], bbox[3] + 1 - bbox[1]);
-        let side = size.max(bw).max(bh);
+        let side = min_side.max(bw).max(bh);
         let place = |lo: usize, hi: usize, extent: usize| -> f32 {
             let centre = (lo + hi + 1) as f32 / 2.0;
             let start = (centre - side as f32 / 2.0).round();

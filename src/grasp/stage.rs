@@ -110,7 +110,7 @@ impl<B: Backend> GraspStage<B> {
                 )));
             }
             let Some(bbox) = m.bbox() else { continue };
-            let crop = Crop::around(bbox, frame.width, frame.height, s);
+            let crop = Crop::around(bbox, frame.width, frame.height, s, s);
             let (rgb, depth, mut cm) = crop_frame(frame, m, &crop);
             if !cm.iter().any(|&v| v) {
                 cm.iter_mut().for_each(|v| *v = true);

@@ -37,6 +37,10 @@ pub struct SegConfig {
     pub detections_per_img: usize,
     /// Mask probability threshold for the binary masks.
     pub mask_thresh: f32,
+    /// The focal lengths the weights were trained at, in pixels of their resized input
+    /// (`ssgd.config` `focal_px`: [lo, hi]). Given a frame's focal length, the resize of
+    /// [`SegConfig::resize_scale`] brings it into this range. None: the sizes alone.
+    pub focal_px: Option<[f64; 2]>,
 }
 
 impl Default for SegConfig {
@@ -51,6 +55,23 @@ impl Default for SegConfig {
             box_nms_thresh: 0.5,
             detections_per_img: 100,
             mask_thresh: 0.5,
+            focal_px: None,
+        }
+    }
+}
+
+impl SegConfig {
+    /// The resize factor of an `h x w` frame: torchvision's (the shorter side to `min_size`
+    /// unless the longer would pass `max_size`), then, when the camera's focal length `fx` is
+    /// known and the weights declare `focal_px`, the factor that brings `fx` times it into that
+    /// range, so that objects keep the size in pixels the weights were trained on whatever the
+    /// camera's resolution and field of view (a 1280 x 720 frame is not shrunk as a 640 x 480
+    /// one would be to fit `max_size`). A frame already in the range keeps torchvision's factor.
+    pub fn resize_scale(&self, h: usize, w: usize, fx: Option<f64>) -> f64 {
+        let sizes = (self.min_size as f64 / h.min(w) as f64).min(self.max_size as f64 / h.max(w) as f64);
+        match (self.focal_px, fx) {
+            (Some([lo, hi]), Some(fx)) if fx > 0.0 => (fx * sizes).clamp(lo, hi) / fx,
+            _ => sizes,
         }
     }
 }
@@ -272,11 +293,12 @@ impl<B: Backend> SegmentationModel<B> {
     }
 
     /// `GeneralizedRCNNTransform` on the backend: `[1, C, H, W]` (RGB in [0, 1], then a
-    /// normalised depth channel that the transform leaves alone) to the normalised, resized,
-    /// zero-padded batch; returns it with the resized (unpadded) size.
-    fn transform(&self, b: &B, image: &Tensor) -> Result<(B::Tensor, (usize, usize))> {
+    /// normalised depth channel that the transform leaves alone) to the normalised, resized
+    /// ([`SegConfig::resize_scale`] for a camera of focal length `fx`), zero-padded batch;
+    /// returns it with the resized (unpadded) size.
+    fn transform(&self, b: &B, image: &Tensor, fx: Option<f64>) -> Result<(B::Tensor, (usize, usize))> {
         let (h, w) = (image.shape()[2], image.shape()[3]);
-        let scale = (self.config.min_size as f64 / h.min(w) as f64).min(self.config.max_size as f64 / h.max(w) as f64);
+        let scale = self.config.resize_scale(h, w, fx);
         let (rh, rw) = (((h as f64) * scale).floor() as usize, ((w as f64) * scale).floor() as usize);
         if rh == 0 || rw == 0 {
             return Err(Error::Input(format!("image {w} x {h} is too small to resize (scale {scale})")));
@@ -305,18 +327,20 @@ impl<B: Backend> SegmentationModel<B> {
         Ok(results)
     }
 
-    /// Runs the model on one `[1, C, H, W]` image ([`Self::image`]). `keep_fpn` also returns the
-    /// FPN maps (read back with the RPN outputs).
+    /// Runs the model on one `[1, C, H, W]` image ([`Self::image`]), resized by the sizes alone
+    /// (no camera). `keep_fpn` also returns the FPN maps (read back with the RPN outputs).
     pub fn forward(&self, b: &B, image: &Tensor, keep_fpn: bool) -> Result<SegOutput> {
-        Ok(self.forward_keeping_masks(b, image, keep_fpn)?.0)
+        Ok(self.forward_keeping_masks(b, image, None, keep_fpn)?.0)
     }
 
-    /// [`Self::forward`], also returning the `[K, 28, 28]` mask probabilities still resident on
-    /// the backend (None without detections), for building grasp inputs there.
+    /// [`Self::forward`] on a frame from a camera of focal length `fx` (pixels; None: unknown),
+    /// also returning the `[K, 28, 28]` mask probabilities still resident on the backend (None
+    /// without detections), for building grasp inputs there.
     pub fn forward_keeping_masks(
         &self,
         b: &B,
         image: &Tensor,
+        fx: Option<f64>,
         keep_fpn: bool,
     ) -> Result<(SegOutput, Option<B::Tensor>)> {
         let s = image.shape();
@@ -326,7 +350,7 @@ impl<B: Backend> SegmentationModel<B> {
         }
         let (oh, ow) = (s[2], s[3]);
         let t0 = std::time::Instant::now();
-        let (x, (rh, rw)) = self.transform(b, image)?;
+        let (x, (rh, rw)) = self.transform(b, image, fx)?;
         let padded = b.shape(&x).to_vec();
         let stages = self.backbone.forward(b, &x)?.stages;
         let feats = self.fpn_forward(b, &stages)?;

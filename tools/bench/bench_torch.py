@@ -59,7 +59,7 @@ def segment_model(args):
     """The segmentation model the weights' `ssgd.config` describes; its score threshold is
     torchvision's evaluation one (0.05, as `ssgd bench --stage segment`) except for `all`,
     which uses the declared one (as `ssgd detect`)."""
-    from tools.ref.seg_reference import build, export as export_seg
+    from tools.ref.seg_reference import build_from_config, export as export_seg
     from safetensors import safe_open
     torch.manual_seed(0)
     cfg = {"min_size": 480, "max_size": 640}
@@ -68,7 +68,7 @@ def segment_model(args):
             cfg = json.loads((f.metadata() or {}).get("ssgd.config", json.dumps(cfg)))
     declared = cfg.pop("score_thresh", 0.05)
     score_thresh = declared if args.stage == "all" else 0.05
-    model = build(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}, box_score_thresh=score_thresh)
+    model = build_from_config(cfg, box_score_thresh=score_thresh)
     model.channels = 4 if cfg.get("input") == "rgbd" else 3
     if args.seg_weights:
         model.load_state_dict(load_file(args.seg_weights), strict=False)

@@ -50,6 +50,16 @@ def build(embed_dim=96, depths=(2, 2, 6, 2), heads=(3, 6, 12, 24), window=7, fpn
                     mask_predictor=MaskRCNNPredictor(mask_layers[-1], mask_layers[-1], 2), **kwargs)
 
 
+# `ssgd.config` keys that ssgd reads and the model's constructor does not.
+DECLARED_ONLY = ("score_thresh", "focal_px")
+
+
+def build_from_config(cfg, **overrides):
+    """`build` from a weights file's `ssgd.config` (lists as tuples; its declared-only keys left out)."""
+    args = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items() if k not in DECLARED_ONLY}
+    return build(**args, **overrides)
+
+
 def export(model):
     return {k: v.detach().float().contiguous() for k, v in model.state_dict().items()
             if not k.endswith("relative_position_index") and not k.endswith("num_batches_tracked")}

@@ -23,7 +23,7 @@ from PIL import Image
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
-from tools.ref.seg_reference import build
+from tools.ref.seg_reference import build_from_config
 from tools.train.train_seg import load_scene
 
 
@@ -40,8 +40,7 @@ def main():
     with safe_open(args.weights, "pt") as f:
         meta = dict(f.metadata() or {})
     cfg = json.loads(meta["ssgd.config"])
-    build_cfg = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items() if k != "score_thresh"}
-    model = build(**build_cfg, box_score_thresh=0.05)
+    model = build_from_config(cfg, box_score_thresh=0.05)
     tensors = load_file(args.weights)
     model.load_state_dict(tensors, strict=False)
     model.eval()

@@ -27,6 +27,7 @@ from safetensors.torch import load_file, save_file
 
 from tools.ref.grasp_models import SSGDGraspNet, mask_d_input, state_dict_for_export
 from tools.ref.grasp_targets import grasp_maps, grasp_rectangle, rect_corners, rectangles_maps
+from tools.train.focal import focal_px
 
 S = 224
 
@@ -201,7 +202,8 @@ def main():
     metrics = evaluate(net.cpu(), args.test, args.rgbd)
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
     meta = {"ssgd.arch": "ssgd_grasp",
-            "ssgd.config": json.dumps({"channels": args.channels, "blocks": 5, "se": not args.no_se, "reduction": 16, "input": "rgbd" if args.rgbd else "mask_d"}),
+            "ssgd.config": json.dumps({"channels": args.channels, "blocks": 5, "se": not args.no_se, "reduction": 16, "input": "rgbd" if args.rgbd else "mask_d",
+                                       "focal_px": focal_px(train)}),
             "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "init": args.init, "loss": "smooth L1", "targets": args.targets,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     save_file(state_dict_for_export(net), args.out, metadata=meta)

@@ -30,6 +30,7 @@ from PIL import Image
 from safetensors.torch import save_file
 
 from tools.ref.seg_reference import build, depth_channel, export, fill_depth_holes, widen_patch_embedding
+from tools.train.focal import focal_px
 
 CONFIGS = {
     "small": dict(embed_dim=32, depths=(2, 2, 2, 2), heads=(1, 2, 4, 8), window=7, fpn_channels=64, representation=256,
@@ -222,7 +223,9 @@ def main():
     torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step}, args.checkpoint)
     metrics = evaluate(model, args.test, args.device, args.depth)
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
-    meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()}),
+    resized = lambda width, height: min(cfg["min_size"] / min(width, height), cfg["max_size"] / max(width, height))
+    declared = dict(cfg, focal_px=focal_px([d for group in train for d in group], resized))
+    meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in declared.items()}),
             "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter, "balance": args.balance, "depth": args.depth,
                                          "resumed_from": args.resume, "train": args.train,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}

@@ -2,6 +2,7 @@
 //! grasps land on the ground-truth objects (`mask.png`): does every visible object get one grasp,
 //! on it, and does that grasp pass the rectangle metric against the object's label?
 
+use crate::camera::Intrinsics;
 use crate::cli::args::{Cascade, CascadeArgs, JsonArgs};
 use crate::cli::{emit_json, progress};
 use crate::core::error::Result;
@@ -15,8 +16,9 @@ use std::path::{Path, PathBuf};
 /// Arguments of `ssgd eval detect`.
 #[derive(clap::Args)]
 pub struct DetectEvalArgs {
-    /// Scenes folder (`tools/scenes/gen_scenes.py` output: rgb.png, depth.png, mask.png and grasps.json
-    /// per scene; pixels are scored, so the default intrinsics serve).
+    /// Scenes folder (`tools/scenes/gen_scenes.py` output: rgb.png, depth.png, mask.png, grasps.json
+    /// and camera.json per scene; a scene without camera.json is seen through the default
+    /// intrinsics).
     pub path: PathBuf,
     /// Models, thresholds, the workspace prior and the backend (default: the shipped models and
     /// their thresholds).
@@ -37,7 +39,12 @@ fn eval_on(detector: &dyn Cascade, a: &DetectEvalArgs, list: &[PathBuf]) -> Resu
     let mut per_scene = Vec::new();
     for (i, dir) in list.iter().enumerate() {
         let frame = image::read_frame(&dir.join("rgb.png"), &dir.join("depth.png"), 0.001)?;
-        let d = detector.detect(&frame)?;
+        let camera = dir.join("camera.json");
+        let d = if camera.exists() {
+            detector.detect_seen_by(&frame, &Intrinsics::load(&camera)?)?
+        } else {
+            detector.detect(&frame)?
+        };
         let ids = image::read_ids(&dir.join("mask.png"), frame.width, frame.height)?;
         let labels = read_scene_labels(dir)?;
         let centres: Vec<(f32, f32)> = d.grasps.iter().map(|g| (g.image.x, g.image.y)).collect();
@@ -72,7 +79,9 @@ fn eval_on(detector: &dyn Cascade, a: &DetectEvalArgs, list: &[PathBuf]) -> Resu
 pub fn run(a: &DetectEvalArgs) -> Result<()> {
     let list = scene_dirs(&a.path)?;
     let (w, h) = frame_size(&list[0].join("rgb.png"))?;
-    let v = a.cascade.with_detector(|seg| a.cascade.options(seg, w, h, None), |det| eval_on(det, a, &list))?;
+    let v = a
+        .cascade
+        .with_detector(|seg, grasp| a.cascade.options(seg, grasp, w, h, None), |det| eval_on(det, a, &list))?;
     emit_json(&v, a.out.json.as_deref())
 }
 

@@ -137,8 +137,9 @@ pub fn run(a: &RealEvalArgs) -> Result<()> {
     let camera_path = a.path.join("camera.json");
     let camera = camera_path.is_file().then(|| Intrinsics::load(&camera_path)).transpose()?;
     let (w, h) = frame_size(&frames[0].rgb)?;
-    let v = a
-        .cascade
-        .with_detector(|seg| a.cascade.options(seg, w, h, camera), |det| eval_on(det, a, &frames, camera.as_ref()))?;
+    let v = a.cascade.with_detector(
+        |seg, grasp| a.cascade.options(seg, grasp, w, h, camera),
+        |det| eval_on(det, a, &frames, camera.as_ref()),
+    )?;
     emit_json(&v, a.out.json.as_deref())
 }
