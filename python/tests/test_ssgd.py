@@ -146,6 +146,26 @@ def test_bad_input_is_a_python_exception(frame, detector):
         ssgd.Detector(seg_weights="/no/such/file.safetensors", backend="cpu")
 
 
+def test_frames_of_other_cameras_are_scaled_to_the_trained_focal_length(frame, detector):
+    rgb, depth, K = frame
+    # The example's camera is one the weights were trained at: both rules give the same result.
+    by_size = ssgd.Detector(backend="cpu", resize="size")
+    assert strip_timings(by_size.detect(rgb, depth, K).to_dict()) == strip_timings(detector.detect(rgb, depth, K).to_dict())
+    # The same camera at 1280 x 720 (the frame padded with its edge pixels): the sizes alone would
+    # shrink it to 320 x 180; by default it is seen at the trained scale (tests/example_scene.rs
+    # checks each grasp against the objects' masks).
+    pad = ((120, 120), (320, 320))
+    wide_rgb, wide_depth = np.pad(rgb, pad + ((0, 0),), mode="edge"), np.pad(depth, pad, mode="edge")
+    wide_K = K.matrix().copy()
+    wide_K[0, 2] += 320
+    wide_K[1, 2] += 120
+    focal = ssgd.Detector(backend="cpu", depth_objects=False).detect(wide_rgb, wide_depth, wide_K)
+    sizes = ssgd.Detector(backend="cpu", depth_objects=False, resize="size").detect(wide_rgb, wide_depth, wide_K)
+    assert len(focal.grasps) == 10 and len(sizes.grasps) < 10, (len(focal.grasps), len(sizes.grasps))
+    with pytest.raises(ValueError, match="resize"):
+        ssgd.Detector(backend="cpu", resize="metric")
+
+
 def small(frame):
     rgb, depth, K = frame
     return np.ascontiguousarray(rgb[160:320, 240:400]), np.ascontiguousarray(depth[160:320, 240:400]), \
