@@ -4,10 +4,13 @@
 # all its scenes is left alone; an unfinished one is written again (the same seed, the same scenes),
 # its generator's output in data/NAME.log; each new one gets provenance.json (tools/provenance.py).
 #
-#   bash tools/scenes/make_data.sh [eval] [labels] [grasp-train] [grasp-train-c04]    # default: eval labels
+#   bash tools/scenes/make_data.sh [eval] [cameras] [labels] [grasp-train] [grasp-train-c04]    # default: eval labels
 #
 #   eval         the test split and the five validation splits (data/test, data/val, data/real_val,
 #                data/val2, data/real_val2, data/real_val3), about 6 minutes on one core
+#   cameras      validation splits of other cameras (data/real_val_hd: a RealSense at 1280 x 720,
+#                data/real_val_wide: a wide-angle 1280 x 720 camera, data/real_val_kinect: 640 x 480
+#                with fx 520-580), about 6 minutes
 #   labels       the executed grasp labels, unpacked from tools/scenes/assets/grasp_labels.tar.gz
 #                into data/grasp_labels (fingers closed fully) and from grasp_labels_c04.tar.gz into
 #                data/grasp_labels_c04 (fingers closed to 0.4 x the opening, as the cascade's
@@ -51,6 +54,11 @@ for part in "${parts[@]}"; do
         make_split data/real_val2 60 --style real --split test --seed 7210
         make_split data/real_val3 60 --style real --split test --seed 7220 --touch-prob 0.5 --thin-prob 0.15
         ;;
+    cameras)
+        make_split data/real_val_hd 40 --style real --split test --seed 7600 --resolution 1280x720
+        make_split data/real_val_wide 40 --style real --split test --seed 7700 --resolution 1280x720 --focal 600 640
+        make_split data/real_val_kinect 40 --style real --split test --seed 7800 --focal 520 580
+        ;;
     labels)
         mkdir -p data
         for cache in grasp_labels grasp_labels_c04; do
@@ -72,7 +80,7 @@ for part in "${parts[@]}"; do
         make_split data/test_exec_c04 40 --split test --seed 8100 "${L[@]}"
         ;;
     *)
-        echo "make_data: unknown part '$part' (eval, labels, grasp-train, grasp-train-c04)" >&2
+        echo "make_data: unknown part '$part' (eval, cameras, labels, grasp-train, grasp-train-c04)" >&2
         exit 2
         ;;
     esac
