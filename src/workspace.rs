@@ -71,9 +71,9 @@ const MIN_LEVEL_GAP_M: f64 = 0.25;
 const PARALLEL_DEG: f64 = 12.0;
 /// With a hand-eye transform, a support plane's normal lies within this angle of robot +z.
 const UPRIGHT_DEG: f64 = 30.0;
-/// Without one, the camera is taken as upright to within 90 degrees of roll, looking down at the
-/// support: a support plane's normal (towards the camera) points down the image (+y) by at most
-/// this angle. The wall a camera faces, seen from above, is the plane whose normal does.
+/// Without one, a plane whose normal (towards the camera) points down the image (+y) by more than
+/// this angle is the wall an upright camera faces, seen from above; it is the support only when
+/// no other plane holds `MIN_SECOND_FRACTION` of the points (a camera upside down).
 const FACING_DOWN_DEG: f64 = 10.0;
 /// Neighbouring pixels belong to one raised patch when their depths differ by less (metres).
 const DEPTH_STEP_M: f32 = 0.015;
@@ -147,10 +147,10 @@ impl SupportPlane {
 
     /// Fits the support plane of a depth map (metres, 0 / NaN = hole; `width * height`), or None
     /// when the depth holds no plane. With a non-identity `extrinsic`, only planes whose normal
-    /// lies within 30 degrees of robot +z are considered; without one, none whose normal points
-    /// down the image by more than 10 degrees (a wall facing the camera). The support is the
-    /// plane of most points, or a parallel one at least 0.25 m nearer the camera that holds 8 % of
-    /// them (a table above the floor).
+    /// lies within 30 degrees of robot +z are considered; without one, a plane whose normal points
+    /// down the image by more than 10 degrees (a wall facing the camera) gives way to the largest
+    /// other plane that holds 8 % of the points. The support is that plane, or a parallel one at
+    /// least 0.25 m nearer the camera that holds 8 % of them (a table above the floor).
     pub fn fit(
         depth: &[f32],
         width: usize,
@@ -176,11 +176,20 @@ impl SupportPlane {
             return None;
         }
         let up = (!extrinsic.is_identity()).then(|| extrinsic.0.inverse().rotation * Vector3::z());
-        let upright = |n: &Vector3<f64>| match up {
-            Some(u) => n.dot(&u) >= UPRIGHT_DEG.to_radians().cos(),
-            None => n.y <= FACING_DOWN_DEG.to_radians().sin(),
-        };
-        let first = ransac(&points, tolerance, 1, None, &upright)?;
+        let upright = |n: &Vector3<f64>| up.is_none_or(|u| n.dot(&u) >= UPRIGHT_DEG.to_radians().cos());
+        let held =
+            |pl: &Plane, pts: &[(usize, Point3<f64>)]| pts.iter().filter(|(_, p)| pl.distance(p) <= tolerance).count();
+        let mut first = ransac(&points, tolerance, 1, None, &upright)?;
+        let facing_down = |n: &Vector3<f64>| n.y > FACING_DOWN_DEG.to_radians().sin();
+        if up.is_none() && facing_down(&first.normal) {
+            // The wall an upright camera faces: the largest plane whose normal does not point
+            // down the image is the first instead, where one holds 8 % of the points (a camera
+            // upside down keeps its table).
+            let other = ransac(&points, tolerance, 3, None, &|n: &Vector3<f64>| !facing_down(n));
+            if let Some(o) = other.filter(|o| held(o, &points) as f64 >= MIN_SECOND_FRACTION * points.len() as f64) {
+                first = o;
+            }
+        }
         let rest: Vec<(usize, Point3<f64>)> =
             points.iter().filter(|(_, p)| first.distance(p) > tolerance).copied().collect();
         let mut support = first;
@@ -188,8 +197,7 @@ impl SupportPlane {
         // furniture, which may hold more points, are not candidates).
         let parallel = |n: &Vector3<f64>| upright(n) && n.dot(&first.normal).abs() >= PARALLEL_DEG.to_radians().cos();
         if let Some(second) = ransac(&rest, tolerance, 2, Some(first.normal), &parallel) {
-            let held = rest.iter().filter(|(_, p)| second.distance(p) <= tolerance).count();
-            if held as f64 >= MIN_SECOND_FRACTION * points.len() as f64
+            if held(&second, &rest) as f64 >= MIN_SECOND_FRACTION * points.len() as f64
                 && second.offset < first.offset - MIN_LEVEL_GAP_M
             {
                 support = second;
@@ -695,6 +703,20 @@ mod tests {
         assert_eq!(counts, [8256, 7008, 3936], "wall, floor, table pixels");
         let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
         assert!((plane.offset - 0.65).abs() < 1e-3 && plane.normal.dot(&up) > 0.9999, "{plane:?}");
+        // The camera turned upside down over the floor alone: the floor is still the support.
+        let up = Vector3::new(0.0, a.cos(), -a.sin());
+        let d: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let r = Vector3::new(((i % w) as f64 - 79.5) / 120.0, ((i / w) as f64 - 59.5) / 120.0, 1.0);
+                if r.dot(&up) < 0.0 {
+                    (-1.4 / r.dot(&up)) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
+        assert!((plane.offset - 1.4).abs() < 1e-3 && plane.normal.dot(&up) > 0.9999, "{plane:?}");
     }
 
     #[test]
