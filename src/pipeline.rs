@@ -92,6 +92,10 @@ pub struct PoseOptions {
     /// [`crate::grasp::opening::CLOSE_FRACTION_OF_WIDTH`] of its width along the grasp axis on its
     /// mask) to one that does ([`crate::grasp::opening::fit`]); false: the network's opening.
     pub fit_opening: bool,
+    /// How far past the grasp point's surface along the approach the fingertips close, metres:
+    /// the fit measures the object's width over the mask pixels no deeper than this
+    /// ([`crate::grasp::opening::FINGER_REACH_M`] by default).
+    pub finger_reach_m: f64,
     /// The camera frame's name (OpenCV optical: x right, y down, z forward).
     pub camera_frame_id: String,
     /// The robot frame's name (the frame `T_robot_camera` maps into).
@@ -104,6 +108,7 @@ impl Default for PoseOptions {
             approach_offset_m: 0.1,
             max_width_m: None,
             fit_opening: true,
+            finger_reach_m: opening::FINGER_REACH_M,
             camera_frame_id: "camera_color_optical_frame".into(),
             robot_frame_id: "base_link".into(),
         }
@@ -572,7 +577,7 @@ impl<B: Backend> Detector<B> {
         // The pixels within the fingers' reach: no deeper than it below the grasp point along
         // the approach (the camera's axis, as `camera_pose`); a pixel without depth counts as
         // its mask says.
-        let reach = z + opening::FINGER_REACH_M as f64;
+        let reach = z + self.opts.pose.finger_reach_m;
         let within = |i: usize| !has_depth(raw[i]) || raw[i] as f64 <= reach;
         let chord = self
             .opts

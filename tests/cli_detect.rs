@@ -162,6 +162,12 @@ fn the_opening_fit_only_narrows_and_moves_nothing() {
         narrowed += (f(&g["width_open_m"]) < f(&p["width_open_m"])) as usize;
     }
     println!("{narrowed} of {} openings narrowed", a.len());
+    // Fingers that reach deeper measure at least as much of the object: no opening narrows more.
+    let deeper = detect_with("cpu", &["--approach-offset", "0.1", "--finger-reach", "0.2"]);
+    for (g, d) in a.iter().zip(deeper["grasps"].as_array().unwrap()) {
+        assert_eq!(&g["object"], &d["object"]);
+        assert!(f(&d["width_open_m"]) >= f(&g["width_open_m"]) - 1e-12, "{g}\n{d}");
+    }
 }
 
 #[test]
@@ -322,6 +328,26 @@ fn bad_input_is_a_clear_error() {
     fails(&["--camera", &p("camera_other.json")], "camera intrinsics are for 640 x 480");
     fails(&["--extrinsic", &p("extrinsic_scaled.json")], "not a rigid transform");
     fails(&["--camera", &p("absent.json")], "absent.json");
+    fails(&["--finger-reach", "0"], "--finger-reach");
+    fails(&["--resize", "metric"], "--resize");
+    let bad_focal = tmp().join("focal_reversed.safetensors");
+    with_config(&model("seg_small.safetensors"), &bad_focal, |c| c["focal_px"] = serde_json::json!([315.0, 300.0]));
+    fails(&["--seg-weights", bad_focal.to_str().unwrap()], "focal_px is [315.0,300.0], expected [lo, hi]");
+}
+
+/// Writes `to`: the safetensors file `from` with its `ssgd.config` metadata edited by `edit`.
+fn with_config(from: &str, to: &Path, edit: impl FnOnce(&mut Value)) {
+    let bytes = std::fs::read(from).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let mut config: Value = serde_json::from_str(header["__metadata__"]["ssgd.config"].as_str().unwrap()).unwrap();
+    edit(&mut config);
+    header["__metadata__"]["ssgd.config"] = Value::String(config.to_string());
+    let text = header.to_string();
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend(text.as_bytes());
+    out.extend(&bytes[8 + n..]);
+    std::fs::write(to, out).unwrap();
 }
 
 #[test]

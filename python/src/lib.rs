@@ -116,7 +116,7 @@ impl Detector {
     #[pyo3(signature = (seg_weights=None, grasp_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5,
         mask_thresh=0.5, detections=100, resize="focal", min_size=None, max_size=None, crop_size=224, lambda_=0.4,
         duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, raised_grasp_centres=true, plane_tolerance=0.008, min_height=0.012,
-        approach_offset=0.1, max_width=None, fit_opening=true, camera_frame_id="camera_color_optical_frame".to_string(),
+        approach_offset=0.1, max_width=None, fit_opening=true, finger_reach=0.02, camera_frame_id="camera_color_optical_frame".to_string(),
         robot_frame_id="base_link".to_string()))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -142,6 +142,7 @@ impl Detector {
         approach_offset: f64,
         max_width: Option<f64>,
         fit_opening: bool,
+        finger_reach: f64,
         camera_frame_id: String,
         robot_frame_id: String,
     ) -> PyResult<Self> {
@@ -151,6 +152,11 @@ impl Detector {
         }
         if !(approach_offset.is_finite() && approach_offset >= 0.0) {
             return Err(PyValueError::new_err(format!("approach_offset {approach_offset} must be at or above 0 m")));
+        }
+        if !(finger_reach.is_finite() && finger_reach > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "finger_reach {finger_reach} must be a positive number of metres"
+            )));
         }
         if let Some(m) = max_width.filter(|m| !(m.is_finite() && *m > 0.0)) {
             return Err(PyValueError::new_err(format!("max_width {m} must be a positive number of metres")));
@@ -182,6 +188,7 @@ impl Detector {
             approach_offset_m: approach_offset,
             max_width_m: max_width,
             fit_opening,
+            finger_reach_m: finger_reach,
             camera_frame_id,
             robot_frame_id,
         };

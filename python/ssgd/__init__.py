@@ -248,7 +248,8 @@ class Detector:
     metres), ``max_width`` (the gripper's largest opening, metres: a wider opening is narrowed
     to it where the object fits within it, else the grasp is dropped),
     ``fit_opening`` (narrow an opening whose closing width would not reach the object; False:
-    the network's opening, the CLI's ``--opening-as-predicted``),
+    the network's opening, the CLI's ``--opening-as-predicted``), ``finger_reach`` (metres past the
+    grasp point's surface that the fingertips close: the fit measures the object there),
     ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names).
 
     A Detector is used from one thread at a time (a second thread calling :meth:`detect` while
@@ -280,6 +281,7 @@ class Detector:
         approach_offset: float = 0.1,
         max_width: Optional[float] = None,
         fit_opening: bool = True,
+        finger_reach: float = 0.02,
         camera_frame_id: str = "camera_color_optical_frame",
         robot_frame_id: str = "base_link",
     ):
@@ -305,6 +307,7 @@ class Detector:
             approach_offset=approach_offset,
             max_width=max_width,
             fit_opening=fit_opening,
+            finger_reach=finger_reach,
             camera_frame_id=camera_frame_id,
             robot_frame_id=robot_frame_id,
         )

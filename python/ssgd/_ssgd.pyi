@@ -30,6 +30,7 @@ class Detector:
         approach_offset: float = 0.1,
         max_width: Optional[float] = None,
         fit_opening: bool = True,
+        finger_reach: float = 0.02,
         camera_frame_id: str = "camera_color_optical_frame",
         robot_frame_id: str = "base_link",
     ) -> None: ...

@@ -328,10 +328,15 @@ pub struct PoseArgs {
     /// Keep the grasp network's opening even where its closing width (0.4 x the opening) would
     /// stay wider than the object and never squeeze it; by default such an opening is narrowed
     /// until the closing width is 0.8 x the object's width along the grasp axis on its mask,
-    /// within the 20 mm of depth past the grasp point where the fingertips close (leaving at
-    /// least 5 mm beside each finger).
+    /// within --finger-reach of depth past the grasp point, where the fingertips close (leaving
+    /// at least 5 mm beside each finger).
     #[arg(long)]
     pub opening_as_predicted: bool,
+    /// How far past the grasp point's surface, along the approach, the gripper's fingertips
+    /// close, metres: the opening fit measures the object's width over the mask pixels no
+    /// deeper than this below the grasp point (the fingers of the benchmark's gripper: 0.02).
+    #[arg(long, default_value_t = crate::grasp::opening::FINGER_REACH_M, value_parser = positive::<f64>)]
+    pub finger_reach: f64,
     /// The camera frame's name in the poses (OpenCV optical frame: x right, y down, z forward).
     #[arg(long, default_value = "camera_color_optical_frame")]
     pub camera_frame_id: String,
@@ -347,6 +352,7 @@ impl PoseArgs {
             approach_offset_m: self.approach_offset,
             max_width_m: self.max_width,
             fit_opening: !self.opening_as_predicted,
+            finger_reach_m: self.finger_reach,
             camera_frame_id: self.camera_frame_id.clone(),
             robot_frame_id: self.robot_frame_id.clone(),
         }

@@ -17,10 +17,11 @@ pub const CLOSE_FRACTION_OF_WIDTH: f32 = 0.8;
 pub const MIN_CLEARANCE_M: f64 = 0.010;
 
 /// How far past the grasp point's surface, along the approach (the camera's axis), the
-/// fingertips close, metres (the clutter benchmark's gripper: 20 mm, `tools/scenes/sim_gripper.py`):
-/// the pixels of a mask deeper than this below the grasp centre are parts of the object the
-/// fingers do not reach, such as the sides of a tall box that the camera sees beside its top.
-pub const FINGER_REACH_M: f32 = 0.02;
+/// fingertips close by default, metres (the clutter benchmark's gripper: 20 mm,
+/// `tools/scenes/sim_gripper.py`; `--finger-reach`): the pixels of a mask deeper than this below
+/// the grasp centre are parts of the object the fingers do not reach, such as the sides of a tall
+/// box that the camera sees beside its top.
+pub const FINGER_REACH_M: f64 = 0.02;
 
 /// Mask-free samples a chord bridges (holes in a mask, a handle's gap are not its end), pixels.
 const BRIDGE_PX: f32 = 3.0;
@@ -32,7 +33,7 @@ const STEP_PX: f32 = 0.5;
 /// (`(cos θ, -sin θ)` in image coordinates, rows growing downwards), gaps of up to
 /// [`BRIDGE_PX`] bridged; None when the centre is not on the mask. The mask is the pixels of
 /// `mask_prob` (`height * width`, row-major) above `thresh` for whose index `within` holds (the
-/// pixels within the fingers' reach, [`FINGER_REACH_M`]).
+/// pixels within the fingers' reach, [`FINGER_REACH_M`] by default).
 pub fn chord_px(
     mask_prob: &[f32],
     thresh: f32,
@@ -147,7 +148,7 @@ mod tests {
             c => 0.60 + 0.004 * (c - 59) as f32,
         };
         let g = at(50.0, 10.0, 0.0);
-        let chord = chord_px(&m, 0.5, w, h, &g, |i| depth(i) <= 0.60 + FINGER_REACH_M + 1e-6).unwrap();
+        let chord = chord_px(&m, 0.5, w, h, &g, |i| depth(i) <= 0.60 + FINGER_REACH_M as f32 + 1e-6).unwrap();
         // The top and the 20 mm of side within reach (5 columns): 25, not the mask's 35.
         assert!((chord - 25.0).abs() <= 1.0, "chord {chord}");
     }
