@@ -65,8 +65,13 @@ pub fn detections_json(d: &Detections, pose: &PoseOptions, backend: &str, adapte
             "depth_objects": d.depth_objects,
             "support_plane": d.support.as_ref().map(|s| json!({ "normal": [s.normal.x, s.normal.y, s.normal.z], "camera_height_m": s.offset })),
         },
+        "scaling": {
+            "segmentation_input": { "width": d.scaling.segmentation_input.0, "height": d.scaling.segmentation_input.1 },
+            "grasp_crop_min_px": d.scaling.grasp_crop_min_px,
+        },
         "max_width_m": pose.max_width_m,
         "fit_opening": pose.fit_opening,
+        "finger_reach_m": pose.finger_reach_m,
         "dropped_over_max_width": d.dropped_over_max_width,
         "depth_holes_filled": d.depth_holes_filled,
         "timings_ms": timings_json(&d.timings_ms),

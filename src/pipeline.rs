@@ -27,7 +27,7 @@ use crate::backend::gpu::{GpuBackend, GpuContext};
 use crate::backend::Backend;
 use crate::camera::{Extrinsic, Intrinsics};
 use crate::core::error::{Error, Result};
-use crate::core::sampling::Crop;
+use crate::core::sampling::{crop_side, Crop};
 use crate::core::shapes::{MaskD, SliceAxis};
 use crate::frame::{has_depth, RgbdFrame};
 use crate::grasp::decode::{object_grasp, DecodeParams};
@@ -133,16 +133,6 @@ impl Default for DetectorOptions {
     }
 }
 
-/// The least side, in frame pixels, of a grasp crop resampled to `size` pixels for a network
-/// trained at focal lengths `trained` (None: `size`) on a camera of focal length `fx`: the
-/// crop's pixels then have the trained focal length (`size` itself when `fx` is in the range).
-pub fn crop_side(size: usize, trained: Option<[f64; 2]>, fx: f64) -> usize {
-    match trained {
-        Some([lo, hi]) if fx > 0.0 => ((size as f64) * fx / fx.clamp(lo, hi)).round().max(1.0) as usize,
-        _ => size,
-    }
-}
-
 /// One grasp, as the paper defines them: the image grasp `G_i` and the robot grasp `G_r`.
 #[derive(Clone, Debug, Serialize)]
 pub struct RobotGrasp {
@@ -202,6 +192,18 @@ pub struct Detections {
     pub dropped_over_max_width: usize,
     /// Named intermediate tensors (with [`DetectorOptions::keep_tensors`]).
     pub tensors: Vec<(String, Tensor)>,
+    /// The scales the networks saw the frame at.
+    pub scaling: Scaling,
+}
+
+/// The scales the networks saw a frame at ([`crate::models::segmentation::SegConfig::resize_scale`],
+/// [`crop_side`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Scaling {
+    /// The segmentation's input before padding, (width, height).
+    pub segmentation_input: (usize, usize),
+    /// The least side of an object's grasp crop, frame pixels (larger objects get larger ones).
+    pub grasp_crop_min_px: usize,
 }
 
 /// The loaded cascade on backend `B`; reusable across frames, `Send` for the GPU and CPU backends.
@@ -363,6 +365,10 @@ impl<B: Backend> Detector<B> {
             }
         }
         timings.push(("workspace_prior".to_string(), ms(t)));
+        let scaling = Scaling {
+            segmentation_input: seg.resized,
+            grasp_crop_min_px: crop_side(self.opts.crop_size, self.opts.crop_focal_px, intr.fx),
+        };
         let Some(device_masks) = device_masks else {
             return Ok(Detections {
                 grasps: Vec::new(),
@@ -374,13 +380,14 @@ impl<B: Backend> Detector<B> {
                 depth_holes_filled: holes,
                 dropped_over_max_width: 0,
                 tensors,
+                scaling,
             });
         };
 
         // Mask-D on the backend from the masks still there, then one batched grasp pass.
         let t = Instant::now();
         let s = self.opts.crop_size;
-        let min_side = crop_side(s, self.opts.crop_focal_px, intr.fx);
+        let min_side = scaling.grasp_crop_min_px;
         let crops: Vec<Crop> = objects
             .iter()
             .map(|d| {
@@ -486,6 +493,7 @@ impl<B: Backend> Detector<B> {
             depth_holes_filled: holes,
             dropped_over_max_width,
             tensors,
+            scaling,
         })
     }
 

@@ -131,8 +131,19 @@ fn a_wider_frame_of_the_same_camera_is_seen_at_the_trained_scale() {
         ssgd(&a)
     };
     let visible = SceneGrasps::new(&ids, w as usize, &[]).visible(MIN_VISIBLE_PX).len();
-    let focal = tally(&detect(&[]), &ids, w as usize);
-    let sizes = tally(&detect(&["--resize", "size"]), &ids, w as usize);
+    let (by_focal, by_size) = (detect(&[]), detect(&["--resize", "size"]));
+    let seen = |r: &Value| {
+        let s = &r["scaling"];
+        (
+            s["segmentation_input"]["width"].as_u64(),
+            s["segmentation_input"]["height"].as_u64(),
+            s["grasp_crop_min_px"].as_u64(),
+        )
+    };
+    assert_eq!(seen(&by_focal), (Some(624), Some(351), Some(224)), "fx 615 brought to the range's 300: 0.488");
+    assert_eq!(seen(&by_size), (Some(320), Some(180), Some(224)), "the sizes alone: a quarter");
+    let focal = tally(&by_focal, &ids, w as usize);
+    let sizes = tally(&by_size, &ids, w as usize);
     println!("{visible} visible objects; grasped, off, second: focal {focal:?}, sizes {sizes:?}");
     assert_eq!(focal, (visible, 0, 0), "--resize focal: one grasp on every visible object");
     std::fs::remove_dir_all(&dir).unwrap();

@@ -5,7 +5,7 @@
 
 use serde_json::Value;
 use ssgd::backend::cpu::mask_d::{grconvnet_input, mask_d_input};
-use ssgd::core::sampling::Crop;
+use ssgd::core::sampling::{crop_side, Crop};
 use ssgd::grasp::decode::{decode, peak_local_max, DecodeParams, Map};
 use ssgd::grasp::ImageGrasp;
 use ssgd::weights::Weights;
@@ -113,7 +113,6 @@ fn crops_clamp_and_scale() {
 
 #[test]
 fn crop_sides_follow_the_focal_length_trained_at() {
-    use ssgd::pipeline::crop_side;
     assert_eq!(crop_side(224, None, 924.0), 224, "no declared focal length: the crop's own size");
     for fx in [600.0, 613.0, 630.0] {
         assert_eq!(crop_side(224, Some([600.0, 630.0]), fx), 224, "fx {fx} is in the trained range");

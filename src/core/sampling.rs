@@ -117,6 +117,16 @@ pub fn paste_mask(mask: &[f32], m: usize, b: &Box4, h: usize, w: usize) -> Vec<f
     out
 }
 
+/// The least side, in frame pixels, of a grasp crop resampled to `size` pixels for a network
+/// trained at focal lengths `trained` (None: `size`) on a camera of focal length `fx`: the
+/// crop's pixels then have the trained focal length (`size` itself when `fx` is in the range).
+pub fn crop_side(size: usize, trained: Option<[f64; 2]>, fx: f64) -> usize {
+    match trained {
+        Some([lo, hi]) if fx > 0.0 => ((size as f64) * fx / fx.clamp(lo, hi)).round().max(1.0) as usize,
+        _ => size,
+    }
+}
+
 /// A square window of the frame resampled to `size x size`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Crop {

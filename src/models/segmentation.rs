@@ -118,6 +118,8 @@ pub struct SegOutput {
     pub fpn: Vec<Tensor>,
     /// The normalised, resized, padded network input.
     pub input: Tensor,
+    /// The size the image was resized to before padding, (width, height).
+    pub resized: (usize, usize),
     /// Milliseconds per part.
     pub timings_ms: Vec<(&'static str, f64)>,
 }
@@ -409,6 +411,7 @@ impl<B: Backend> SegmentationModel<B> {
             proposals: Tensor::new(&[proposals.len(), 4], proposals.iter().flat_map(|p| p.iter().cloned()).collect())?,
             fpn,
             input,
+            resized: (rw, rh),
             timings_ms: vec![
                 ("backbone_fpn_rpn_head", t_backbone),
                 ("proposals", t_rpn),

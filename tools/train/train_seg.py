@@ -9,7 +9,7 @@ trains on this 2-core CPU in well under an hour) and `swin_t` (the full model of
 
 Usage: .venv/bin/python -m tools.train.train_seg --train data/train --test data/test --out weights/ssgd_seg.safetensors
        [--config small|swin_t] [--minutes 25] [--resume ckpt.pt | --init W.safetensors] [--device cpu|cuda]
-       [--flip | --hflip] [--jitter] [--balance] [--depth]
+       [--flip | --hflip] [--jitter] [--zoom Z] [--balance] [--depth]
 
 `--init` starts from exported weights (a fresh optimiser); the training folders are listed again
 at every checkpoint, so scenes a generator writes meanwhile join the training. `--train
@@ -76,6 +76,35 @@ def flipped(img, t, rng, vertical=True):
         b = t["boxes"].clone()
         b[:, 1], b[:, 3] = h - t["boxes"][:, 3], h - t["boxes"][:, 1]
         t["boxes"] = b
+    return img, t
+
+
+def zoomed(img, t, rng, max_zoom):
+    """Half of the time, a random window of 1 / z of the scene's width and height (z uniform in
+    1 to `max_zoom`), which the model's transform enlarges back to its input size: objects seen
+    up to `max_zoom` times larger than at the focal lengths the weights declare. Masks and boxes
+    follow (objects left with under 100 pixels in the window are dropped); a depth channel (the
+    fourth) is centred again on the window, as ssgd centres it on the frame it sees. A window with
+    no object left gives the scene as it was."""
+    if max_zoom <= 1 or rng.random() < 0.5:
+        return img, t
+    h, w = img.shape[1:]
+    z = float(rng.uniform(1, max_zoom))
+    ch, cw = max(1, round(h / z)), max(1, round(w / z))
+    y0, x0 = int(rng.integers(0, h - ch + 1)), int(rng.integers(0, w - cw + 1))
+    masks = t["masks"][:, y0:y0 + ch, x0:x0 + cw]
+    keep = masks.flatten(1).sum(1) >= 100
+    if not keep.any():
+        return img, t
+    masks = masks[keep]
+    boxes = []
+    for m in masks:
+        ys, xs = torch.nonzero(m, as_tuple=True)
+        boxes.append([xs.min().item(), ys.min().item(), xs.max().item() + 1, ys.max().item() + 1])
+    img = img[:, y0:y0 + ch, x0:x0 + cw].clone()
+    if img.shape[0] == 4:
+        img[3] = (img[3] - img[3].mean()).clamp(-1, 1)
+    t = {"boxes": torch.tensor(boxes, dtype=torch.float32), "labels": t["labels"][keep], "masks": masks}
     return img, t
 
 
@@ -159,6 +188,9 @@ def main():
     ap.add_argument("--init", help="start from these exported weights (safetensors) with a fresh optimiser")
     ap.add_argument("--jitter", action="store_true", help="random brightness / contrast / saturation of the training scenes")
     ap.add_argument("--depth", action="store_true", help="train the RGB-D model (depth as a fourth input channel)")
+    ap.add_argument("--zoom", type=float, default=1.0, metavar="Z",
+                    help="half of the scenes seen through a random window enlarged 1 to Z times (objects larger than at "
+                         "the declared focal lengths, as on a camera of a longer focal length or nearer the table); 1: off")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -206,6 +238,8 @@ def main():
             batch = [flipped(img, t, rng, vertical=args.flip) for img, t in batch]
         if args.jitter:
             batch = [(jittered(img, rng), t) for img, t in batch]
+        if args.zoom > 1:
+            batch = [zoomed(img, t, rng, args.zoom) for img, t in batch]
         if not batch:
             continue
         losses = model([b[0].to(args.device) for b in batch], [{k: v.to(args.device) for k, v in b[1].items()} for b in batch])
@@ -226,7 +260,7 @@ def main():
     resized = lambda width, height: min(cfg["min_size"] / min(width, height), cfg["max_size"] / max(width, height))
     declared = dict(cfg, focal_px=focal_px([d for group in train for d in group], resized))
     meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in declared.items()}),
-            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter, "balance": args.balance, "depth": args.depth,
+            "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter, "zoom": args.zoom, "balance": args.balance, "depth": args.depth,
                                          "resumed_from": args.resume, "train": args.train,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     model.cpu()
