@@ -16,12 +16,8 @@ fn run<B: Backend>(backend: B, frame: &RgbdFrame, camera: Intrinsics) -> ssgd::R
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let seg = Weights::open(root.join("weights/ssgd_seg.safetensors"))?;
     let grasp = Weights::open(root.join("weights/ssgd_grasp.safetensors"))?;
-    let mut opts = DetectorOptions { camera: Some(camera), ..DetectorOptions::default() };
-    // The shipped segmentation model says at which size it was trained.
-    if let Some(cfg) = seg.meta("ssgd.config").and_then(|c| serde_json::from_str::<serde_json::Value>(c).ok()) {
-        opts.seg.min_size = cfg["min_size"].as_u64().unwrap_or(800) as usize;
-        opts.seg.max_size = cfg["max_size"].as_u64().unwrap_or(1333) as usize;
-    }
+    // The weights say at which sizes, score threshold and focal lengths they were trained.
+    let opts = DetectorOptions { camera: Some(camera), ..DetectorOptions::declared_by(&seg, &grasp)? };
     let name = backend.name();
     let detector = Detector::new(backend, &seg, &grasp, opts)?;
     let d = detector.detect(frame)?;

@@ -9,12 +9,10 @@
 //! use ssgd::weights::{Shipped, Weights};
 //!
 //! # fn main() -> ssgd::Result<()> {
-//! let detector = Detector::new(
-//!     GpuBackend::new()?,
-//!     &Shipped::Segmentation.open()?,             // the shipped models, built into ssgd
-//!     &Weights::open("my_grasp_net.safetensors")?, // or a file
-//!     DetectorOptions::default(),
-//! )?;
+//! let seg = Shipped::Segmentation.open()?; // the shipped models, built into ssgd
+//! let grasp = Weights::open("my_grasp_net.safetensors")?; // or a file
+//! // The sizes, score threshold and focal lengths the weights declare, as `ssgd detect` runs.
+//! let detector = Detector::new(GpuBackend::new()?, &seg, &grasp, DetectorOptions::declared_by(&seg, &grasp)?)?;
 //! let frame = RgbdFrame::new(640, 480, vec![0; 640 * 480 * 3], vec![0.6; 640 * 480])?;
 //! for g in detector.detect(&frame)?.grasps {
 //!     println!("object {} at {:?} m, yaw {:.2} rad, open {:.3} m", g.object, g.robot_xyz_m, g.robot_yaw_rad, g.width_open_m);
@@ -112,6 +110,19 @@ impl Default for PoseOptions {
             camera_frame_id: "camera_color_optical_frame".into(),
             robot_frame_id: "base_link".into(),
         }
+    }
+}
+
+impl DetectorOptions {
+    /// The defaults with what the weights declare, as `ssgd detect` runs them: the
+    /// segmentation's sizes, score threshold and focal lengths ([`SegConfig::declared_by`]) and
+    /// the grasp network's focal lengths ([`Weights::focal_px`]).
+    pub fn declared_by(seg: &Weights, grasp: &Weights) -> Result<Self> {
+        Ok(DetectorOptions {
+            seg: SegConfig::declared_by(seg)?,
+            crop_focal_px: grasp.focal_px()?,
+            ..DetectorOptions::default()
+        })
     }
 }
 

@@ -200,14 +200,10 @@ impl SegOptions {
     /// The model configuration these options describe, sizes defaulting to those the weights
     /// were trained at (`ssgd.config` metadata).
     pub fn config(&self, weights: &Weights) -> Result<SegConfig> {
-        let trained = weights.config();
-        let from_meta = |k: &str| trained.as_ref().and_then(|c| c[k].as_u64()).map(|v| v as usize);
-        let min_size = self.min_size.or_else(|| from_meta("min_size")).unwrap_or(800);
-        let max_size = self.max_size.or_else(|| from_meta("max_size")).unwrap_or(1333);
-        let score_thresh = self
-            .score_thresh
-            .or_else(|| trained.as_ref().and_then(|c| c["score_thresh"].as_f64()).map(|v| v as f32))
-            .unwrap_or(0.05);
+        let declared = SegConfig::declared_by(weights)?;
+        let min_size = self.min_size.unwrap_or(declared.min_size);
+        let max_size = self.max_size.unwrap_or(declared.max_size);
+        let score_thresh = self.score_thresh.unwrap_or(declared.box_score_thresh);
         if min_size == 0 || max_size == 0 {
             return Err(Error::Input("--min-size and --max-size must be positive".into()));
         }
@@ -222,7 +218,7 @@ impl SegOptions {
             }
         }
         let focal_px = match self.resize {
-            Resize::Focal => weights.focal_px()?,
+            Resize::Focal => declared.focal_px,
             Resize::Size => None,
         };
         Ok(SegConfig {

@@ -61,6 +61,25 @@ impl Default for SegConfig {
 }
 
 impl SegConfig {
+    /// torchvision's defaults with what the weights' `ssgd.config` declares: the sizes they were
+    /// trained at (`min_size`, `max_size`), their detection score threshold (`score_thresh`) and
+    /// focal lengths (`focal_px`, [`Weights::focal_px`]).
+    pub fn declared_by(weights: &Weights) -> Result<Self> {
+        let c = weights.config();
+        let size = |k: &str| c.as_ref().and_then(|c| c[k].as_u64()).map(|v| v as usize);
+        let d = SegConfig::default();
+        Ok(SegConfig {
+            min_size: size("min_size").unwrap_or(d.min_size),
+            max_size: size("max_size").unwrap_or(d.max_size),
+            box_score_thresh: c
+                .as_ref()
+                .and_then(|c| c["score_thresh"].as_f64())
+                .map_or(d.box_score_thresh, |v| v as f32),
+            focal_px: weights.focal_px()?,
+            ..d
+        })
+    }
+
     /// The resize factor of an `h x w` frame: torchvision's (the shorter side to `min_size`
     /// unless the longer would pass `max_size`), then, when the camera's focal length `fx` is
     /// known and the weights declare `focal_px`, the factor that brings `fx` times it into that
