@@ -142,6 +142,8 @@ def test_bad_input_is_a_python_exception(frame, detector):
         ssgd.Detector(backend="tpu")
     with pytest.raises(ValueError, match="--lambda"):
         ssgd.Detector(backend="cpu", lambda_=1.5)
+    with pytest.raises(ValueError, match="finger_reach"):
+        ssgd.Detector(backend="cpu", finger_reach=0.0)
     with pytest.raises(ValueError, match="not found"):
         ssgd.Detector(seg_weights="/no/such/file.safetensors", backend="cpu")
 
