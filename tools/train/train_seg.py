@@ -11,7 +11,8 @@ Usage: .venv/bin/python -m tools.train.train_seg --train data/train --test data/
        [--config small|swin_t] [--minutes 25] [--resume ckpt.pt | --init W.safetensors] [--device cpu|cuda]
        [--flip | --hflip] [--jitter] [--zoom Z] [--balance] [--depth]
 
-`--init` starts from exported weights (a fresh optimiser); the training folders are listed again
+`--init` starts from exported weights (a fresh optimiser; the export carries their declared score
+threshold until `tools.train.set_score_thresh` chooses one); the training folders are listed again
 at every checkpoint, so scenes a generator writes meanwhile join the training. `--train
 data/real_a,data/real_b data/top --balance` draws the two groups (comma-joined folders) equally
 often, whatever their sizes. `--depth` trains the RGB-D model (`"input": "rgbd"` in its
@@ -259,6 +260,13 @@ def main():
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
     resized = lambda width, height: min(cfg["min_size"] / min(width, height), cfg["max_size"] / max(width, height))
     declared = dict(cfg, focal_px=focal_px([d for group in train for d in group], resized))
+    if args.init:
+        # The threshold the weights it started from declare, until set_score_thresh chooses one.
+        from safetensors import safe_open
+        with safe_open(args.init, "pt") as f:
+            init_cfg = json.loads((f.metadata() or {}).get("ssgd.config", "{}"))
+        if "score_thresh" in init_cfg:
+            declared["score_thresh"] = init_cfg["score_thresh"]
     meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in declared.items()}),
             "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter, "zoom": args.zoom, "balance": args.balance, "depth": args.depth,
                                          "resumed_from": args.resume, "train": args.train,
