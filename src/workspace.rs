@@ -177,8 +177,6 @@ impl SupportPlane {
         }
         let up = (!extrinsic.is_identity()).then(|| extrinsic.0.inverse().rotation * Vector3::z());
         let upright = |n: &Vector3<f64>| up.is_none_or(|u| n.dot(&u) >= UPRIGHT_DEG.to_radians().cos());
-        let held =
-            |pl: &Plane, pts: &[(usize, Point3<f64>)]| pts.iter().filter(|(_, p)| pl.distance(p) <= tolerance).count();
         let mut first = ransac(&points, tolerance, 1, None, &upright)?;
         let facing_down = |n: &Vector3<f64>| n.y > FACING_DOWN_DEG.to_radians().sin();
         if up.is_none() && facing_down(&first.normal) {
@@ -186,7 +184,9 @@ impl SupportPlane {
             // down the image is the first instead, where one holds 8 % of the points (a camera
             // upside down keeps its table).
             let other = ransac(&points, tolerance, 3, None, &|n: &Vector3<f64>| !facing_down(n));
-            if let Some(o) = other.filter(|o| held(o, &points) as f64 >= MIN_SECOND_FRACTION * points.len() as f64) {
+            if let Some(o) =
+                other.filter(|o| o.inliers(&points, tolerance) as f64 >= MIN_SECOND_FRACTION * points.len() as f64)
+            {
                 first = o;
             }
         }
@@ -197,7 +197,7 @@ impl SupportPlane {
         // furniture, which may hold more points, are not candidates).
         let parallel = |n: &Vector3<f64>| upright(n) && n.dot(&first.normal).abs() >= PARALLEL_DEG.to_radians().cos();
         if let Some(second) = ransac(&rest, tolerance, 2, Some(first.normal), &parallel) {
-            if held(&second, &rest) as f64 >= MIN_SECOND_FRACTION * points.len() as f64
+            if second.inliers(&rest, tolerance) as f64 >= MIN_SECOND_FRACTION * points.len() as f64
                 && second.offset < first.offset - MIN_LEVEL_GAP_M
             {
                 support = second;
@@ -226,6 +226,11 @@ struct Plane {
 impl Plane {
     fn distance(&self, p: &Point3<f64>) -> f64 {
         (self.normal.dot(&p.coords) + self.offset).abs()
+    }
+
+    /// How many of `points` lie within `tolerance` of the plane.
+    fn inliers(&self, points: &[(usize, Point3<f64>)], tolerance: f64) -> usize {
+        points.iter().filter(|(_, p)| self.distance(p) <= tolerance).count()
     }
 
     /// The plane through three points, or None when they are (nearly) collinear.
@@ -271,7 +276,6 @@ fn ransac(
     }
     let mut rng = Uniform::new(seed);
     let mut pick = || (((rng.next(1.0) + 1.0) / 2.0 * points.len() as f32) as usize).min(points.len() - 1);
-    let count = |pl: &Plane| points.iter().filter(|(_, p)| pl.distance(p) <= tolerance).count();
     let mut best: Option<(usize, Plane)> = None;
     for _ in 0..ITERATIONS {
         let hypothesis = match normal {
@@ -285,7 +289,7 @@ fn ransac(
         if !upright(&pl.normal) {
             continue;
         }
-        let n = count(&pl);
+        let n = pl.inliers(points, tolerance);
         if best.is_none_or(|(m, _)| n > m) {
             best = Some((n, pl));
         }
