@@ -311,17 +311,10 @@ fn time_all<B: Backend + DeviceStats>(
     grasp: &Weights,
 ) -> Result<serde_json::Value> {
     let frame = crate::io::image::read_frame(&a.rgb, &a.depth, 0.001)?;
-    // `ssgd detect`'s defaults: the score threshold the weights declare.
-    let seg_opts = SegOptions::detection();
+    // `ssgd detect`'s defaults: the sizes, score threshold and focal lengths the weights declare.
     let camera = a.camera.load()?;
-    let opts = || -> Result<DetectorOptions> {
-        Ok(DetectorOptions {
-            seg: seg_opts.config(seg)?,
-            crop_focal_px: grasp.focal_px()?,
-            camera,
-            ..Default::default()
-        })
-    };
+    let opts =
+        || -> Result<DetectorOptions> { Ok(DetectorOptions { camera, ..DetectorOptions::declared_by(seg, grasp)? }) };
     let det = Detector::new(b, seg, grasp, opts()?)?;
     let mut steps = Vec::new();
     let (mut objects, mut grasps) = (0, 0);
