@@ -25,7 +25,9 @@ pub struct DetectEvalArgs {
     #[command(flatten)]
     pub cascade: CascadeArgs,
     /// An object needs a grasp when at least this many of its pixels are in view (800 = 0.26 % of
-    /// 640 x 480: slivers under the pile have nothing for a gripper to close on).
+    /// 640 x 480: slivers under the pile have nothing for a gripper to close on), at the example
+    /// camera's focal length (fx 615 px); a scene's own camera scales it by (fx / 615)², so that
+    /// it stays the same area on the object (1,790 px for a 1280 x 720 RealSense at fx 920).
     #[arg(long, default_value_t = 800)]
     pub min_visible: usize,
     /// Where the JSON goes.
@@ -40,11 +42,13 @@ fn eval_on(detector: &dyn Cascade, a: &DetectEvalArgs, list: &[PathBuf]) -> Resu
     for (i, dir) in list.iter().enumerate() {
         let frame = image::read_frame(&dir.join("rgb.png"), &dir.join("depth.png"), 0.001)?;
         let camera = dir.join("camera.json");
-        let d = if camera.exists() {
-            detector.detect_seen_by(&frame, &Intrinsics::load(&camera)?)?
+        let intr = if camera.exists() {
+            Intrinsics::load(&camera)?
         } else {
-            detector.detect(&frame)?
+            Intrinsics::default_for(frame.width, frame.height)
         };
+        let d = detector.detect_seen_by(&frame, &intr)?;
+        let min_visible = visible_px_seen_by(a.min_visible, intr.fx);
         let ids = image::read_ids(&dir.join("mask.png"), frame.width, frame.height)?;
         let labels = read_scene_labels(dir)?;
         let centres: Vec<(f32, f32)> = d.grasps.iter().map(|g| (g.image.x, g.image.y)).collect();
@@ -56,16 +60,17 @@ fn eval_on(detector: &dyn Cascade, a: &DetectEvalArgs, list: &[PathBuf]) -> Resu
             }
         }
         rect_correct += correct;
-        m.add(&s, a.min_visible);
+        m.add(&s, min_visible);
         per_scene.push(json!({
-            "scene": dir.file_name().map(|n| n.to_string_lossy().into_owned()), "visible_objects": s.visible(a.min_visible).len(),
-            "visible_grasped": s.visible_grasped(a.min_visible), "grasps": d.grasps.len(), "off_object": s.off_object(),
-            "duplicates": s.duplicates(), "rect_correct": correct, "one_per_object": s.one_per_object(a.min_visible),
+            "scene": dir.file_name().map(|n| n.to_string_lossy().into_owned()), "visible_objects": s.visible(min_visible).len(),
+            "visible_grasped": s.visible_grasped(min_visible), "grasps": d.grasps.len(), "off_object": s.off_object(),
+            "duplicates": s.duplicates(), "rect_correct": correct, "one_per_object": s.one_per_object(min_visible),
+            "min_visible_px": min_visible,
         }));
         progress("eval detect", i + 1, list.len());
     }
     Ok(json!({
-        "scenes": m.scenes, "min_visible_px": a.min_visible,
+        "scenes": m.scenes, "min_visible_px": a.min_visible, "min_visible_at_fx_px": VISIBLE_AT_FX,
         "one_per_object_scenes": m.one_per_object_scenes,
         "visible_objects": m.visible_objects, "visible_grasped": m.visible_grasped, "recall": m.recall(),
         "grasps": m.grasps, "off_object": m.off_object, "duplicates": m.duplicates, "on_object": m.on_object(),
@@ -73,6 +78,15 @@ fn eval_on(detector: &dyn Cascade, a: &DetectEvalArgs, list: &[PathBuf]) -> Resu
         "metric": "a grasp is on the object under its centre; rect_correct: it also passes the rectangle metric (angle < 30 deg, IoU > 0.25) against that object's label",
         "backend": backend, "adapter": adapter, "per_scene": per_scene,
     }))
+}
+
+/// The focal length (pixels) at which `--min-visible` is given: the example scenes' camera.
+const VISIBLE_AT_FX: f64 = 615.0;
+
+/// `px` pixels in view at fx [`VISIBLE_AT_FX`] as pixels of a camera of focal length `fx`: the
+/// same area on an object at the same distance.
+fn visible_px_seen_by(px: usize, fx: f64) -> usize {
+    (px as f64 * (fx / VISIBLE_AT_FX).powi(2)).round() as usize
 }
 
 /// Runs `ssgd eval detect`.
@@ -88,4 +102,16 @@ pub fn run(a: &DetectEvalArgs) -> Result<()> {
 /// The size of the first frame, which the workspace mask is read at.
 pub(super) fn frame_size(rgb: &Path) -> Result<(usize, usize)> {
     image::read_rgb(rgb).map(|(w, h, _)| (w, h))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::visible_px_seen_by;
+
+    #[test]
+    fn the_visible_area_scales_with_the_focal_length_squared() {
+        assert_eq!(visible_px_seen_by(800, 615.0), 800, "the example camera: as given");
+        assert_eq!(visible_px_seen_by(800, 920.0), 1790, "a 1280 x 720 RealSense sees 2.24 times the pixels");
+        assert_eq!(visible_px_seen_by(800, 307.5), 200, "half the focal length, a quarter of the pixels");
+    }
 }
