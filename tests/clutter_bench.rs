@@ -80,3 +80,40 @@ print("widths from above (mm):", [round(1000 * w, 1) for w in widths])
     let status = Command::new(root.join(".venv/bin/python")).current_dir(root).args(["-c", check]).status().unwrap();
     assert!(status.success(), "top_down_width / holdable disagree with the hand-worked widths");
 }
+
+/// The benchmark photographs a pile at rest (`settle`): a ball sent rolling over the table is
+/// still when `settle` returns, where the fixed half second the benchmark used to wait leaves it
+/// moving.
+#[test]
+#[ignore = "needs .venv with pybullet; run by hand as above"]
+fn the_pile_is_at_rest_when_photographed() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let check = r#"
+import numpy as np, pybullet as p
+from tools.bench.clutter_bench import REST_M_S, settle
+from tools.scenes.sim_gripper import HZ
+p.connect(p.DIRECT)
+p.setGravity(0, 0, -9.81)
+p.setTimeStep(1.0 / HZ)
+table = p.createMultiBody(0, p.createCollisionShape(p.GEOM_PLANE))
+p.changeDynamics(table, -1, lateralFriction=0.8)
+def rolling_ball():
+    b = p.createMultiBody(0.1, p.createCollisionShape(p.GEOM_SPHERE, radius=0.03), basePosition=[0, 0, 0.03])
+    p.changeDynamics(b, -1, rollingFriction=0.001, lateralFriction=1.0)
+    p.resetBaseVelocity(b, [0.4, 0, 0], [0, 0.4 / 0.03, 0])
+    return b
+early = rolling_ball()
+for _ in range(HZ // 2):
+    p.stepSimulation()
+speed = np.linalg.norm(p.getBaseVelocity(early)[0])
+assert speed > REST_M_S, f"after a fixed 0.5 s the ball rolls at {speed} m/s"
+p.removeBody(early)
+ball = rolling_ball()
+moving = settle([ball])
+speed = np.linalg.norm(p.getBaseVelocity(ball)[0])
+assert not moving and speed <= REST_M_S, (moving, speed)
+print(f"at rest after settle: {speed:.4f} m/s")
+"#;
+    let status = Command::new(root.join(".venv/bin/python")).current_dir(root).args(["-c", check]).status().unwrap();
+    assert!(status.success(), "settle returned while the ball was still rolling");
+}

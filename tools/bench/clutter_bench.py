@@ -4,7 +4,8 @@
 Light stacking: 10 scenes of 10 objects; heavy stacking: 5 scenes of 19 objects dropped into a
 tighter pile. Objects and table colours come from the generator's held-out test split
 (tools/scenes/gen_scenes.py: random_urdfs 900-999, held-out YCB models, bluish tables), so nothing here
-was seen in training. Each round renders the pile from the fixed top-down RGB-D camera (640 x 480,
+was seen in training. Each round waits until the pile is at rest (every body under 5 mm/s and 0.1 rad/s, at most 5 s: a robot's
+camera photographs a pile at rest, since 2026-12-21; before, a fixed 0.5 s), renders it from the fixed top-down RGB-D camera (640 x 480,
 fx = fy = 615, RealSense-like depth noise), asks the method for a grasp, and executes it with a
 simulated parallel-jaw gripper (Robotiq 2F-85-like: 85 mm stroke, force-limited fingers): approach
 from above at the grasp pose, open to w_open, close no further than w_close, lift 15 cm, hold 1 s.
@@ -13,7 +14,9 @@ scene ends when it is cleared or after 3 consecutive failures (or 2 x objects + 
 Objects that came to rest outside the workspace, and shapes no top-down grasp can hold where they
 lie (a box or cylinder whose every width seen from above is past the stroke less the labels' 2 x 5
 mm clearance: the paper's piles are of objects its gripper can hold), leave the world after the
-drop; `--keep-unholdable` keeps the latter, as the benchmark did before 2026-12-21.
+drop; `--keep-unholdable` keeps the latter, as the benchmark did before 2026-12-21. The bodies the
+simulator has not brought to rest by the first image (meshes that push each other apart for ever)
+are counted in the results (`restless`).
 
 Methods (all through the ssgd CLI, CPU backend); each executes the first grasp of its ranking
 that the gripper can open (`first_that_fits`):
@@ -104,6 +107,9 @@ def build_scene(seed, n, spread, keep_unholdable=False):
     p.changeDynamics(plane, -1, lateralFriction=0.8)
     bodies = gen_scenes.drop_pile(rng, "test", n, (spread, spread * 0.8), top=0.3, ycb_prob=0.3, steps_each=40, steps_after=300,
                                   prepare=lambda b: p.changeDynamics(b, -1, lateralFriction=1.0, rollingFriction=0.001, spinningFriction=0.001))
+    # The pile is photographed at rest, as a robot's camera sees it: a drill still sliding off
+    # another object when the image is taken is elsewhere when the gripper arrives.
+    moving = settle(bodies)
     # Objects that came to rest outside the workspace leave the world: in view they would be
     # grasped first (the pile's highest) and count as failures, since they are not in the pile.
     # So do shapes that no top-down grasp of the gripper can hold where they came to rest (a box
@@ -113,9 +119,28 @@ def build_scene(seed, n, spread, keep_unholdable=False):
     leaving = [b for b in bodies if not in_workspace(b)] + unholdable
     for b in leaving:
         p.removeBody(b)
-    for _ in range(HZ // 2 if leaving else 0):
-        p.stepSimulation()
-    return [b for b in bodies if b not in leaving], rng, len(unholdable)
+    kept = [b for b in bodies if b not in leaving]
+    if leaving:
+        moving = settle(kept)
+    return kept, rng, len(unholdable), len([b for b in moving if b in kept])
+
+
+REST_M_S = 0.005       # a body moving slower than this (m/s) ...
+REST_RAD_S = 0.1       # ... and turning slower than this (rad/s) is at rest
+SETTLE_MAX_S = 5.0     # the longest the pile is left to come to rest
+
+
+def settle(bodies, min_s=0.5):
+    """Steps the world for at least `min_s` seconds and then until every body is at rest, for
+    at most SETTLE_MAX_S seconds; returns the bodies still moving then (none when at rest)."""
+    steps, chunk = 0, HZ // 20
+    while True:
+        for _ in range(chunk):
+            p.stepSimulation()
+        steps += chunk
+        moving = [b for b in bodies if any(np.linalg.norm(v) > lim for v, lim in zip(p.getBaseVelocity(b), (REST_M_S, REST_RAD_S)))]
+        if steps >= min_s * HZ and not moving or steps >= SETTLE_MAX_S * HZ:
+            return moving
 
 
 def top_down_width(b):
@@ -278,7 +303,7 @@ def run_scene(args, method, kind, idx, n, spread, seed):
     out = os.path.join(args.out, method, f"{kind}_{idx:02d}")
     os.makedirs(out, exist_ok=True)
     camera_files(out)
-    bodies, rng, unholdable = build_scene(seed, n, spread, args.keep_unholdable)
+    bodies, rng, unholdable, restless = build_scene(seed, n, spread, args.keep_unholdable)
     start = len(bodies)
     grip = Gripper()
     sg = fg = consecutive = 0
@@ -310,8 +335,7 @@ def run_scene(args, method, kind, idx, n, spread, seed):
             consecutive += 1
             if pose and args.skip_failed:
                 failed.append(pose["xyz"])
-        for _ in range(HZ // 2):
-            p.stepSimulation()
+        settle(bodies)
         for b in [b for b in bodies if not in_workspace(b)]:
             p.removeBody(b)
             bodies.remove(b)
@@ -325,7 +349,7 @@ def run_scene(args, method, kind, idx, n, spread, seed):
                               "stopped_above_mm": round(1000 * log["stopped_above_m"], 1), "gap_mm": round(1000 * log["gap_m"], 1),
                               "quality": round(pose["quality"], 3)} if pose else {})})
         print(f"  {method} {kind} {idx}: round {rounds} {outcome} ({len(bodies)} left)", file=sys.stderr, flush=True)
-    return {"scene": f"{kind}_{idx:02d}", "objects": start, "unholdable_removed": unholdable, "successes": sg, "failures": fg, "no_grasp": causes["no_grasp"], "cleared": sg,
+    return {"scene": f"{kind}_{idx:02d}", "objects": start, "unholdable_removed": unholdable, "restless": restless, "successes": sg, "failures": fg, "no_grasp": causes["no_grasp"], "cleared": sg,
             "causes": causes, "rounds": log_rounds, "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
 
 
