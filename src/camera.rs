@@ -23,6 +23,18 @@ pub struct Intrinsics {
 }
 
 impl Intrinsics {
+    /// An error unless these intrinsics are for `width x height` images.
+    pub fn check_size(&self, width: usize, height: usize) -> Result<()> {
+        if (self.width, self.height) == (width, height) {
+            Ok(())
+        } else {
+            Err(Error::Input(format!(
+                "camera intrinsics are for {} x {}, the image is {width} x {height}",
+                self.width, self.height
+            )))
+        }
+    }
+
     /// The camera of the shipped example scenes (a RealSense-D435-like 640 x 480 colour camera,
     /// 69.4 x 42.5 degree field of view: fx = fy = 615), scaled to `width x height`.
     pub fn default_for(width: usize, height: usize) -> Self {

@@ -87,7 +87,11 @@ pub fn segmentation_json(out: &SegOutput, mask_thresh: f32, backend: &str, adapt
         .enumerate()
         .map(|(i, d)| json!({ "object": i, "bbox": d.bbox, "score": d.score, "mask_area": d.mask_prob.iter().filter(|&&p| p > mask_thresh).count() }))
         .collect();
-    json!({ "backend": backend, "adapter": adapter, "image": { "width": w, "height": h }, "timings_ms": timings_json(&out.timings_ms), "objects": objects })
+    json!({
+        "backend": backend, "adapter": adapter, "image": { "width": w, "height": h },
+        "scaling": { "segmentation_input": { "width": out.resized.0, "height": out.resized.1 } },
+        "timings_ms": timings_json(&out.timings_ms), "objects": objects,
+    })
 }
 
 /// The JSON record of one grasp of the grasp stage alone.

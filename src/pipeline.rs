@@ -313,12 +313,7 @@ impl<B: Backend> Detector<B> {
         let (w, h) = (frame.width, frame.height);
         let t_all = Instant::now();
         frame.check_depth_units()?;
-        if (intr.width, intr.height) != (w, h) {
-            return Err(Error::Input(format!(
-                "camera intrinsics are for {} x {}, the image is {w} x {h}",
-                intr.width, intr.height
-            )));
-        }
+        intr.check_size(w, h)?;
         let mut d = self.cascade(frame, intr)?;
         d.timings_ms.push(("total".to_string(), ms(t_all)));
         Ok(d)

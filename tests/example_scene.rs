@@ -94,7 +94,7 @@ fn tally(result: &Value, ids: &[u32], w: usize) -> (usize, usize, usize) {
 /// smeared over the padding makes raised streaks that no camera sees). By default (`--resize focal`) the segmentation sees
 /// the objects at the size it was trained at, as in the 640 x 480 frame, and every visible object
 /// gets one grasp; torchvision's sizes alone (`--resize size`) would shrink the frame to 320 x 180
-/// and the objects to half their size.
+/// and the objects to half their size. `segment --camera` sees it at the same scale.
 #[test]
 fn a_wider_frame_of_the_same_camera_is_seen_at_the_trained_scale() {
     let (px, py, w, h) = (320u32, 120u32, 1280u32, 720u32);
@@ -146,6 +146,19 @@ fn a_wider_frame_of_the_same_camera_is_seen_at_the_trained_scale() {
     let sizes = tally(&by_size, &ids, w as usize);
     println!("{visible} visible objects; grasped, off, second: focal {focal:?}, sizes {sizes:?}");
     assert_eq!(focal, (visible, 0, 0), "--resize focal: one grasp on every visible object");
+    // `segment` takes the camera too, and sees the frame at the scale `detect` does.
+    let (r, d, c) = (s("rgb.png"), s("depth.png"), s("camera.json"));
+    let seg = ssgd(&["segment", "--backend", "cpu", "--rgb", &r, "--depth", &d, "--camera", &c]);
+    let input = &seg["scaling"]["segmentation_input"];
+    assert_eq!((input["width"].as_u64(), input["height"].as_u64()), (Some(624), Some(351)));
+    let small = dir.join("camera_640.json");
+    std::fs::write(&small, camera.replace("1280", "640").replace("720", "480")).unwrap();
+    let wrong = Command::new(env!("CARGO_BIN_EXE_ssgd"))
+        .args(["segment", "--backend", "cpu", "--rgb", &r, "--camera", small.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&wrong.stderr);
+    assert!(!wrong.status.success() && err.contains("intrinsics are for 640 x 480"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

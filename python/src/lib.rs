@@ -309,10 +309,12 @@ impl NativeDetections {
 
 /// The segmentation alone on an RGB image (with its depth for RGB-D weights: `depth_u16` in units
 /// of `depth_scale` metres or `depth_f32` in metres): `ssgd segment`'s JSON and the H x W uint16
-/// label image.
+/// label image. `k`, the 3 x 3 camera matrix (default: the example camera scaled to the image),
+/// sets the scale the image is seen at with `resize="focal"`, as in `Detector`.
 #[pyfunction]
 #[pyo3(signature = (rgb, seg_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5, mask_thresh=0.5,
-    detections=100, min_size=None, max_size=None, depth_u16=None, depth_f32=None, depth_scale=0.001))]
+    detections=100, min_size=None, max_size=None, depth_u16=None, depth_f32=None, depth_scale=0.001, k=None,
+    resize="focal"))]
 #[allow(clippy::too_many_arguments)]
 fn segment<'py>(
     py: Python<'py>,
@@ -328,6 +330,8 @@ fn segment<'py>(
     depth_u16: Option<PyReadonlyArray2<'py, u16>>,
     depth_f32: Option<PyReadonlyArray2<'py, f32>>,
     depth_scale: f64,
+    k: Option<PyReadonlyArray2<'py, f64>>,
+    resize: &str,
 ) -> PyResult<(String, Bound<'py, PyArray2<u16>>)> {
     let choice = backend_choice(backend)?;
     let (w, h, pixels) = rgb_pixels(&rgb)?;
@@ -339,9 +343,12 @@ fn segment<'py>(
     } else {
         None
     };
-    // No camera here: the sizes alone.
-    let seg =
-        SegOptions { resize: Resize::Size, min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh };
+    let fx = match &k {
+        Some(k) => intrinsics(k, w, h)?.fx,
+        None => Intrinsics::default_for(w, h).fx,
+    };
+    let resize = resize_rule(resize)?;
+    let seg = SegOptions { resize, min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh };
     let weights = SegWeightsArgs { seg_weights };
     let (json, labels) = py
         .allow_threads(|| -> ssgd::Result<(String, Vec<u16>)> {
@@ -351,7 +358,7 @@ fn segment<'py>(
             ssgd::with_backend!(&any, b => {
                 let model = SegmentationModel::load(b, &weights, config)?;
                 let image = model.image(w, h, &pixels, depth.as_deref())?;
-                let out = model.forward(b, &image, false)?;
+                let out = model.forward_keeping_masks(b, &image, Some(fx), false)?.0;
                 let (backend, adapter) = backend_labels(b);
                 let json = ssgd::output::segmentation_json(&out, mask_thresh, backend, &adapter, w, h).to_string();
                 Ok((json, ssgd::output::label_image(&out.detections, w, h, mask_thresh)))

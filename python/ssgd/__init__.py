@@ -387,12 +387,16 @@ def segment(
     max_size: Optional[int] = None,
     depth: Optional[np.ndarray] = None,
     depth_scale: float = 0.001,
+    K: Optional[Union[Intrinsics, Any]] = None,
+    resize: str = "focal",
 ) -> StageResult:
     """The segmentation alone (``ssgd segment``): every object's box, score and mask area, and
     the label image. RGB-D weights (``"input": "rgbd"``, the shipped ones among them) also need
     the ``depth`` (uint16 in units of ``depth_scale`` metres, or float32 metres); for RGB alone,
-    pass ``weights/candidates/ssgd_seg_rgb.safetensors``. Loads the model on each call: for frames in a
-    loop, use a :class:`Detector`."""
+    pass ``weights/candidates/ssgd_seg_rgb.safetensors``. ``K``, the camera (3 x 3 matrix or
+    :class:`Intrinsics`; default: the example camera scaled to the image), sets the scale the
+    image is seen at with ``resize="focal"``, as in :class:`Detector` (``--camera``). Loads the
+    model on each call: for frames in a loop, use a :class:`Detector`."""
     text, labels = _ssgd.segment(
         _rgb_array(rgb),
         None if seg_weights is None else str(seg_weights),
@@ -404,6 +408,8 @@ def segment(
         min_size=min_size,
         max_size=max_size,
         depth_scale=float(depth_scale),
+        k=None if K is None else _camera_matrix(K),
+        resize=resize,
         **({} if depth is None else _depth_kwargs(depth)),
     )
     return StageResult(text, labels)

@@ -77,6 +77,8 @@ def segment(
     depth_u16: Optional[np.ndarray] = None,
     depth_f32: Optional[np.ndarray] = None,
     depth_scale: float = 0.001,
+    k: Optional[np.ndarray] = None,
+    resize: str = "focal",
 ) -> Tuple[str, np.ndarray]: ...
 def grasp(
     rgb: np.ndarray,

@@ -166,6 +166,12 @@ def test_frames_of_other_cameras_are_scaled_to_the_trained_focal_length(frame, d
     assert len(focal.grasps) == 10 and len(sizes.grasps) < 10, (len(focal.grasps), len(sizes.grasps))
     with pytest.raises(ValueError, match="resize"):
         ssgd.Detector(backend="cpu", resize="metric")
+    # segment() takes the camera too, and sees the wide frame at the scale detect() does.
+    seg = ssgd.segment(wide_rgb, backend="cpu", depth=wide_depth, K=wide_K)
+    cli = focal.to_dict()["scaling"]["segmentation_input"]
+    assert seg.to_dict()["scaling"]["segmentation_input"] == cli == {"width": 624, "height": 351}, cli
+    seg = ssgd.segment(wide_rgb, backend="cpu", depth=wide_depth, K=wide_K, resize="size")
+    assert seg.to_dict()["scaling"]["segmentation_input"] == {"width": 320, "height": 180}
 
 
 def small(frame):

@@ -1,10 +1,11 @@
 //! `ssgd segment`: class-agnostic instance segmentation of an RGB image (and its depth, for
 //! RGB-D weights).
 
-use super::args::{BackendArgs, DepthScaleArg, JsonArgs, SegOptions, SegWeightsArgs};
+use super::args::{BackendArgs, CameraArgs, DepthScaleArg, JsonArgs, SegOptions, SegWeightsArgs};
 use super::{dump, emit_json};
 use crate::backend::choice::{backend_labels, AnyBackend};
 use crate::backend::Backend;
+use crate::camera::Intrinsics;
 use crate::core::error::Result;
 use crate::frame::RgbdFrame;
 use crate::io::image;
@@ -33,6 +34,9 @@ pub struct SegmentArgs {
     /// Segmentation thresholds.
     #[command(flatten)]
     pub seg: SegOptions,
+    /// The camera: with `--resize focal`, its focal length sets the scale the image is seen at.
+    #[command(flatten)]
+    pub camera: CameraArgs,
     /// Where to run.
     #[command(flatten)]
     pub backend: BackendArgs,
@@ -73,10 +77,11 @@ fn run_on<B: Backend>(
     w: &Weights,
     frame: &RgbdFrame,
     depth: Option<&[f32]>,
+    fx: f64,
 ) -> Result<SegOutput> {
     let model = SegmentationModel::load(b, w, a.seg.config(w)?)?;
     let image = model.image(frame.width, frame.height, &frame.rgb, depth)?;
-    model.forward(b, &image, a.dump_dir.is_some())
+    Ok(model.forward_keeping_masks(b, &image, Some(fx), a.dump_dir.is_some())?.0)
 }
 
 /// Runs `ssgd segment`.
@@ -94,9 +99,11 @@ pub fn run(a: &SegmentArgs) -> Result<()> {
         }
     };
     let (w, h) = (frame.width, frame.height);
+    let camera = a.camera.load()?.unwrap_or_else(|| Intrinsics::default_for(w, h));
+    camera.check_size(w, h)?;
     let any = AnyBackend::select(a.backend.backend)?;
     let (out, (backend, adapter)) =
-        with_backend!(&any, b => (run_on(b, a, &weights, &frame, depth.as_deref())?, backend_labels(b)));
+        with_backend!(&any, b => (run_on(b, a, &weights, &frame, depth.as_deref(), camera.fx)?, backend_labels(b)));
     if let Some(dir) = &a.dump_dir {
         dump_segmentation(dir, &out, h, w)?;
     }
