@@ -127,19 +127,20 @@ def build_scene(seed, n, spread, keep_unholdable=False):
 
 REST_M_S = 0.005       # a body moving slower than this (m/s) ...
 REST_RAD_S = 0.1       # ... and turning slower than this (rad/s) is at rest
+SETTLE_MIN_S = 0.5     # the shortest wait (the benchmark's fixed wait before 2026-12-21)
 SETTLE_MAX_S = 5.0     # the longest the pile is left to come to rest
 
 
-def settle(bodies, min_s=0.5):
-    """Steps the world for at least `min_s` seconds and then until every body is at rest, for
-    at most SETTLE_MAX_S seconds; returns the bodies still moving then (none when at rest)."""
+def settle(bodies):
+    """Steps the world for at least SETTLE_MIN_S seconds and then until every body is at rest,
+    for at most SETTLE_MAX_S seconds; returns the bodies still moving then (none when at rest)."""
     steps, chunk = 0, HZ // 20
     while True:
         for _ in range(chunk):
             p.stepSimulation()
         steps += chunk
         moving = [b for b in bodies if any(np.linalg.norm(v) > lim for v, lim in zip(p.getBaseVelocity(b), (REST_M_S, REST_RAD_S)))]
-        if steps >= min_s * HZ and not moving or steps >= SETTLE_MAX_S * HZ:
+        if steps >= SETTLE_MIN_S * HZ and not moving or steps >= SETTLE_MAX_S * HZ:
             return moving
 
 
