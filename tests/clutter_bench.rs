@@ -59,7 +59,6 @@ fn clutter_bench_clears_a_small_scene() {
 #[test]
 #[ignore = "needs .venv with pybullet; run by hand as above"]
 fn shapes_are_measured_from_above() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let check = r#"
 import math, pybullet as p
 from tools.bench.clutter_bench import holdable, top_down_width
@@ -77,8 +76,7 @@ for w, want in zip(widths, (0.090, 0.030, 0.050, 0.080)):
 assert [holdable(b) for b in (flat, edge, lying, standing)] == [False, True, True, False]
 print("widths from above (mm):", [round(1000 * w, 1) for w in widths])
 "#;
-    let status = Command::new(root.join(".venv/bin/python")).current_dir(root).args(["-c", check]).status().unwrap();
-    assert!(status.success(), "top_down_width / holdable disagree with the hand-worked widths");
+    assert!(python(check), "top_down_width / holdable disagree with the hand-worked widths");
 }
 
 /// The benchmark photographs a pile at rest (`settle`): a ball sent rolling over the table is
@@ -87,7 +85,6 @@ print("widths from above (mm):", [round(1000 * w, 1) for w in widths])
 #[test]
 #[ignore = "needs .venv with pybullet; run by hand as above"]
 fn the_pile_is_at_rest_when_photographed() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let check = r#"
 import numpy as np, pybullet as p
 from tools.bench.clutter_bench import REST_M_S, settle
@@ -114,6 +111,11 @@ speed = np.linalg.norm(p.getBaseVelocity(ball)[0])
 assert not moving and speed <= REST_M_S, (moving, speed)
 print(f"at rest after settle: {speed:.4f} m/s")
 "#;
-    let status = Command::new(root.join(".venv/bin/python")).current_dir(root).args(["-c", check]).status().unwrap();
-    assert!(status.success(), "settle returned while the ball was still rolling");
+    assert!(python(check), "settle returned while the ball was still rolling");
+}
+
+/// Runs a script with the tools' Python environment from the repository root; whether it passed.
+fn python(script: &str) -> bool {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    Command::new(root.join(".venv/bin/python")).current_dir(root).args(["-c", script]).status().unwrap().success()
 }
