@@ -36,7 +36,7 @@ use crate::grasp::{ImageGrasp, DEFAULT_LAMBDA};
 use crate::models::segmentation::{Detection, SegConfig, SegmentationModel};
 use crate::models::{GraspArch, GraspNetwork};
 use crate::weights::Weights;
-use crate::workspace::{SupportPlane, Verdict, WorkspacePrior};
+use crate::workspace::{Relief, SupportPlane, Verdict, WorkspacePrior};
 use crate::Tensor;
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -346,14 +346,15 @@ impl<B: Backend> Detector<B> {
         let t = Instant::now();
         let (mut objects, mut device_masks, dropped, support) =
             self.workspace_filter(seg.detections, device_masks, &frame.depth, intr, w, h)?;
+        let relief = support.as_ref().map(|plane| Relief::new(&frame.depth, w, intr, plane));
         let mut depth_objects = 0;
-        if let (Some(plane), true) = (&support, self.opts.workspace.depth_objects) {
+        if let (Some(relief), true) = (&relief, self.opts.workspace.depth_objects) {
             let kept: Vec<(Vec<bool>, [f32; 4])> = objects
                 .iter()
                 .map(|o| (o.mask_prob.iter().map(|&p| p > self.opts.seg.mask_thresh).collect(), o.bbox))
                 .collect();
             let min_area = (self.opts.workspace.min_object_px * (w * h) as f64 / (640.0 * 480.0)).ceil() as usize;
-            let found = self.opts.workspace.uncovered_objects(&frame.depth, w, intr, plane, &kept, min_area.max(1));
+            let found = self.opts.workspace.uncovered_objects(relief, &kept, min_area.max(1));
             if !found.is_empty() {
                 let m = 28;
                 let host = Tensor::new(&[found.len(), m, m], found.iter().flat_map(|o| o.box_mask(w, m)).collect())?;
@@ -440,10 +441,7 @@ impl<B: Backend> Detector<B> {
         let repeated = crate::segmentation::repeated_masks::repeated(&masks, w, thresh, self.opts.duplicate_overlap);
         let (params, lambda) = (&self.opts.decode, self.opts.lambda);
         let prior = &self.opts.workspace;
-        let raised = support
-            .as_ref()
-            .filter(|_| prior.raised_grasp_centres)
-            .map(|plane| plane.raised(&frame.depth, w, intr, prior.min_height_m));
+        let raised = relief.as_ref().filter(|_| prior.raised_grasp_centres).map(|r| r.raised(prior.min_height_m));
         let image_grasps: Vec<Option<ImageGrasp>> = (0..objects.len())
             .into_par_iter()
             .map(|i| {

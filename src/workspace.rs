@@ -89,6 +89,34 @@ const CONTACT_SHARE: f64 = 0.15;
 /// bases are apart above it.
 const CORE_HEIGHT_M: f64 = 0.03;
 
+/// A frame's depth seen against its support plane, each pixel's height above it computed once:
+/// what the depth objects and the cascade's grasp centres both read.
+pub struct Relief<'a> {
+    /// The raw depth, metres (`width * height`; holes kept).
+    pub depth: &'a [f32],
+    /// Frame width, pixels.
+    pub width: usize,
+    /// The camera.
+    pub intr: &'a Intrinsics,
+    /// The support plane.
+    pub plane: &'a SupportPlane,
+    /// Per pixel, its height above the plane, metres; NaN at holes ([`SupportPlane::heights`]).
+    pub heights: Vec<f64>,
+}
+
+impl<'a> Relief<'a> {
+    /// The heights of `depth` (metres, `width` wide, seen by `intr`) above `plane`.
+    pub fn new(depth: &'a [f32], width: usize, intr: &'a Intrinsics, plane: &'a SupportPlane) -> Self {
+        Relief { depth, width, intr, plane, heights: plane.heights(depth, width, intr) }
+    }
+
+    /// Per pixel: whether it rises more than `min_height` metres above the plane; holes (a dark
+    /// or shiny surface) count as raised.
+    pub fn raised(&self, min_height: f64) -> Vec<bool> {
+        self.heights.iter().map(|&h| h.is_nan() || h > min_height).collect()
+    }
+}
+
 /// A plane `normal · p + offset = 0` in camera coordinates, the normal towards the camera (so
 /// `height(p) > 0` on the camera's side), and the support region in the image.
 #[derive(Clone, Debug, PartialEq)]
@@ -123,12 +151,6 @@ impl SupportPlane {
                 }
             })
             .collect()
-    }
-
-    /// Per pixel of a depth map (metres, `width` wide): whether it rises more than `min_height`
-    /// metres above the plane; holes (a dark or shiny surface) count as raised.
-    pub fn raised(&self, depth: &[f32], width: usize, intr: &Intrinsics, min_height: f64) -> Vec<bool> {
-        self.heights(depth, width, intr).into_iter().map(|h| h.is_nan() || h > min_height).collect()
     }
 
     /// Whether image point (x, y) lies inside the support region or within `margin` pixels of it.
@@ -515,16 +537,14 @@ impl WorkspacePrior {
     /// within the patch's box while half of the patch lies within the detection's box).
     pub fn uncovered_objects(
         &self,
-        depth: &[f32],
-        width: usize,
-        intr: &Intrinsics,
-        plane: &SupportPlane,
+        relief: &Relief,
         detections: &[(Vec<bool>, [f32; 4])],
         min_area: usize,
     ) -> Vec<DepthObject> {
+        let Relief { depth, width, intr, plane, heights: up } = relief;
+        let (depth, width, intr, plane) = (*depth, *width, *intr, *plane);
         let n = depth.len();
         let height = n / width.max(1);
-        let up = plane.heights(depth, width, intr);
         let raised: Vec<bool> = up.iter().map(|&h| h > self.min_height_m).collect();
         let mut covered = vec![false; n];
         for (m, _) in detections {
@@ -664,7 +684,8 @@ mod tests {
         d[60 * w + 50] = 0.0;
         d[61 * w + 50] = f32::NAN;
         let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
-        let raised = plane.raised(&d, w, &intr, 0.012);
+        let relief = Relief::new(&d, w, &intr, &plane);
+        let raised = relief.raised(0.012);
         let expect = |x: usize, y: usize| {
             (70..90).contains(&x) && (50..70).contains(&y) || (x, y) == (50, 60) || (x, y) == (50, 61)
         };
@@ -674,7 +695,7 @@ mod tests {
             }
         }
         // The 5 cm box is raised at 4 cm, not at 6 cm.
-        assert!(!plane.raised(&d, w, &intr, 0.06)[60 * w + 80] && plane.raised(&d, w, &intr, 0.04)[60 * w + 80]);
+        assert!(!relief.raised(0.06)[60 * w + 80] && relief.raised(0.04)[60 * w + 80]);
     }
 
     /// An upright 160 x 120 camera 1.4 m above the floor, pitched 40 degrees down, facing a wall
@@ -787,22 +808,27 @@ mod tests {
         let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
         let prior = WorkspacePrior::default();
         let first = rect_mask(w, h, 70..90, 50..70);
-        let found = prior.uncovered_objects(&d, w, &intr, &plane, &[(first.clone(), [70.0, 50.0, 90.0, 70.0])], 50);
+        let found = prior.uncovered_objects(
+            &Relief::new(&d, w, &intr, &plane),
+            &[(first.clone(), [70.0, 50.0, 90.0, 70.0])],
+            50,
+        );
         assert_eq!(found.len(), 1, "the second box only");
         assert_eq!((found[0].bbox, found[0].area), ([95.0, 20.0, 110.0, 35.0], 225));
         assert!(
             found[0].box_mask(w, 28).iter().all(|&v| (v - 1.0).abs() < 1e-6),
             "a box-filling mask is 1 in every cell"
         );
-        assert_eq!(prior.uncovered_objects(&d, w, &intr, &plane, &[], 50).len(), 2, "nothing detected: both boxes");
+        assert_eq!(
+            prior.uncovered_objects(&Relief::new(&d, w, &intr, &plane), &[], 50).len(),
+            2,
+            "nothing detected: both boxes"
+        );
         // A detection over a third of the second box's pixels makes it a detected object.
         let part = rect_mask(w, h, 95..100, 20..35);
         assert!(prior
             .uncovered_objects(
-                &d,
-                w,
-                &intr,
-                &plane,
+                &Relief::new(&d, w, &intr, &plane),
                 &[(first.clone(), [70.0, 50.0, 90.0, 70.0]), (part, [95.0, 20.0, 100.0, 35.0])],
                 50
             )
@@ -818,10 +844,7 @@ mod tests {
         assert!(
             prior
                 .uncovered_objects(
-                    &d,
-                    w,
-                    &intr,
-                    &plane,
+                    &Relief::new(&d, w, &intr, &plane),
                     &[(first.clone(), [70.0, 50.0, 90.0, 70.0]), (corners, [95.0, 20.0, 110.0, 35.0])],
                     50
                 )
@@ -829,7 +852,9 @@ mod tests {
             "a fragment's object"
         );
         assert!(
-            prior.uncovered_objects(&d, w, &intr, &plane, &[(first, [70.0, 50.0, 90.0, 70.0])], 300).is_empty(),
+            prior
+                .uncovered_objects(&Relief::new(&d, w, &intr, &plane), &[(first, [70.0, 50.0, 90.0, 70.0])], 300)
+                .is_empty(),
             "under the smallest area"
         );
     }
@@ -844,18 +869,24 @@ mod tests {
         let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
         let prior = WorkspacePrior::default();
         let first = rect_mask(w, h, 70..90, 50..70);
-        let found = prior.uncovered_objects(&d, w, &intr, &plane, &[(first.clone(), [70.0, 50.0, 90.0, 70.0])], 50);
+        let found = prior.uncovered_objects(
+            &Relief::new(&d, w, &intr, &plane),
+            &[(first.clone(), [70.0, 50.0, 90.0, 70.0])],
+            50,
+        );
         assert_eq!(found.len(), 1, "the touching box");
         assert_eq!((found[0].bbox, found[0].area), ([90.0, 64.0, 110.0, 84.0], 400));
         // The same pixels are the rest of the detection when its box holds them ...
         let wide = [(first, [70.0, 50.0, 110.0, 84.0])];
-        assert!(prior.uncovered_objects(&d, w, &intr, &plane, &wide, 50).is_empty());
+        assert!(prior.uncovered_objects(&Relief::new(&d, w, &intr, &plane), &wide, 50).is_empty());
         // ... or when they touch its mask along a long edge: a mask over the first box's left
         // half leaves its right half (10 x 20, touching along 20 of its 56 edge pixels).
         let (d1, ..) = scene();
         let half = rect_mask(w, h, 70..80, 50..70);
         assert!(
-            prior.uncovered_objects(&d1, w, &intr, &plane, &[(half, [70.0, 50.0, 80.0, 70.0])], 50).is_empty(),
+            prior
+                .uncovered_objects(&Relief::new(&d1, w, &intr, &plane), &[(half, [70.0, 50.0, 80.0, 70.0])], 50)
+                .is_empty(),
             "the rest of a partly covered object"
         );
     }
