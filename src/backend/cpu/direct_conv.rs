@@ -385,7 +385,7 @@ mod x86 {
         tiles::<Zmm, { isa::AVX512_TILE_ROWS }>(work, segs)
     }
 
-    /// [`tiles`] on 8-lane vectors, 4 channels per tile (12 accumulators).
+    /// [`tiles`] on 8-lane vectors, [`isa::AVX2_TILE_ROWS`] channels per tile (9 accumulators).
     ///
     /// # Safety
     /// The CPU supports AVX2 and FMA; `segs` are segments of `work`'s job.

@@ -377,7 +377,7 @@ mod x86 {
         }
     }
 
-    /// [`rows`] with tiles of 4 rows times `pv` (1 to 3) 8-lane vectors (up to 12 accumulators).
+    /// [`rows`] with tiles of [`isa::AVX2_TILE_ROWS`] rows times `pv` (1 to 3) 8-lane vectors (up to 9 accumulators).
     ///
     /// # Safety
     /// As [`rows`], on a CPU with AVX2 and FMA.

@@ -14,8 +14,12 @@ pub enum Isa {
 /// Rows per AVX-512 register tile: 8 x 3 vectors are 24 of the 32 zmm registers.
 pub const AVX512_TILE_ROWS: usize = 8;
 
-/// Rows per AVX2 register tile: 4 x 3 vectors are 12 of the 16 ymm registers.
-pub const AVX2_TILE_ROWS: usize = 4;
+/// Rows per AVX2 register tile: 3 x 3 accumulators, the 3 vectors loaded per step and the
+/// broadcasts fit the 16 ymm registers. With 4 rows (12 accumulators) the compiler kept one or
+/// two accumulators on the stack, a store and a load in every step's FMA chain: the grasp network
+/// ran 1.3 times and `swin_t` at 640 x 480 1.6 times slower on an AVX2 CPU (README, Benchmarks).
+/// The sums are the same either way: each output is one FMA chain in the same order.
+pub const AVX2_TILE_ROWS: usize = 3;
 
 impl Isa {
     /// f32 lanes per vector.
