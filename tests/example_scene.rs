@@ -94,7 +94,8 @@ fn tally(result: &Value, ids: &[u32], w: usize) -> (usize, usize, usize) {
 /// smeared over the padding makes raised streaks that no camera sees). By default (`--resize focal`) the segmentation sees
 /// the objects at the size it was trained at, as in the 640 x 480 frame, and every visible object
 /// gets one grasp; torchvision's sizes alone (`--resize size`) would shrink the frame to 320 x 180
-/// and the objects to half their size. `segment --camera` sees it at the same scale.
+/// and the objects to half their size. `segment --camera` sees it at the same scale, and
+/// `bench --stage segment --camera` times it there.
 #[test]
 fn a_wider_frame_of_the_same_camera_is_seen_at_the_trained_scale() {
     let (px, py, w, h) = (320u32, 120u32, 1280u32, 720u32);
@@ -151,6 +152,16 @@ fn a_wider_frame_of_the_same_camera_is_seen_at_the_trained_scale() {
     let seg = ssgd(&["segment", "--backend", "cpu", "--rgb", &r, "--depth", &d, "--camera", &c]);
     let input = &seg["scaling"]["segmentation_input"];
     assert_eq!((input["width"].as_u64(), input["height"].as_u64()), (Some(624), Some(351)));
+    // `bench --stage segment` times the frame at that scale with the camera, at a quarter without.
+    let bench = |extra: &[&str]| {
+        let mut a = vec!["bench", "--stage", "segment", "--backend", "cpu", "--size", "1280x720", "--iters", "1"];
+        a.extend(["--warmup", "0"]);
+        a.extend(extra);
+        let input = ssgd(&a)["segmentation_input"].clone();
+        (input["width"].as_u64(), input["height"].as_u64())
+    };
+    assert_eq!(bench(&["--camera", &c]), (Some(624), Some(351)));
+    assert_eq!(bench(&[]), (Some(320), Some(180)));
     let small = dir.join("camera_640.json");
     std::fs::write(&small, camera.replace("1280", "640").replace("720", "480")).unwrap();
     let wrong = Command::new(env!("CARGO_BIN_EXE_ssgd"))

@@ -78,7 +78,9 @@ pub struct BenchArgs {
     /// Depth (16-bit PNG in mm, float TIFF or .npy in m) for `--stage all`.
     #[arg(long, default_value = "examples/scene_pile/depth.png")]
     pub depth: PathBuf,
-    /// The camera of `--rgb` / `--depth` for `--stage all`.
+    /// The camera of `--rgb` / `--depth` for `--stage all`, and of the `--size` image for
+    /// `--stage segment` (whose frame is then scaled to the focal length the weights were
+    /// trained at, as `ssgd segment --camera` scales it).
     #[command(flatten)]
     pub camera: CameraArgs,
     /// CPU threads of the CPU backend (rayon's pool; also `RAYON_NUM_THREADS`); default: all cores.
@@ -276,18 +278,34 @@ fn time_segment<B: Backend + DeviceStats>(b: &B, a: &BenchArgs, w: &Weights) -> 
     let opts = SegOptions::evaluation();
     let model = SegmentationModel::load(b, w, opts.config(w)?)?;
     let (width, height) = a.size;
+    // With a camera, the frame is scaled to the focal length the weights were trained at, as
+    // `ssgd segment --camera` and the cascade scale it.
+    let fx = match a.camera.load()? {
+        Some(intr) => {
+            intr.check_size(width, height)?;
+            Some(intr.fx)
+        }
+        None => None,
+    };
     let c = model.input().channels();
     let image = Tensor::from_fn(&[1, c, height, width], |i| ((i * 7919) % 1000) as f32 / 1000.0);
     let mut detections = 0;
+    let mut resized = (0, 0);
     let mut run = || {
-        detections = model.forward(b, &image, false)?.detections.len();
+        let out = model.forward_keeping_masks(b, &image, fx, false)?.0;
+        (detections, resized) = (out.detections.len(), out.resized);
         Ok(())
     };
     let times = time_iterations("segment", a.warmup, a.iters, &mut run)?;
     let gpu = pass_times(b, &mut run)?;
     let counter = FlopCounter::new(CpuBackend);
-    SegmentationModel::load(&counter, w, opts.config(w)?)?.forward(&counter, &image, false)?;
-    let extra = json!({ "input_shape": [1, c, height, width], "resize": { "min_size": model.config.min_size, "max_size": model.config.max_size }, "detections": detections });
+    SegmentationModel::load(&counter, w, opts.config(w)?)?.forward_keeping_masks(&counter, &image, fx, false)?;
+    let extra = json!({
+        "input_shape": [1, c, height, width],
+        "resize": { "min_size": model.config.min_size, "max_size": model.config.max_size, "camera_fx": fx },
+        "segmentation_input": { "width": resized.0, "height": resized.1 },
+        "detections": detections,
+    });
     Ok(report(b, a, "segment", times, counter.flops(), gpu, ("images", 1.0), extra))
 }
 
