@@ -60,12 +60,11 @@ def segment_model(args):
     torchvision's evaluation one (0.05, as `ssgd bench --stage segment`) except for `all`,
     which uses the declared one (as `ssgd detect`)."""
     from tools.ref.seg_reference import build_from_config, export as export_seg
-    from safetensors import safe_open
+    from tools.weights_config import read_config
     torch.manual_seed(0)
     cfg = {"min_size": 480, "max_size": 640}
     if args.seg_weights:
-        with safe_open(args.seg_weights, "pt") as f:
-            cfg = json.loads((f.metadata() or {}).get("ssgd.config", json.dumps(cfg)))
+        cfg = read_config(args.seg_weights) or cfg
     declared = cfg.pop("score_thresh", 0.05)
     score_thresh = declared if args.stage == "all" else 0.05
     model = build_from_config(cfg, box_score_thresh=score_thresh)

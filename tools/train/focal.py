@@ -14,8 +14,7 @@ import argparse
 import json
 import os
 
-from safetensors import safe_open
-from safetensors.torch import load_file, save_file
+from tools.weights_config import update_config
 
 TOLERANCE = 0.025
 
@@ -37,15 +36,7 @@ def focal_px(scene_dirs, scale=lambda width, height: 1.0):
 
 def declare(path, focal):
     """Rewrites `path` with `focal` as its ssgd.config focal_px, the tensors as they were."""
-    with safe_open(path, "pt") as f:
-        meta = dict(f.metadata() or {})
-    cfg = json.loads(meta.get("ssgd.config", "{}"))
-    cfg["focal_px"] = focal
-    meta["ssgd.config"] = json.dumps(cfg)
-    tensors = load_file(path)
-    tmp = path + ".tmp"
-    save_file(tensors, tmp, metadata=meta)
-    os.replace(tmp, path)
+    update_config(path, {"focal_px": focal})
 
 
 def main():

@@ -13,18 +13,17 @@ With `--f1-tolerance T` it takes the highest threshold whose F1 is within T of t
 Usage: .venv/bin/python -m tools.train.set_score_thresh --weights weights/ssgd_seg.safetensors --scenes data/train [data/more ...] [--count 40] [--f1-tolerance 0.005]
 """
 import argparse
-import json
 import os
 import sys
 
 import numpy as np
 import torch
 from PIL import Image
-from safetensors import safe_open
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
 from tools.ref.seg_reference import build_from_config
 from tools.train.train_seg import load_scene
+from tools.weights_config import read_config, update_config
 
 
 def main():
@@ -37,9 +36,7 @@ def main():
                     help="take the highest threshold whose F1 is within this of the best (precision first: a spurious grasp costs a robot more than a missed object)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    with safe_open(args.weights, "pt") as f:
-        meta = dict(f.metadata() or {})
-    cfg = json.loads(meta["ssgd.config"])
+    cfg = read_config(args.weights, required=True)
     model = build_from_config(cfg, box_score_thresh=0.05)
     tensors = load_file(args.weights)
     model.load_state_dict(tensors, strict=False)
@@ -74,9 +71,7 @@ def main():
     # The highest threshold whose F1 is within the tolerance of the best (the F1 optimum itself
     # with the default 0).
     best = max(((f1, t) for f1, t in scores if f1 >= top - args.f1_tolerance - 1e-9), key=lambda ft: ft[1])
-    cfg["score_thresh"] = best[1]
-    meta["ssgd.config"] = json.dumps(cfg)
-    save_file(tensors, args.weights, metadata=meta)
+    update_config(args.weights, {"score_thresh": best[1]})
     print(f"score_thresh {best[1]} (F1 {best[0]:.3f} on {len(dirs)} scenes of {' '.join(args.scenes)}) written to {args.weights}")
 
 

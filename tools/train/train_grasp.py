@@ -22,12 +22,12 @@ import time
 import numpy as np
 import torch
 from PIL import Image
-from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
 from tools.ref.grasp_models import SSGDGraspNet, mask_d_input, state_dict_for_export
 from tools.ref.grasp_targets import grasp_maps, grasp_rectangle, rect_corners, rectangles_maps
 from tools.train.focal import focal_px
+from tools.weights_config import read_config
 
 S = 224
 
@@ -119,8 +119,7 @@ def evaluate(net, root, rgbd):
 
 def load_exported(path):
     """The SS-GD grasp net of an exported safetensors file, built from its ssgd.config, and that config."""
-    with safe_open(path, "pt") as f:
-        config = json.loads(f.metadata()["ssgd.config"])
+    config = read_config(path, required=True)
     net = SSGDGraspNet(channels=config["channels"], blocks=config["blocks"], use_se=config["se"], reduction=config["reduction"])
     loaded = net.load_state_dict(load_file(path), strict=False)
     if loaded.unexpected_keys or not all(k.endswith("num_batches_tracked") for k in loaded.missing_keys):

@@ -32,6 +32,7 @@ from safetensors.torch import save_file
 
 from tools.ref.seg_reference import build, depth_channel, export, fill_depth_holes, widen_patch_embedding
 from tools.train.focal import focal_px
+from tools.weights_config import read_config
 
 CONFIGS = {
     "small": dict(embed_dim=32, depths=(2, 2, 2, 2), heads=(1, 2, 4, 8), window=7, fpn_channels=64, representation=256,
@@ -262,9 +263,7 @@ def main():
     declared = dict(cfg, focal_px=focal_px([d for group in train for d in group], resized))
     if args.init:
         # The threshold the weights it started from declare, until set_score_thresh chooses one.
-        from safetensors import safe_open
-        with safe_open(args.init, "pt") as f:
-            init_cfg = json.loads((f.metadata() or {}).get("ssgd.config", "{}"))
+        init_cfg = read_config(args.init)
         if "score_thresh" in init_cfg:
             declared["score_thresh"] = init_cfg["score_thresh"]
     meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in declared.items()}),
