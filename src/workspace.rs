@@ -521,7 +521,7 @@ impl DepthObject {
 }
 
 impl WorkspacePrior {
-    /// The objects in the depth (`width * height`, raw: holes kept) that no kept detection
+    /// The objects in the relief's depth (raw: holes kept) that no kept detection
     /// covers. Pixels more than `min_height_m` above the plane are raised; neighbours belong
     /// together when their depths differ by under `DEPTH_STEP_M`. Each connected patch of pixels
     /// more than `CORE_HEIGHT_M` up is an object's core (objects touching at their bases split
