@@ -541,8 +541,7 @@ impl WorkspacePrior {
         detections: &[(Vec<bool>, [f32; 4])],
         min_area: usize,
     ) -> Vec<DepthObject> {
-        let Relief { depth, width, intr, plane, heights: up } = relief;
-        let (depth, width, intr, plane) = (*depth, *width, *intr, *plane);
+        let (depth, width, intr, plane, up) = (relief.depth, relief.width, relief.intr, relief.plane, &relief.heights);
         let n = depth.len();
         let height = n / width.max(1);
         let raised: Vec<bool> = up.iter().map(|&h| h > self.min_height_m).collect();

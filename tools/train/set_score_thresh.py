@@ -38,8 +38,7 @@ def main():
     torch.set_num_threads(args.threads)
     cfg = read_config(args.weights, required=True)
     model = build_from_config(cfg, box_score_thresh=0.05)
-    tensors = load_file(args.weights)
-    model.load_state_dict(tensors, strict=False)
+    model.load_state_dict(load_file(args.weights), strict=False)
     model.eval()
     dirs = [d for root in args.scenes for d in sorted(os.path.join(root, d) for d in os.listdir(root) if d.startswith("scene_"))[:args.count]]
     records, truth_total = [], 0
