@@ -2,8 +2,8 @@
 //! convolutions on x86-64 with AVX-512 or AVX2 + FMA, chosen at run time: no im2col buffer and no
 //! packing of the unrolled input. The input is copied once into a zero-padded buffer (for stride
 //! `s`, split into its `s x s` phase planes), so that every tap of every output pixel is an
-//! in-bounds unaligned vector load at a fixed offset; a register tile holds `CO` output channels
-//! times `PV` vectors of consecutive output pixels of one row (rows end in a partial, masked
+//! in-bounds unaligned vector load at a fixed offset; a register tile ([`Isa::conv_tile`]) holds
+//! `CO` output channels times `PV` vectors of consecutive output pixels of one row (rows end in a partial, masked
 //! vector) and walks the taps, each a vector load of the input per pixel vector and a broadcast
 //! weight per output channel. A strided transposed convolution is `s x s` such convolutions, one
 //! per output phase, each with the kernel taps of its phase, writing every `s`-th output pixel (no
@@ -12,7 +12,7 @@
 //! threads. Each output is one FMA chain over its taps in (channel, row, column) order.
 
 use super::epilogue::{Epilogue, SharedOut};
-use super::isa::{self, Isa};
+use super::isa::{self, ConvTile, Isa};
 use rayon::prelude::*;
 
 /// An ungrouped convolution's geometry.
@@ -145,7 +145,7 @@ pub fn conv(x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Option<Vec<f3
 
 /// [`conv`] on `isa`, which the CPU must support.
 fn conv_on(isa: Isa, x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Vec<f32> {
-    let (lanes, co) = (isa.lanes(), isa.tile_rows());
+    let (lanes, tile) = (isa.lanes(), isa.conv_tile(g.cout));
     let (sy, sx) = g.stride;
     let (dy, dx) = g.dilation;
     // Output (oy, ox) tap (ky, kx) is padded input (sy oy + dy ky, sx ox + dx kx).
@@ -174,8 +174,8 @@ fn conv_on(isa: Isa, x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Vec<
         }
     }
     let k = taps.len();
-    let job = Job::new(taps, segments, g.cout, co, |o, t| w[o * k + t]);
-    run(isa, &src, &[job], g, epi)
+    let job = Job::new(taps, segments, g.cout, tile.channels, |o, t| w[o * k + t]);
+    run(isa, tile, &src, &[job], g, epi)
 }
 
 /// The transposed convolution (dilation 1) of `x` (`[n, cin, ih, iw]`) by `w`
@@ -187,7 +187,7 @@ pub fn conv_transpose(x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Opt
 
 /// [`conv_transpose`] on `isa`, which the CPU must support.
 fn conv_transpose_on(isa: Isa, x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogue) -> Vec<f32> {
-    let (lanes, co) = (isa.lanes(), isa.tile_rows());
+    let (lanes, tile) = (isa.lanes(), isa.conv_tile(g.cout));
     let (sy, sx) = g.stride;
     let (py, px) = g.padding;
     // Output o = s q + φ - p takes kernel taps φ + s m (m < ceil((k - φ) / s)) from input q - m.
@@ -234,20 +234,18 @@ fn conv_transpose_on(isa: Isa, x: &[f32], w: &[f32], g: &Geometry, epi: &Epilogu
                 }
             }
             let (cout, khw) = (g.cout, g.kh * g.kw);
-            jobs.push(Job::new(taps, segments, g.cout, co, |o, t| {
+            jobs.push(Job::new(taps, segments, g.cout, tile.channels, |o, t| {
                 let (ci, ky, kx) = kernel[t];
                 w[(ci * cout + o) * khw + ky * g.kw + kx]
             }));
         }
     }
-    run(isa, &src, &jobs, g, epi)
+    run(isa, tile, &src, &jobs, g, epi)
 }
 
-/// Pixel vectors per register tile.
-const TILE_VECTORS: usize = 3;
-
-/// Runs every job's tiles over rayon's threads into a new `[n, cout, oh, ow]` output.
-fn run(isa: Isa, src: &Source, jobs: &[Job], g: &Geometry, epi: &Epilogue) -> Vec<f32> {
+/// Runs every job's tiles (of shape `tile`, which the jobs' weights were packed for) over
+/// rayon's threads into a new `[n, cout, oh, ow]` output.
+fn run(isa: Isa, tile: ConvTile, src: &Source, jobs: &[Job], g: &Geometry, epi: &Epilogue) -> Vec<f32> {
     let len = g.n * g.cout * g.oh * g.ow;
     let mut out: Vec<f32> = Vec::with_capacity(len);
     #[cfg(target_arch = "x86_64")]
@@ -256,17 +254,25 @@ fn run(isa: Isa, src: &Source, jobs: &[Job], g: &Geometry, epi: &Epilogue) -> Ve
         for job in jobs {
             let segs = &job.segments;
             // Enough tasks for rayon to balance, each a whole number of tiles.
-            let tiles = segs.len().div_ceil(TILE_VECTORS);
+            let tiles = segs.len().div_ceil(tile.vectors);
             let per_task = tiles.div_ceil(rayon::current_num_threads() * 8).max(1);
-            segs.par_chunks(TILE_VECTORS * per_task).for_each(|chunk| {
+            segs.par_chunks(tile.vectors * per_task).for_each(|chunk| {
                 let work = x86::Work { x: &src.data, job, cout: g.cout, npix: g.oh * g.ow, epi, out: dst };
                 // SAFETY: `isa` was detected at run time; the segments' taps lie inside the
                 // source (see `conv` and `conv_transpose`) and each (pixel, channel) output is
                 // written by exactly one tile.
                 unsafe {
-                    match isa {
-                        Isa::Avx512 => x86::tiles_avx512(&work, chunk),
-                        Isa::Avx2 => x86::tiles_avx2(&work, chunk),
+                    match (isa, tile) {
+                        (Isa::Avx512, isa::AVX512_CONV_TILE) => x86::tiles_avx512(&work, chunk),
+                        (Isa::Avx2, isa::AVX2_CONV_TILE) => {
+                            const T: ConvTile = isa::AVX2_CONV_TILE;
+                            x86::tiles_avx2::<{ T.channels }, { T.vectors }>(&work, chunk)
+                        }
+                        (Isa::Avx2, isa::AVX2_NARROW_CONV_TILE) => {
+                            const T: ConvTile = isa::AVX2_NARROW_CONV_TILE;
+                            x86::tiles_avx2::<{ T.channels }, { T.vectors }>(&work, chunk)
+                        }
+                        _ => unreachable!("Isa::conv_tile gives no other tile"),
                     }
                 }
             });
@@ -276,14 +282,13 @@ fn run(isa: Isa, src: &Source, jobs: &[Job], g: &Geometry, epi: &Epilogue) -> Ve
         unsafe { out.set_len(len) };
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (isa, src, jobs, epi);
+    let _ = (isa, tile, src, jobs, epi);
     out
 }
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{Epilogue, Job, Segment, SharedOut, TILE_VECTORS};
-    use crate::backend::cpu::activation::activate;
+    use super::{Epilogue, Job, Segment, SharedOut};
     use crate::backend::cpu::isa;
     use crate::backend::cpu::simd::{Vector, Ymm, Zmm};
 
@@ -298,8 +303,8 @@ mod x86 {
     }
 
     /// One register tile: `CO` output channels from `co0` times the (up to `PV`) segments `segs`,
-    /// with the epilogue applied before the store (in registers where the pixels are contiguous,
-    /// else value by value on the strided outputs of a transposed phase).
+    /// with the epilogue applied in registers before the store (the strided outputs of a
+    /// transposed phase, and their residuals, are scattered and gathered lane by lane).
     ///
     /// # Safety
     /// `x` is the source (every tap of every segment in bounds), `w` the block's `taps * CO`
@@ -342,21 +347,13 @@ mod x86 {
                 let at = s.output + co * work.npix;
                 let p = work.out.at(at);
                 let mut v = acc[c][j];
-                if s.step == 1 {
-                    if epi.bias.is_some() {
-                        v = v.add(V::splat(&bias));
-                    }
-                    if let Some(r) = epi.residual {
-                        v = v.add(V::load_first(r.as_ptr().add(at), s.len));
-                    }
-                    v.activate(epi.act).store(p, s.len);
-                    continue;
+                if epi.bias.is_some() {
+                    v = v.add(V::splat(&bias));
                 }
-                v.store_strided(p, s.len, s.step);
-                for i in 0..s.len {
-                    let r = epi.residual.map_or(0.0, |r| r[at + i * s.step]);
-                    *p.add(i * s.step) = activate(*p.add(i * s.step) + bias + r, epi.act);
+                if let Some(r) = epi.residual {
+                    v = v.add(V::load_strided(r.as_ptr().add(at), s.len, s.step));
                 }
+                v.activate(epi.act).store_strided(p, s.len, s.step);
             }
         }
     }
@@ -366,12 +363,12 @@ mod x86 {
     /// # Safety
     /// The CPU supports `V`'s instructions; `segs` are segments of `work`'s job.
     #[inline(always)]
-    unsafe fn tiles<V: Vector, const CO: usize>(work: &Work, segs: &[Segment]) {
+    unsafe fn tiles<V: Vector, const CO: usize, const PV: usize>(work: &Work, segs: &[Segment]) {
         let job = work.job;
         let k = job.taps.len();
-        for tile_segs in segs.chunks(TILE_VECTORS) {
+        for tile_segs in segs.chunks(PV) {
             for co0 in (0..work.cout).step_by(CO) {
-                tile::<V, CO, TILE_VECTORS>(work, job.packed.as_ptr().add(co0 * k), tile_segs, co0);
+                tile::<V, CO, PV>(work, job.packed.as_ptr().add(co0 * k), tile_segs, co0);
             }
         }
     }
@@ -382,16 +379,18 @@ mod x86 {
     /// The CPU supports AVX-512F; `segs` are segments of `work`'s job.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn tiles_avx512(work: &Work, segs: &[Segment]) {
-        tiles::<Zmm, { isa::AVX512_TILE_ROWS }>(work, segs)
+        tiles::<Zmm, { isa::AVX512_CONV_TILE.channels }, { isa::AVX512_CONV_TILE.vectors }>(work, segs)
     }
 
-    /// [`tiles`] on 8-lane vectors, [`isa::AVX2_TILE_ROWS`] channels per tile (9 accumulators).
+    /// [`tiles`] on 8-lane vectors, `CO` channels times `PV` vectors per tile (the AVX2 tiles of
+    /// [`isa::Isa::conv_tile`]: 9 or 8 accumulators).
     ///
     /// # Safety
-    /// The CPU supports AVX2 and FMA; `segs` are segments of `work`'s job.
+    /// The CPU supports AVX2 and FMA; `segs` are segments of `work`'s job, whose weights were
+    /// packed in blocks of `CO` channels.
     #[target_feature(enable = "avx2,fma")]
-    pub unsafe fn tiles_avx2(work: &Work, segs: &[Segment]) {
-        tiles::<Ymm, { isa::AVX2_TILE_ROWS }>(work, segs)
+    pub unsafe fn tiles_avx2<const CO: usize, const PV: usize>(work: &Work, segs: &[Segment]) {
+        tiles::<Ymm, CO, PV>(work, segs)
     }
 }
 
@@ -483,8 +482,9 @@ mod tests {
     }
 
     /// Every instruction set this CPU has, on convolutions and transposed convolutions of odd
-    /// sizes (partial vectors, channel counts off the tile, padding wider than the kernel, 1 x 1,
-    /// strides and dilations per axis, kernels smaller than the stride) and every epilogue, against
+    /// sizes (partial vectors, channel counts off the tile, on each AVX2 tile (8, 16 and 4 channels:
+    /// the narrow tile), padding wider than the kernel, 1 x 1, strides and dilations per axis,
+    /// kernels smaller than the stride) and every epilogue, against
     /// an f64 loop. Tolerance 2e-5 absolute on outputs of order 1 (sums of at most 200 f32
     /// products in one FMA chain).
     #[test]
@@ -504,7 +504,12 @@ mod tests {
             geometry(1, 3, (5, 6), 9, (3, 3), (2, 2), (1, 1), (1, 1), true),
             geometry(1, 2, (4, 5), 3, (2, 2), (3, 3), (0, 0), (1, 1), true),
             geometry(1, 4, (6, 7), 10, (5, 3), (2, 3), (2, 0), (1, 1), true),
+            geometry(1, 3, (5, 7), 16, (4, 4), (2, 2), (1, 1), (1, 1), true),
+            geometry(2, 4, (6, 11), 4, (5, 5), (1, 1), (2, 2), (1, 1), true),
         ];
+        let narrow =
+            convs.iter().chain(&transposed).filter(|g| Isa::Avx2.conv_tile(g.cout) == isa::AVX2_NARROW_CONV_TILE);
+        assert!(narrow.count() >= 3, "the cases cover AVX2's narrow tile");
         let cases = convs.iter().map(|g| (g, false)).chain(transposed.iter().map(|g| (g, true)));
         let mut checked = 0;
         for (case, (g, t)) in cases.enumerate() {

@@ -21,7 +21,36 @@ pub const AVX512_TILE_ROWS: usize = 8;
 /// The sums are the same either way: each output is one FMA chain in the same order.
 pub const AVX2_TILE_ROWS: usize = 3;
 
+/// A direct convolution's register tile: output channels times vectors of output pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvTile {
+    /// Output channels per tile (the weights are packed in blocks of this many).
+    pub channels: usize,
+    /// Pixel vectors per tile.
+    pub vectors: usize,
+}
+
+/// The AVX-512 direct-convolution tile: 8 x 3 accumulators, 24 of the 32 zmm registers.
+pub const AVX512_CONV_TILE: ConvTile = ConvTile { channels: AVX512_TILE_ROWS, vectors: 3 };
+
+/// The AVX2 direct-convolution tile: [`AVX2_TILE_ROWS`] x 3 accumulators.
+pub const AVX2_CONV_TILE: ConvTile = ConvTile { channels: AVX2_TILE_ROWS, vectors: 3 };
+
+/// The AVX2 tile for channel counts that are multiples of 4 but not of 3: 4 x 2 accumulators.
+/// 16 channels take 4 of its tiles where [`AVX2_CONV_TILE`] computes 18 in 6 (the grasp
+/// network's full-resolution layers); both keep all their accumulators in registers.
+pub const AVX2_NARROW_CONV_TILE: ConvTile = ConvTile { channels: 4, vectors: 2 };
+
 impl Isa {
+    /// The direct convolutions' register tile for `cout` output channels.
+    pub fn conv_tile(self, cout: usize) -> ConvTile {
+        match self {
+            Isa::Avx512 => AVX512_CONV_TILE,
+            Isa::Avx2 if cout.is_multiple_of(4) && !cout.is_multiple_of(AVX2_TILE_ROWS) => AVX2_NARROW_CONV_TILE,
+            Isa::Avx2 => AVX2_CONV_TILE,
+        }
+    }
+
     /// f32 lanes per vector.
     pub fn lanes(self) -> usize {
         match self {
@@ -30,7 +59,7 @@ impl Isa {
         }
     }
 
-    /// Rows (or output channels) per register tile of the kernels.
+    /// Rows per register tile of the SGEMM (the direct convolutions: [`Isa::conv_tile`]).
     pub fn tile_rows(self) -> usize {
         match self {
             Isa::Avx512 => AVX512_TILE_ROWS,

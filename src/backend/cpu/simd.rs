@@ -88,6 +88,19 @@ pub trait Vector: Copy {
             Activation::Sigmoid => Self::set(1.0).div(Self::set(1.0).add(self.mul(Self::set(-1.0)).exp())),
         }
     }
+    /// The first `n` lanes from `p`, `step` floats apart (contiguous for step 1), zeros after.
+    #[inline(always)]
+    unsafe fn load_strided(p: *const f32, n: usize, step: usize) -> Self {
+        if step == 1 {
+            return Self::load_first(p, n);
+        }
+        let mut lanes = [0.0f32; 16];
+        for (i, v) in lanes.iter_mut().take(n).enumerate() {
+            *v = *p.add(i * step);
+        }
+        Self::load_first(lanes.as_ptr(), n)
+    }
+
     /// Stores the first `n` lanes `step` floats apart (contiguously for step 1).
     #[inline(always)]
     unsafe fn store_strided(self, p: *mut f32, n: usize, step: usize) {
