@@ -329,6 +329,7 @@ fn bad_input_is_a_clear_error() {
     fails(&["--extrinsic", &p("extrinsic_scaled.json")], "not a rigid transform");
     fails(&["--camera", &p("absent.json")], "absent.json");
     fails(&["--finger-reach", "0"], "--finger-reach");
+    fails(&["--threads", "0"], "--threads");
     fails(&["--resize", "metric"], "--resize");
     let bad_focal = tmp().join("focal_reversed.safetensors");
     with_config(&model("seg_small.safetensors"), &bad_focal, |c| c["focal_px"] = serde_json::json!([315.0, 300.0]));

@@ -173,6 +173,37 @@ fn a_wider_frame_of_the_same_camera_is_seen_at_the_trained_scale() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `--threads` sizes the CPU pool (`bench` reports its size), on `segment` and `detect` as on
+/// `bench`, and leaves the results as they are.
+#[test]
+fn threads_size_the_cpu_pool() {
+    for n in [1, 2] {
+        let n_s = n.to_string();
+        let b = ssgd(&[
+            "bench",
+            "--stage",
+            "segment",
+            "--backend",
+            "cpu",
+            "--iters",
+            "1",
+            "--warmup",
+            "0",
+            "--threads",
+            &n_s,
+        ]);
+        assert_eq!(b["threads"], n, "bench --threads {n}");
+    }
+    let (r, d) = (example("rgb.png"), example("depth.png"));
+    let (r, d) = (r.to_str().unwrap(), d.to_str().unwrap());
+    let det = |extra: &[&str]| {
+        let mut a = vec!["detect", "--backend", "cpu", "--rgb", r, "--depth", d];
+        a.extend(extra);
+        ssgd(&a)["grasps"].clone()
+    };
+    assert_eq!(det(&["--threads", "1"]), det(&[]), "one thread gives the grasps of all");
+}
+
 /// The grasps of a detect result, timings left out.
 fn grasps_of(out: &std::process::Output) -> Value {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -182,7 +182,7 @@ impl Detector {
                 plane_tolerance,
                 min_height,
             },
-            backend: BackendArgs { backend: choice },
+            backend: BackendArgs { backend: choice, threads: None },
         };
         let pose = PoseOptions {
             approach_offset_m: approach_offset,

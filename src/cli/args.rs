@@ -38,13 +38,30 @@ impl CameraArgs {
     }
 }
 
-/// `--backend`: where to run.
+/// `--backend` and `--threads`: where to run.
 #[derive(clap::Args, Clone)]
 pub struct BackendArgs {
     /// Where to run: `auto` (a hardware GPU adapter, else the CPU), `gpu` (any adapter, lavapipe
     /// included) or `cpu`.
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     pub backend: BackendChoice,
+    /// CPU threads: rayon's pool, which runs the CPU backend and the host-side steps of either
+    /// backend (also `RAYON_NUM_THREADS`); default: all cores.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    pub threads: Option<u16>,
+}
+
+impl BackendArgs {
+    /// Sizes the thread pool to `--threads` (once per process), then opens the chosen backend.
+    pub fn select(&self) -> Result<AnyBackend> {
+        if let Some(n) = self.threads {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n.into())
+                .build_global()
+                .map_err(|e| Error::Input(format!("--threads {n}: {e}")))?;
+        }
+        AnyBackend::select(self.backend)
+    }
 }
 
 /// `--json`: where the JSON result goes.
@@ -412,7 +429,7 @@ impl CascadeArgs {
         let seg = self.seg_weights.open()?;
         let grasp = self.grasp.open()?;
         let opts = opts(&seg, &grasp)?;
-        match AnyBackend::select(self.backend.backend)? {
+        match self.backend.select()? {
             AnyBackend::Cpu(b) => f(&Detector::new(b, &seg, &grasp, opts)?),
             AnyBackend::Gpu(b) => f(&Detector::new(*b, &seg, &grasp, opts)?),
         }

@@ -3,7 +3,7 @@
 
 use super::args::BackendArgs;
 use super::emit_json;
-use crate::backend::choice::{backend_labels, AnyBackend};
+use crate::backend::choice::backend_labels;
 use crate::backend::Backend;
 use crate::core::error::{Error, Result};
 use crate::models::swin::SwinBackbone;
@@ -59,7 +59,7 @@ fn run_on<B: Backend>(b: &B, a: &BackboneArgs, w: &Weights, x: &crate::Tensor) -
 pub fn run(a: &BackboneArgs) -> Result<()> {
     let x = crate::io::npy::read_npy(&a.input)?;
     let w = Weights::open(&a.weights)?;
-    let any = AnyBackend::select(a.backend.backend)?;
+    let any = a.backend.select()?;
     let v = with_backend!(&any, b => run_on(b, a, &w, &x)?);
     emit_json(&v, None)
 }

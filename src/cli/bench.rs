@@ -83,9 +83,6 @@ pub struct BenchArgs {
     /// trained at, as `ssgd segment --camera` scales it).
     #[command(flatten)]
     pub camera: CameraArgs,
-    /// CPU threads of the CPU backend (rayon's pool; also `RAYON_NUM_THREADS`); default: all cores.
-    #[arg(long)]
-    pub threads: Option<usize>,
     /// Where the JSON goes.
     #[command(flatten)]
     pub out: JsonArgs,
@@ -357,17 +354,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     if a.iters == 0 || a.objects == 0 {
         return Err(Error::Input("--iters and --objects must be at least 1".into()));
     }
-    if let Some(n) = a.threads {
-        if n == 0 {
-            return Err(Error::Input("--threads must be at least 1".into()));
-        }
-        // The CPU backend's one thread pool (its SGEMM calls are single-threaded).
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .map_err(|e| Error::Input(format!("--threads {n}: {e}")))?;
-    }
-    let any = AnyBackend::select(a.backend.backend)?;
+    let any = a.backend.select()?;
     let v = match a.stage {
         Stage::Grasp => {
             let weights = match &a.grasp_weights {

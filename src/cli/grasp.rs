@@ -2,7 +2,7 @@
 
 use super::args::{BackendArgs, FrameArgs, GraspOptions, JsonArgs};
 use super::{dump, emit_json};
-use crate::backend::choice::{backend_labels, AnyBackend};
+use crate::backend::choice::backend_labels;
 use crate::backend::Backend;
 use crate::core::error::Result;
 use crate::frame::{Mask, RgbdFrame};
@@ -88,7 +88,7 @@ pub fn run(a: &GraspArgs) -> Result<()> {
     let holes = frame.fill_depth_holes()?;
     let masks = a.mask.iter().map(|p| image::read_mask(p, frame.width, frame.height)).collect::<Result<Vec<_>>>()?;
     let weights = a.grasp.open()?;
-    let any = AnyBackend::select(a.backend.backend)?;
+    let any = a.backend.select()?;
     let ((run, arch), (backend, adapter)) =
         with_backend!(&any, b => (run_on(b, a, &frame, &masks, &weights)?, backend_labels(b)));
     if let Some(dir) = &a.dump_dir {

@@ -3,7 +3,7 @@
 
 use super::args::{BackendArgs, CameraArgs, DepthScaleArg, JsonArgs, SegOptions, SegWeightsArgs};
 use super::{dump, emit_json};
-use crate::backend::choice::{backend_labels, AnyBackend};
+use crate::backend::choice::backend_labels;
 use crate::backend::Backend;
 use crate::camera::Intrinsics;
 use crate::core::error::Result;
@@ -101,7 +101,7 @@ pub fn run(a: &SegmentArgs) -> Result<()> {
     let (w, h) = (frame.width, frame.height);
     let camera = a.camera.load()?.unwrap_or_else(|| Intrinsics::default_for(w, h));
     camera.check_size(w, h)?;
-    let any = AnyBackend::select(a.backend.backend)?;
+    let any = a.backend.select()?;
     let (out, (backend, adapter)) =
         with_backend!(&any, b => (run_on(b, a, &weights, &frame, depth.as_deref(), camera.fx)?, backend_labels(b)));
     if let Some(dir) = &a.dump_dir {

@@ -1,7 +1,7 @@
 //! `ssgd eval grasp`: the rectangle metric of the grasp network, one grasp per ground-truth
 //! object of generated scenes, or GR-ConvNet's protocol on Cornell and Jacquard.
 
-use crate::backend::choice::{backend_labels, AnyBackend};
+use crate::backend::choice::backend_labels;
 use crate::backend::Backend;
 use crate::cli::args::{BackendArgs, GraspOptions, JsonArgs};
 use crate::cli::{emit_json, progress};
@@ -176,7 +176,7 @@ fn eval_rect_dataset_on<B: Backend>(b: &B, a: &GraspEvalArgs, w: &Weights) -> Re
 /// Runs `ssgd eval grasp`.
 pub fn run(a: &GraspEvalArgs) -> Result<()> {
     let w = a.grasp.open()?;
-    let any = AnyBackend::select(a.backend.backend)?;
+    let any = a.backend.select()?;
     let v = match a.dataset {
         DatasetKind::Ssgd => with_backend!(&any, b => eval_grasp_on(b, a, &w)?),
         _ => with_backend!(&any, b => eval_rect_dataset_on(b, a, &w)?),

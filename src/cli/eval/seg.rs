@@ -2,7 +2,7 @@
 //! GraspNet-1Billion's instance labels (RGB-D weights read the depth file beside each image, in
 //! millimetres).
 
-use crate::backend::choice::{backend_labels, AnyBackend};
+use crate::backend::choice::backend_labels;
 use crate::backend::Backend;
 use crate::cli::args::{BackendArgs, JsonArgs, SegOptions, SegWeightsArgs};
 use crate::cli::{emit_json, progress};
@@ -79,7 +79,7 @@ fn eval_seg_on<B: Backend>(b: &B, a: &SegEvalArgs, w: &Weights) -> Result<serde_
 /// Runs `ssgd eval seg`.
 pub fn run(a: &SegEvalArgs) -> Result<()> {
     let w = a.seg_weights.open()?;
-    let any = AnyBackend::select(a.backend.backend)?;
+    let any = a.backend.select()?;
     let v = with_backend!(&any, b => eval_seg_on(b, a, &w)?);
     emit_json(&v, a.out.json.as_deref())
 }
