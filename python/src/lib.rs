@@ -66,6 +66,16 @@ struct Detector {
     engine: Mutex<Engine>,
     backend: &'static str,
     adapter: String,
+    /// The detector's own CPU threads (`threads=`), else rayon's global pool.
+    pool: Option<rayon::ThreadPool>,
+}
+
+/// Runs `f` on `pool`'s threads, or on the global pool where there is none.
+fn on_pool<R: Send>(pool: Option<&rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
 }
 
 fn backend_choice(name: &str) -> PyResult<BackendChoice> {
@@ -117,7 +127,7 @@ impl Detector {
         mask_thresh=0.5, detections=100, resize="focal", min_size=None, max_size=None, crop_size=224, lambda_=0.4,
         duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, raised_grasp_centres=true, plane_tolerance=0.008, min_height=0.012,
         approach_offset=0.1, max_width=None, fit_opening=true, finger_reach=0.02, camera_frame_id="camera_color_optical_frame".to_string(),
-        robot_frame_id="base_link".to_string()))]
+        robot_frame_id="base_link".to_string(), threads=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -145,8 +155,19 @@ impl Detector {
         finger_reach: f64,
         camera_frame_id: String,
         robot_frame_id: String,
+        threads: Option<usize>,
     ) -> PyResult<Self> {
         let choice = backend_choice(backend)?;
+        let pool = match threads {
+            Some(0) => return Err(PyValueError::new_err("threads must be at least 1 (None: all cores)")),
+            Some(n) => Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build()
+                    .map_err(|e| PyRuntimeError::new_err(format!("threads={n}: {e}")))?,
+            ),
+            None => None,
+        };
         if !(duplicate_overlap > 0.0 && duplicate_overlap <= 1.0) {
             return Err(PyValueError::new_err(format!("duplicate_overlap {duplicate_overlap} must be in (0, 1]")));
         }
@@ -192,21 +213,26 @@ impl Detector {
             camera_frame_id,
             robot_frame_id,
         };
-        py.allow_threads(|| {
-            let seg = cascade.seg_weights.open()?;
-            let grasp = cascade.grasp.open()?;
-            let opts = DetectorOptions { duplicate_overlap, pose, ..cascade.options(&seg, &grasp, 0, 0, None)? };
-            let engine = match AnyBackend::select(choice)? {
-                AnyBackend::Cpu(b) => Engine::Cpu(ssgd::pipeline::Detector::new(b, &seg, &grasp, opts)?),
-                AnyBackend::Gpu(b) => Engine::Gpu(ssgd::pipeline::Detector::new(*b, &seg, &grasp, opts)?),
-            };
-            let (backend, adapter) = match &engine {
-                Engine::Cpu(d) => backend_labels(d.backend()),
-                Engine::Gpu(d) => backend_labels(d.backend()),
-            };
-            Ok(Detector { engine: Mutex::new(engine), backend, adapter })
-        })
-        .map_err(py_err)
+        let (engine, backend, adapter) = py
+            .allow_threads(|| {
+                on_pool(pool.as_ref(), || {
+                    let seg = cascade.seg_weights.open()?;
+                    let grasp = cascade.grasp.open()?;
+                    let opts =
+                        DetectorOptions { duplicate_overlap, pose, ..cascade.options(&seg, &grasp, 0, 0, None)? };
+                    let engine = match AnyBackend::select(choice)? {
+                        AnyBackend::Cpu(b) => Engine::Cpu(ssgd::pipeline::Detector::new(b, &seg, &grasp, opts)?),
+                        AnyBackend::Gpu(b) => Engine::Gpu(ssgd::pipeline::Detector::new(*b, &seg, &grasp, opts)?),
+                    };
+                    let (backend, adapter) = match &engine {
+                        Engine::Cpu(d) => backend_labels(d.backend()),
+                        Engine::Gpu(d) => backend_labels(d.backend()),
+                    };
+                    Ok((engine, backend, adapter))
+                })
+            })
+            .map_err(py_err)?;
+        Ok(Detector { engine: Mutex::new(engine), backend, adapter, pool })
     }
 
     /// "cpu" or "gpu".
@@ -252,11 +278,13 @@ impl Detector {
         let (backend, adapter) = (self.backend, self.adapter.as_str());
         let (json, labels, mask_thresh, d) = py
             .allow_threads(|| {
-                let d = engine.detect(&frame, camera, extrinsic)?;
-                let opts = engine.options();
-                let json = ssgd::output::detections_json(&d, &opts.pose, backend, adapter, w, h).to_string();
-                let labels = ssgd::output::label_image(&d.objects, w, h, opts.seg.mask_thresh);
-                Ok((json, labels, opts.seg.mask_thresh, d))
+                on_pool(self.pool.as_ref(), || {
+                    let d = engine.detect(&frame, camera, extrinsic)?;
+                    let opts = engine.options();
+                    let json = ssgd::output::detections_json(&d, &opts.pose, backend, adapter, w, h).to_string();
+                    let labels = ssgd::output::label_image(&d.objects, w, h, opts.seg.mask_thresh);
+                    Ok((json, labels, opts.seg.mask_thresh, d))
+                })
             })
             .map_err(py_err)?;
         let labels = labels.into_pyarray(py).reshape([h, w])?.unbind();

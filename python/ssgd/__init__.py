@@ -250,7 +250,9 @@ class Detector:
     ``fit_opening`` (narrow an opening whose closing width would not reach the object; False:
     the network's opening, the CLI's ``--opening-as-predicted``), ``finger_reach`` (metres past the
     grasp point's surface that the fingertips close: the fit measures the object there),
-    ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names).
+    ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names). ``threads``: CPU threads
+    of this Detector's own pool (None: all cores, the CLI's default; ``RAYON_NUM_THREADS`` sizes
+    that), for a robot stack that keeps cores for its other work.
 
     A Detector is used from one thread at a time (a second thread calling :meth:`detect` while
     one runs gets a RuntimeError; make one Detector per thread). The GIL is released while it
@@ -284,6 +286,7 @@ class Detector:
         finger_reach: float = 0.02,
         camera_frame_id: str = "camera_color_optical_frame",
         robot_frame_id: str = "base_link",
+        threads: Optional[int] = None,
     ):
         self._native = _ssgd.Detector(
             None if seg_weights is None else str(seg_weights),
@@ -310,6 +313,7 @@ class Detector:
             finger_reach=finger_reach,
             camera_frame_id=camera_frame_id,
             robot_frame_id=robot_frame_id,
+            threads=threads,
         )
 
     @property

@@ -180,6 +180,14 @@ def small(frame):
         ssgd.Intrinsics(K.fx, K.fy, K.cx - 240, K.cy - 160)
 
 
+def test_threads_give_the_same_grasps(frame, detector):
+    rgb, depth, K = frame
+    one = ssgd.Detector(backend="cpu", threads=1)
+    assert one.detect(rgb, depth, K).to_dict()["grasps"] == detector.detect(rgb, depth, K).to_dict()["grasps"]
+    with pytest.raises(ValueError, match="threads"):
+        ssgd.Detector(backend="cpu", threads=0)
+
+
 def test_the_gil_is_released_during_detect(frame, detector):
     rgb, depth, K = frame
     ticks, stop = [0], threading.Event()
