@@ -173,8 +173,8 @@ fn a_wider_frame_of_the_same_camera_is_seen_at_the_trained_scale() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// `--threads` sizes the CPU pool (`bench` reports its size), on `segment` and `detect` as on
-/// `bench`, and leaves the results as they are.
+/// `--threads` sizes the CPU pool (`bench` reports its size), and on `detect` leaves the grasps
+/// as they are.
 #[test]
 fn threads_size_the_cpu_pool() {
     for n in [1, 2] {
