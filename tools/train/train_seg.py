@@ -9,7 +9,7 @@ trains on this 2-core CPU in well under an hour) and `swin_t` (the full model of
 
 Usage: .venv/bin/python -m tools.train.train_seg --train data/train --test data/test --out weights/ssgd_seg.safetensors
        [--config small|swin_t] [--minutes 25] [--resume ckpt.pt | --init W.safetensors] [--device cpu|cuda]
-       [--flip | --hflip] [--jitter] [--zoom Z] [--balance] [--depth]
+       [--flip | --hflip] [--jitter] [--zoom Z] [--balance] [--depth] [--freeze-backbone]
 
 `--init` starts from exported weights (a fresh optimiser; the export carries their declared score
 threshold until `tools.train.set_score_thresh` chooses one); the training folders are listed again
@@ -17,7 +17,8 @@ at every checkpoint, so scenes a generator writes meanwhile join the training. `
 data/real_a,data/real_b data/top --balance` draws the two groups (comma-joined folders) equally
 often, whatever their sizes. `--depth` trains the RGB-D model (`"input": "rgbd"` in its
 `ssgd.config`: the hole-filled depth, `seg_reference.depth_channel`, as a fourth channel); with
-`--init` from RGB weights its depth kernel starts at zero.
+`--init` from RGB weights its depth kernel starts at zero. `--freeze-backbone` leaves the Swin body
+as it starts and trains the rest (FPN, RPN, box and mask heads).
 """
 import argparse
 import json
@@ -193,17 +194,26 @@ def main():
     ap.add_argument("--zoom", type=float, default=1.0, metavar="Z",
                     help="half of the scenes seen through a random window enlarged 1 to Z times (objects larger than at "
                          "the declared focal lengths, as on a camera of a longer focal length or nearer the table); 1: off")
+    ap.add_argument("--freeze-backbone", action="store_true",
+                    help="train the FPN, RPN and heads only, the Swin body as it starts (its features kept; faster steps)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     cfg = dict(CONFIGS[args.config], input="rgbd" if args.depth else "rgb")
     model = build(**cfg).to(args.device)
-    opt = torch.optim.Adam(model.parameters(), lr=args.lr)
+    if args.freeze_backbone:
+        model.backbone.body.requires_grad_(False)
+    trained = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(trained, lr=args.lr)
     step, rng = 0, np.random.default_rng(args.seed)
     if args.resume and os.path.exists(args.resume):
         ck = torch.load(args.resume, map_location=args.device)
         model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["opt"])
+        try:
+            opt.load_state_dict(ck["opt"])
+        except ValueError as e:
+            sys.exit(f"{args.resume}: its optimiser state does not fit this run (a --freeze-backbone checkpoint "
+                     f"resumes with --freeze-backbone, another without it): {e}")
         for group in opt.param_groups:
             group["lr"] = args.lr
         step = ck["step"]
@@ -248,7 +258,7 @@ def main():
         loss = sum(losses.values())
         opt.zero_grad()
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+        torch.nn.utils.clip_grad_norm_(trained, 5.0)
         opt.step()
         step += 1
         if step % 20 == 0:
@@ -268,7 +278,7 @@ def main():
             declared["score_thresh"] = init_cfg["score_thresh"]
     meta = {"ssgd.arch": "ssgd_seg", "ssgd.config": json.dumps({k: list(v) if isinstance(v, tuple) else v for k, v in declared.items()}),
             "ssgd.training": json.dumps({"steps": step, "batch": args.batch, "optimizer": f"Adam lr {args.lr:g}", "flip": args.flip, "hflip": args.hflip, "init": args.init, "jitter": args.jitter, "zoom": args.zoom, "balance": args.balance, "depth": args.depth,
-                                         "resumed_from": args.resume, "train": args.train,
+                                         "freeze_backbone": args.freeze_backbone, "resumed_from": args.resume, "train": args.train,
                                          "minutes": round((time.time() - t0) / 60, 1), "test_metrics_torch": metrics})}
     model.cpu()
     save_file(export(model), args.out, metadata=meta)
