@@ -195,7 +195,7 @@ def main():
                     help="half of the scenes seen through a random window enlarged 1 to Z times (objects larger than at "
                          "the declared focal lengths, as on a camera of a longer focal length or nearer the table); 1: off")
     ap.add_argument("--freeze-backbone", action="store_true",
-                    help="train the FPN, RPN and heads only, the Swin body as it starts (its features kept; faster steps)")
+                    help="train the FPN, RPN and heads only, the Swin body as it starts (its features kept; steps about 10 %% faster on this CPU)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
