@@ -408,6 +408,12 @@ def main():
                          "after the drop")
     ap.add_argument("--gui", action="store_true")
     args = ap.parse_args()
+    needed = {"grconvnet": args.grconvnet_weights, "ssgd_no_se": args.no_se_weights, "ssgd_rgbd": args.rgbd_weights}
+    for method in args.methods:
+        if method in needed and not os.path.isfile(needed[method]):
+            ap.error(f"--methods {method} needs {needed[method]}, which is not there")
+    if not os.path.isfile(args.ssgd):
+        ap.error(f"{args.ssgd} is not there (cargo build --release)")
     p.connect(p.GUI if args.gui else p.DIRECT)
     results = {}
     for method in args.methods:
