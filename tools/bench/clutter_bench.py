@@ -202,6 +202,12 @@ def deferred(args, xyz, quality, failed):
     return near(xyz, failed) or quality < args.min_quality
 
 
+def grasp_weights(args, method):
+    """The grasp weights file a method runs with (None: the shipped SS-GD net)."""
+    return {"ssgd": args.grasp_weights, "ssgd_no_se": args.no_se_weights, "ssgd_rgbd": args.rgbd_weights,
+            "grconvnet": args.grconvnet_weights}.get(method)
+
+
 def ssgd_pose(args, method, out, failed):
     cmd = [args.ssgd, "detect", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
            "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json"]
@@ -209,12 +215,9 @@ def ssgd_pose(args, method, out, failed):
         cmd += ["--seg-weights", args.seg_weights]
     if args.max_width:
         cmd += ["--max-width", str(args.max_width)]
-    if method == "ssgd" and args.grasp_weights:
-        cmd += ["--grasp-weights", args.grasp_weights]
-    if method == "ssgd_no_se":
-        cmd += ["--grasp-weights", args.no_se_weights]
-    if method == "ssgd_rgbd":
-        cmd += ["--grasp-weights", args.rgbd_weights]
+    weights = grasp_weights(args, method)
+    if weights:
+        cmd += ["--grasp-weights", weights]
     t = time.time()
     subprocess.run(cmd, check=True, capture_output=True)
     wall = time.time() - t
@@ -229,7 +232,7 @@ def ssgd_pose(args, method, out, failed):
 
 def grconvnet_pose(args, out, depth, failed):
     cmd = [args.ssgd, "grasp", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
-           "--grasp-weights", args.grconvnet_weights, "--max-grasps", "10", "--json", f"{out}/result.json"]
+           "--grasp-weights", grasp_weights(args, "grconvnet"), "--max-grasps", "10", "--json", f"{out}/result.json"]
     t = time.time()
     subprocess.run(cmd, check=True, capture_output=True)
     wall = time.time() - t
@@ -408,10 +411,10 @@ def main():
                          "after the drop")
     ap.add_argument("--gui", action="store_true")
     args = ap.parse_args()
-    needed = {"grconvnet": args.grconvnet_weights, "ssgd_no_se": args.no_se_weights, "ssgd_rgbd": args.rgbd_weights}
     for method in args.methods:
-        if method in needed and not os.path.isfile(needed[method]):
-            ap.error(f"--methods {method} needs {needed[method]}, which is not there")
+        weights = grasp_weights(args, method)
+        if weights and not os.path.isfile(weights):
+            ap.error(f"--methods {method} needs {weights}, which is not there")
     if not os.path.isfile(args.ssgd):
         ap.error(f"{args.ssgd} is not there (cargo build --release)")
     p.connect(p.GUI if args.gui else p.DIRECT)
