@@ -1,0 +1,216 @@
+//! The workspace prior: the support surface (table top) fitted from the depth, and the test that
+//! keeps a detection only when it is an object standing on it.
+//!
+//! The plane is found by RANSAC on the back-projected points of a pixel grid. Of the two largest
+//! planes, a second one parallel to the first and at least 0.25 m nearer the camera wins (a table
+//! top seen above the floor, not the tops of boxes in a pile); with a hand-eye transform, only planes facing the robot's +z are candidates. The
+//! support region is the convex hull, in the image, of the largest connected patch of plane
+//! points. A detection is dropped when fewer than half of its mask pixels with depth rise above
+//! the plane (wood grain, shadows, printed patterns on the table, the floor below it), when the
+//! foot of the object (its points dropped onto the plane) lies outside the support region
+//! (chairs and people past the table's edge), or, with a user workspace mask (GraspNet's
+//! `workspace_mask.png`), when fewer than half of its pixels lie inside that mask.
+//!
+//! Its parts: `plane` fits the support plane and measures each pixel's height above it,
+//! `depth_objects` finds the raised patches that no detection covers, and `regions` holds the
+//! connected-patch and box helpers that both use.
+
+mod depth_objects;
+mod plane;
+mod regions;
+
+pub use depth_objects::DepthObject;
+pub use plane::{Relief, SupportPlane};
+
+use crate::camera::Intrinsics;
+use crate::frame::has_depth;
+use nalgebra::Vector3;
+
+/// Settings of the workspace prior (on by default).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorkspacePrior {
+    /// Whether detections are filtered at all.
+    pub enabled: bool,
+    /// RANSAC inlier distance to the plane, metres (a RealSense at 0.5 - 1.5 m: 5 - 10 mm).
+    pub plane_tolerance_m: f64,
+    /// Height above the plane from which a pixel belongs to an object, metres.
+    pub min_height_m: f64,
+    /// Fraction of a detection's mask pixels with depth that must rise above `min_height_m`.
+    pub min_above_fraction: f64,
+    /// Margin around the support region within which an object's foot still counts, pixels.
+    pub region_margin_px: f64,
+    /// A user workspace mask (`width * height`, true = workspace); None: the fitted region only.
+    pub mask: Option<Vec<bool>>,
+    /// Add the raised patches of the depth that no detection covers as objects.
+    pub depth_objects: bool,
+    /// Smallest such patch, pixels at 640 x 480 (scaled with the frame's area).
+    pub min_object_px: f64,
+    /// Put each grasp's centre on a pixel of its object that rises above the support (the table
+    /// seen through a ring or a handle, or a mask's spill onto the table, holds nothing); an
+    /// object with no such pixel in its mask keeps its whole mask.
+    pub raised_grasp_centres: bool,
+}
+
+impl Default for WorkspacePrior {
+    fn default() -> Self {
+        WorkspacePrior {
+            enabled: true,
+            plane_tolerance_m: 0.008,
+            min_height_m: 0.012,
+            min_above_fraction: 0.5,
+            region_margin_px: 12.0,
+            mask: None,
+            depth_objects: true,
+            min_object_px: 400.0,
+            raised_grasp_centres: true,
+        }
+    }
+}
+
+/// Why the workspace prior dropped a detection.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// An object on the support surface: kept.
+    Object,
+    /// Too few of its pixels rise above the support plane (texture, shadow, the floor).
+    Flat,
+    /// Its foot lies outside the support region (furniture, people past the table).
+    OffSupport,
+    /// Mostly outside the user's workspace mask.
+    OutsideMask,
+}
+
+impl WorkspacePrior {
+    /// Judges one detection's mask (`width * height`, true = object) against the support plane
+    /// (None: no plane was found, only the user mask applies) on the raw depth (holes kept).
+    pub fn judge(
+        &self,
+        mask: &[bool],
+        depth: &[f32],
+        width: usize,
+        intr: &Intrinsics,
+        plane: Option<&SupportPlane>,
+    ) -> Verdict {
+        let area = mask.iter().filter(|&&m| m).count();
+        if let Some(ws) = &self.mask {
+            let inside = mask.iter().zip(ws).filter(|&(&m, &w)| m && w).count();
+            if (inside as f64) < 0.5 * area as f64 {
+                return Verdict::OutsideMask;
+            }
+        }
+        let Some(plane) = plane else { return Verdict::Object };
+        let (mut valid, mut above) = (0usize, Vec::new());
+        for (i, _) in mask.iter().enumerate().filter(|(_, &m)| m) {
+            let d = depth[i];
+            if has_depth(d) {
+                valid += 1;
+                let p = intr.deproject((i % width) as f64, (i / width) as f64, d as f64);
+                if plane.height(&p) > self.min_height_m {
+                    above.push(p);
+                }
+            }
+        }
+        if valid == 0 {
+            // No depth to judge by (a dark or shiny object the camera cannot see): kept.
+            return Verdict::Object;
+        }
+        if (above.len() as f64) < self.min_above_fraction * valid as f64 {
+            return Verdict::Flat;
+        }
+        // The foot: the mean of the raised points dropped onto the plane, back into the image.
+        let mean = above.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / above.len() as f64;
+        let foot = mean - plane.normal * (plane.normal.dot(&mean) + plane.offset);
+        if foot.z <= 0.0 {
+            return Verdict::OffSupport;
+        }
+        let (x, y) = (intr.fx * foot.x / foot.z + intr.cx, intr.fy * foot.y / foot.z + intr.cy);
+        if plane.in_region(x, y, self.region_margin_px) {
+            Verdict::Object
+        } else {
+            Verdict::OffSupport
+        }
+    }
+}
+
+/// Scenes the parts' tests share.
+#[cfg(test)]
+mod fixtures {
+    use crate::camera::Intrinsics;
+
+    /// A 160 x 120 camera looking straight down at a table 1 m away that covers the middle
+    /// (columns 40..120), a floor 1.7 m away around it, and a 5 cm tall box on the table.
+    pub(crate) fn scene() -> (Vec<f32>, Intrinsics, usize, usize) {
+        let (w, h) = (160, 120);
+        let intr = Intrinsics { fx: 150.0, fy: 150.0, cx: 79.5, cy: 59.5, width: w, height: h };
+        let mut d = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                d[y * w + x] = if (40..120).contains(&x) { 1.0 } else { 1.7 };
+                if (70..90).contains(&x) && (50..70).contains(&y) {
+                    d[y * w + x] = 0.95;
+                }
+            }
+        }
+        (d, intr, w, h)
+    }
+
+    /// Sets the depth of columns `xs`, rows `ys` to `z`.
+    pub(crate) fn raise(d: &mut [f32], w: usize, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>, z: f32) {
+        for y in ys {
+            d[y * w + xs.start..y * w + xs.end].fill(z);
+        }
+    }
+
+    pub(crate) fn rect_mask(w: usize, h: usize, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>) -> Vec<bool> {
+        (0..w * h).map(|i| xs.contains(&(i % w)) && ys.contains(&(i / w))).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fixtures::{raise, rect_mask, scene};
+    use super::*;
+    use crate::camera::Extrinsic;
+
+    #[test]
+    fn the_table_above_the_floor_is_the_support() {
+        let (d, intr, w, h) = scene();
+        // The floor holds more points than the table: the nearer parallel plane still wins.
+        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
+        assert!((plane.offset - 1.0).abs() < 1e-6 && (plane.normal.z + 1.0).abs() < 1e-6, "{plane:?}");
+        assert!(
+            plane.in_region(80.0, 60.0, 0.0) && !plane.in_region(10.0, 60.0, 0.0) && !plane.in_region(150.0, 60.0, 0.0)
+        );
+        let prior = WorkspacePrior::default();
+        let judge = |m: &[bool]| prior.judge(m, &d, w, &intr, Some(&plane));
+        assert_eq!(judge(&rect_mask(w, h, 70..90, 50..70)), Verdict::Object, "the box");
+        assert_eq!(judge(&rect_mask(w, h, 50..65, 20..40)), Verdict::Flat, "a patch of table texture");
+        assert_eq!(judge(&rect_mask(w, h, 5..30, 20..40)), Verdict::Flat, "the floor lies below the table");
+        // Half box, half table: 100 of 200 valid pixels raised is not less than half.
+        assert_eq!(judge(&rect_mask(w, h, 70..90, 60..80)), Verdict::Object);
+        assert_eq!(judge(&rect_mask(w, h, 70..90, 55..90)), Verdict::Flat, "75 of 300 raised");
+        let no_depth = vec![0f32; w * h];
+        assert_eq!(
+            prior.judge(&rect_mask(w, h, 70..90, 50..70), &no_depth, w, &intr, Some(&plane)),
+            Verdict::Object,
+            "nothing to judge by"
+        );
+        let user = WorkspacePrior { mask: Some(rect_mask(w, h, 0..75, 0..h)), ..WorkspacePrior::default() };
+        assert_eq!(
+            user.judge(&rect_mask(w, h, 70..90, 50..70), &d, w, &intr, Some(&plane)),
+            Verdict::OutsideMask,
+            "a quarter inside the user's mask"
+        );
+    }
+
+    #[test]
+    fn an_object_past_the_table_edge_is_off_support() {
+        // A chair back 1.2 m from the camera beside the table (above the floor, above the table
+        // plane too): it rises above the table plane but stands outside the table.
+        let (mut d, intr, w, h) = scene();
+        raise(&mut d, w, 5..25, 30..60, 0.9);
+        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
+        let prior = WorkspacePrior::default();
+        assert_eq!(prior.judge(&rect_mask(w, h, 5..25, 30..60), &d, w, &intr, Some(&plane)), Verdict::OffSupport);
+    }
+}
