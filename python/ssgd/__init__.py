@@ -397,7 +397,8 @@ def segment(
     """The segmentation alone (``ssgd segment``): every object's box, score and mask area, and
     the label image. RGB-D weights (``"input": "rgbd"``, the shipped ones among them) also need
     the ``depth`` (uint16 in units of ``depth_scale`` metres, or float32 metres); for RGB alone,
-    pass ``weights/candidates/ssgd_seg_rgb.safetensors``. ``K``, the camera (3 x 3 matrix or
+    pass ``weights/candidates/ssgd_seg_rgb.safetensors`` (``bash tools/archived_weights.sh``
+    restores it). ``K``, the camera (3 x 3 matrix or
     :class:`Intrinsics`; default: the example camera scaled to the image), sets the scale the
     image is seen at with ``resize="focal"``, as in :class:`Detector` (``--camera``). Loads the
     model on each call: for frames in a loop, use a :class:`Detector`."""

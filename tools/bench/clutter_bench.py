@@ -414,7 +414,8 @@ def main():
     for method in args.methods:
         weights = grasp_weights(args, method)
         if weights and not os.path.isfile(weights):
-            ap.error(f"--methods {method} needs {weights}, which is not there")
+            hint = " (bash tools/archived_weights.sh restores it)" if weights.startswith("weights/") else ""
+            ap.error(f"--methods {method} needs {weights}, which is not there{hint}")
     if not os.path.isfile(args.ssgd):
         ap.error(f"{args.ssgd} is not there (cargo build --release)")
     p.connect(p.GUI if args.gui else p.DIRECT)
