@@ -13,7 +13,7 @@
 # `prepare` builds ssgd with `--no-default-features`, so that it reads the shipped weights from
 # weights/ (SSGD_WEIGHTS_DIR), which travel with the tree. It strips the binary (about 10 MB),
 # then builds the default binary again. It downloads Debian's libvulkan1 (`apt-get download`)
-# and checks that the tree and .devicebin stay under 64 MiB.
+# and checks with tools/device_fits.sh that the tree and .devicebin stay under 64 MiB.
 #
 # `run` writes into $OUT:
 # - info.txt: `ssgd info`, the adapter;
@@ -28,7 +28,6 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 
 BIN=.devicebin
-LIMIT=$((64 * 1024 * 1024))
 EX=examples/scene_pile
 
 case "${1:-}" in
@@ -47,12 +46,7 @@ prepare)
     (cd "$BIN" && apt-get $o download libvulkan1 2>&1 | grep -v "unsandboxed" || true)
     rm -rf "$lists"
     ls "$BIN"/libvulkan1_*.deb > /dev/null
-    tracked=$(git ls-files -z | xargs -0 du -cb | tail -1 | cut -f1)
-    untracked=$(git ls-files -z --others --exclude-standard | xargs -0 -r du -cb | tail -1 | cut -f1)
-    carried=$(du -sb "$BIN" | cut -f1)
-    total=$((tracked + ${untracked:-0} + carried))
-    echo "device_gpu_check: tracked $tracked + untracked ${untracked:-0} + $BIN $carried = $total bytes of $LIMIT"
-    [ "$total" -lt "$LIMIT" ] || { echo "device_gpu_check: over the 64 MiB a device run carries" >&2; exit 1; }
+    bash tools/device_fits.sh "$BIN"
     ;;
 run)
     : "${OUT:?device_gpu_check run: OUT is unset (the device tool sets it to the folder that comes back)}"

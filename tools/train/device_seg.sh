@@ -13,8 +13,8 @@
 #   data/real_train_h, data/real_train_i    the realistic group;
 #   data/train2_0, data/train2_1, data/train2_2    the top-down group;
 #   data/test    the split for the end-of-run torch metric.
-# It writes them with tools/train/shrink_scenes.py (about 60 KB a scene), then checks that the
-# tracked files and the pack together stay under the 64 MiB a run carries.
+# It writes them with tools/train/shrink_scenes.py (about 60 KB a scene), then checks with
+# tools/device_fits.sh that the tree and the pack together stay under the 64 MiB a run carries.
 #
 # `train` runs tools/train/train_seg.py on CUDA from weights/ssgd_seg.safetensors. It uses the
 # recipe of the CPU fine-tunes (--depth --hflip --jitter --balance; --cache: the pack is read
@@ -30,7 +30,6 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 
 PACK=.devicedata
-LIMIT=$((64 * 1024 * 1024))
 
 case "${1:-}" in
 pack)
@@ -42,15 +41,7 @@ pack)
     "$PY" -m tools.train.shrink_scenes --scenes data/real_train_h data/real_train_i --count "${REAL:-180}" --seed 1 --out "$PACK/real"
     "$PY" -m tools.train.shrink_scenes --scenes data/train2_0 data/train2_1 data/train2_2 --count "${TOP:-120}" --seed 2 --out "$PACK/top"
     "$PY" -m tools.train.shrink_scenes --scenes data/test --count 10 --seed 3 --out "$PACK/test"
-    tracked=$(git ls-files -z | xargs -0 du -cb | tail -1 | cut -f1)
-    untracked=$(git ls-files -z --others --exclude-standard | xargs -0 -r du -cb | tail -1 | cut -f1)
-    pack=$(du -sb "$PACK" | cut -f1)
-    total=$((tracked + ${untracked:-0} + pack))
-    echo "device_seg: tracked $tracked + untracked ${untracked:-0} + pack $pack = $total bytes of $LIMIT"
-    if [ "$total" -ge "$LIMIT" ]; then
-        echo "device_seg: over the 64 MiB a device run carries; pack fewer scenes (REAL=N TOP=N)" >&2
-        exit 1
-    fi
+    bash tools/device_fits.sh "$PACK" || { echo "device_seg: pack fewer scenes (REAL=N TOP=N)" >&2; exit 1; }
     ;;
 train)
     : "${OUT:?device_seg train: OUT is unset (the device tool sets it to the folder that comes back)}"
