@@ -188,17 +188,15 @@ impl WorkspacePrior {
 
 #[cfg(test)]
 mod tests {
-    use super::super::fixtures::{raise, rect_mask, scene};
-    use super::super::SupportPlane;
+    use super::super::fixtures::{plane_of, raise, rect_mask, scene};
     use super::*;
-    use crate::camera::Extrinsic;
 
     #[test]
     fn raised_patches_no_detection_covers_become_objects() {
         // Beside the 5 cm box of `scene`, a 6 cm box at columns 95..110, rows 20..35.
         let (mut d, intr, w, h) = scene();
         raise(&mut d, w, 95..110, 20..35, 0.94);
-        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
+        let plane = plane_of(&d, w, h, &intr);
         let prior = WorkspacePrior::default();
         let first = rect_mask(w, h, 70..90, 50..70);
         let found = prior.uncovered_objects(
@@ -259,7 +257,7 @@ mod tests {
         // covers most.
         let (mut d, intr, w, h) = scene();
         raise(&mut d, w, 90..110, 64..84, 0.95);
-        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
+        let plane = plane_of(&d, w, h, &intr);
         let prior = WorkspacePrior::default();
         let first = rect_mask(w, h, 70..90, 50..70);
         let found = prior.uncovered_objects(

@@ -135,7 +135,14 @@ impl WorkspacePrior {
 /// Scenes the parts' tests share.
 #[cfg(test)]
 mod fixtures {
-    use crate::camera::Intrinsics;
+    use super::SupportPlane;
+    use crate::camera::{Extrinsic, Intrinsics};
+
+    /// The support plane of depth `d` (`w x h`, seen by `intr`) as the tests fit it: 8 mm
+    /// tolerance, the camera frame as the robot frame.
+    pub(crate) fn plane_of(d: &[f32], w: usize, h: usize, intr: &Intrinsics) -> SupportPlane {
+        SupportPlane::fit(d, w, h, intr, 0.008, &Extrinsic::default()).expect("a plane")
+    }
 
     /// A 160 x 120 camera looking straight down at a table 1 m away that covers the middle
     /// (columns 40..120), a floor 1.7 m away around it, and a 5 cm tall box on the table.
@@ -168,15 +175,14 @@ mod fixtures {
 
 #[cfg(test)]
 mod tests {
-    use super::fixtures::{raise, rect_mask, scene};
+    use super::fixtures::{plane_of, raise, rect_mask, scene};
     use super::*;
-    use crate::camera::Extrinsic;
 
     #[test]
     fn the_table_above_the_floor_is_the_support() {
         let (d, intr, w, h) = scene();
         // The floor holds more points than the table: the nearer parallel plane still wins.
-        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
+        let plane = plane_of(&d, w, h, &intr);
         assert!((plane.offset - 1.0).abs() < 1e-6 && (plane.normal.z + 1.0).abs() < 1e-6, "{plane:?}");
         assert!(
             plane.in_region(80.0, 60.0, 0.0) && !plane.in_region(10.0, 60.0, 0.0) && !plane.in_region(150.0, 60.0, 0.0)
@@ -209,7 +215,7 @@ mod tests {
         // plane too): it rises above the table plane but stands outside the table.
         let (mut d, intr, w, h) = scene();
         raise(&mut d, w, 5..25, 30..60, 0.9);
-        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).unwrap();
+        let plane = plane_of(&d, w, h, &intr);
         let prior = WorkspacePrior::default();
         assert_eq!(prior.judge(&rect_mask(w, h, 5..25, 30..60), &d, w, &intr, Some(&plane)), Verdict::OffSupport);
     }

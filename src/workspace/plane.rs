@@ -267,7 +267,7 @@ fn ransac(
 
 #[cfg(test)]
 mod tests {
-    use super::super::fixtures::scene;
+    use super::super::fixtures::{plane_of, scene};
     use super::*;
 
     /// Raised: the box on the table and the depth holes; not the table, nor the floor below it.
@@ -276,7 +276,7 @@ mod tests {
         let (mut d, intr, w, h) = scene();
         d[60 * w + 50] = 0.0;
         d[61 * w + 50] = f32::NAN;
-        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
+        let plane = plane_of(&d, w, h, &intr);
         let relief = Relief::new(&d, w, &intr, &plane);
         let raised = relief.raised(0.012);
         let expect = |x: usize, y: usize| {
@@ -319,7 +319,7 @@ mod tests {
             counts[k] += 1;
         }
         assert_eq!(counts, [8256, 7008, 3936], "wall, floor, table pixels");
-        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
+        let plane = plane_of(&d, w, h, &intr);
         assert!((plane.offset - 0.65).abs() < 1e-3 && plane.normal.dot(&up) > 0.9999, "{plane:?}");
         // The camera turned upside down over the floor alone: the floor is still the support.
         let up = Vector3::new(0.0, a.cos(), -a.sin());
@@ -333,7 +333,7 @@ mod tests {
                 }
             })
             .collect();
-        let plane = SupportPlane::fit(&d, w, h, &intr, 0.008, &Extrinsic::default()).expect("a plane");
+        let plane = plane_of(&d, w, h, &intr);
         assert!((plane.offset - 1.4).abs() < 1e-3 && plane.normal.dot(&up) > 0.9999, "{plane:?}");
     }
 
