@@ -261,7 +261,12 @@ fn robust_depth(raw: &[f32], w: usize, h: usize, x: usize, y: usize) -> Option<f
 impl<B: Backend> Detector<B> {
     /// Loads both models onto `backend`.
     pub fn new(backend: B, seg: &Weights, grasp: &Weights, opts: DetectorOptions) -> Result<Self> {
-        let seg_model = SegmentationModel::load(&backend, seg, opts.seg.clone())?;
+        let mut seg_config = opts.seg.clone();
+        if let Some(s) = opts.workspace.confirming_under(opts.seg.box_score_thresh) {
+            // Down to the unsure detections, which `cascade` sets apart.
+            seg_config.box_score_thresh = s;
+        }
+        let seg_model = SegmentationModel::load(&backend, seg, seg_config)?;
         let grasp_net = GraspNetwork::load(&backend, grasp, None)?;
         if opts.crop_size == 0 || !opts.crop_size.is_multiple_of(grasp_net.size_multiple()) {
             return Err(Error::Input(format!(
@@ -344,8 +349,9 @@ impl<B: Backend> Detector<B> {
             }
         }
         let t = Instant::now();
+        let (sure, device_masks, unsure) = self.set_apart_unsure(seg.detections, device_masks)?;
         let (mut objects, mut device_masks, dropped, support) =
-            self.workspace_filter(seg.detections, device_masks, &frame.depth, intr, w, h)?;
+            self.workspace_filter(sure, device_masks, &frame.depth, intr, w, h)?;
         let relief = support.as_ref().map(|plane| Relief::new(&frame.depth, w, intr, plane));
         let mut depth_objects = 0;
         if let (Some(relief), true) = (&relief, self.opts.workspace.depth_objects) {
@@ -354,7 +360,7 @@ impl<B: Backend> Detector<B> {
                 .map(|o| (o.mask_prob.iter().map(|&p| p > self.opts.seg.mask_thresh).collect(), o.bbox))
                 .collect();
             let min_area = (self.opts.workspace.min_object_px * (w * h) as f64 / (640.0 * 480.0)).ceil() as usize;
-            let found = self.opts.workspace.uncovered_objects(relief, &kept, min_area.max(1));
+            let found = self.opts.workspace.uncovered_objects(relief, &kept, min_area.max(1), &unsure);
             if !found.is_empty() {
                 let m = 28;
                 let host = Tensor::new(&[found.len(), m, m], found.iter().flat_map(|o| o.box_mask(w, m)).collect())?;
@@ -438,9 +444,18 @@ impl<B: Backend> Detector<B> {
         // grasps in object order.
         use rayon::prelude::*;
         let masks: Vec<&[f32]> = objects.iter().map(|o| o.mask_prob.as_slice()).collect();
-        let repeated = crate::segmentation::repeated_masks::repeated(&masks, w, thresh, self.opts.duplicate_overlap);
+        let mut repeated =
+            crate::segmentation::repeated_masks::repeated(&masks, w, thresh, self.opts.duplicate_overlap);
         let (params, lambda) = (&self.opts.decode, self.opts.lambda);
         let prior = &self.opts.workspace;
+        if let (Some(relief), true) = (&relief, prior.merge_parts) {
+            // Parts of one object (touching masks of one height and colour) share one grasp.
+            let kept: Vec<Vec<bool>> =
+                masks.iter().zip(&repeated).map(|(m, &r)| m.iter().map(|&p| !r && p > thresh).collect()).collect();
+            for (k, first) in crate::workspace::first_part_of(&kept, &frame.rgb, relief).into_iter().enumerate() {
+                repeated[k] |= first != k;
+            }
+        }
         let raised = relief.as_ref().filter(|_| prior.raised_grasp_centres).map(|r| r.raised(prior.min_height_m));
         let image_grasps: Vec<Option<ImageGrasp>> = (0..objects.len())
             .into_par_iter()
@@ -499,6 +514,30 @@ impl<B: Backend> Detector<B> {
             tensors,
             scaling,
         })
+    }
+
+    /// The detections above the score threshold (the segmentation's own test) with their device
+    /// masks (None when none is left), and the masks of those under it: the unsure detections
+    /// that the segmentation ran down to [`WorkspacePrior::confirm_score`] for, which only
+    /// confirm depth objects. The detections come by descending score, so the sure ones are the
+    /// first rows.
+    #[allow(clippy::type_complexity)]
+    fn set_apart_unsure(
+        &self,
+        mut dets: Vec<Detection>,
+        masks: Option<B::Tensor>,
+    ) -> Result<(Vec<Detection>, Option<B::Tensor>, Vec<Vec<bool>>)> {
+        let sure = dets.iter().take_while(|d| d.score > self.opts.seg.box_score_thresh).count();
+        if sure == dets.len() {
+            return Ok((dets, masks, Vec::new()));
+        }
+        let thresh = self.opts.seg.mask_thresh;
+        let unsure = dets.split_off(sure).iter().map(|d| d.mask_prob.iter().map(|&p| p > thresh).collect()).collect();
+        let masks = match masks {
+            Some(m) if sure > 0 => Some(self.backend.slice(&m, SliceAxis { dim: 0, start: 0, end: sure, step: 1 })?),
+            _ => None,
+        };
+        Ok((dets, masks, unsure))
     }
 
     /// The detections the workspace prior keeps (all of them with the prior off), their device

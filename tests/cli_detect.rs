@@ -429,14 +429,29 @@ fn the_workspace_prior_runs_the_same_on_both_backends() {
         cpu["grasps"].as_array().unwrap().len() < off["grasps"].as_array().unwrap().len(),
         "the prior drops grasps"
     );
+    // With the segmentation run down to 0.1, its 18 detections from 0.1 to the 0.3 threshold are
+    // set apart as unsure: they confirm no depth object here, and no object or grasp changes.
+    let unsure = ["--plane-tolerance", "0.008", "--confirm-score", "0.1"];
+    let cpu_unsure = detect_with("cpu", &unsure);
+    assert_eq!(cpu_unsure["objects_detected"], cpu["objects_detected"]);
+    assert_eq!(cpu_unsure["workspace"], cpu["workspace"]);
+    same_grasps(&cpu, &cpu_unsure);
     if common::gpu("ssgd detect CLI, workspace prior").is_none() {
         return;
     }
-    let gpu = detect_with("gpu", &["--plane-tolerance", "0.008"]);
-    assert_eq!(cpu["workspace"], gpu["workspace"]);
-    let (gc, gg) = (cpu["grasps"].as_array().unwrap(), gpu["grasps"].as_array().unwrap());
-    assert_eq!(gc.len(), gg.len());
-    for (c, g) in gc.iter().zip(gg) {
+    for (c, args) in [(&cpu, &unsure[..2]), (&cpu_unsure, &unsure[..])] {
+        let gpu = detect_with("gpu", args);
+        assert_eq!(c["workspace"], gpu["workspace"]);
+        assert_eq!(c["objects_detected"], gpu["objects_detected"]);
+        same_grasps(c, &gpu);
+    }
+}
+
+/// The two results hold the same objects' grasps, their centres within a pixel.
+fn same_grasps(a: &Value, b: &Value) {
+    let (ga, gb) = (a["grasps"].as_array().unwrap(), b["grasps"].as_array().unwrap());
+    assert_eq!(ga.len(), gb.len());
+    for (c, g) in ga.iter().zip(gb) {
         assert_eq!(c["object"], g["object"]);
         assert!(
             (f(&c["pixel"]["x"]) - f(&g["pixel"]["x"])).abs() <= 1.0

@@ -241,10 +241,13 @@ class Detector:
     (``"focal"``: frames are scaled so that the camera's focal length, from the ``K`` given to
     :meth:`detect`, is the one the weights were trained at; ``"size"``: by ``min_size`` /
     ``max_size`` alone), ``min_size`` / ``max_size`` (None: the weights' own), ``crop_size``, ``lambda_`` (closing / opening width),
-    ``duplicate_overlap``, ``workspace_prior``, ``depth_objects`` and ``raised_grasp_centres``
-    (the support-plane prior; the last puts grasp centres on the object's raised pixels, not on
-    the table seen through a ring),
-    ``plane_tolerance`` and ``min_height`` (metres), ``approach_offset`` (pre-grasp standoff,
+    ``duplicate_overlap``, ``workspace_prior``, ``depth_objects``, ``raised_grasp_centres`` and
+    ``merge_parts`` (the support-plane prior; ``raised_grasp_centres`` puts grasp centres on the
+    object's raised pixels, not on the table seen through a ring; ``merge_parts`` gives touching
+    masks of one height and colour, parts of one object, one grasp; the CLI's
+    ``--grasp-every-part`` is ``merge_parts=False``),
+    ``plane_tolerance`` and ``min_height`` (metres), ``confirm_score`` (detections from this
+    score up to ``score_thresh`` only confirm depth objects; the CLI's ``--confirm-score``), ``approach_offset`` (pre-grasp standoff,
     metres), ``max_width`` (the gripper's largest opening, metres: a wider opening is narrowed
     to it where the object fits within it, else the grasp is dropped),
     ``fit_opening`` (narrow an opening whose closing width would not reach the object; False:
@@ -278,8 +281,10 @@ class Detector:
         workspace_prior: bool = True,
         depth_objects: bool = True,
         raised_grasp_centres: bool = True,
+        merge_parts: bool = True,
         plane_tolerance: float = 0.008,
         min_height: float = 0.012,
+        confirm_score: float = 0.7,
         approach_offset: float = 0.1,
         max_width: Optional[float] = None,
         fit_opening: bool = True,
@@ -305,8 +310,10 @@ class Detector:
             workspace_prior=workspace_prior,
             depth_objects=depth_objects,
             raised_grasp_centres=raised_grasp_centres,
+            merge_parts=merge_parts,
             plane_tolerance=plane_tolerance,
             min_height=min_height,
+            confirm_score=confirm_score,
             approach_offset=approach_offset,
             max_width=max_width,
             fit_opening=fit_opening,

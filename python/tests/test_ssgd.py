@@ -144,6 +144,8 @@ def test_bad_input_is_a_python_exception(frame, detector):
         ssgd.Detector(backend="cpu", lambda_=1.5)
     with pytest.raises(ValueError, match="finger_reach"):
         ssgd.Detector(backend="cpu", finger_reach=0.0)
+    with pytest.raises(ValueError, match="--confirm-score"):
+        ssgd.Detector(backend="cpu", confirm_score=1.5).detect(rgb, depth, K)
     with pytest.raises(ValueError, match="not found"):
         ssgd.Detector(seg_weights="/no/such/file.safetensors", backend="cpu")
 

@@ -292,6 +292,11 @@ pub struct WorkspaceArgs {
     /// where the mask spills onto the table), unless the mask has none.
     #[arg(long)]
     pub grasp_anywhere_on_mask: bool,
+    /// Give every mask its own grasp; by default touching masks that meet at one height and in one
+    /// colour (a box's faces reported as two detections, the rest of an object found in the
+    /// depth) are parts of one object and get one grasp, the first one's.
+    #[arg(long)]
+    pub grasp_every_part: bool,
     /// Workspace mask image of the frame's size (non-zero = workspace, as GraspNet's
     /// workspace_mask.png): detections with less than half of their pixels inside are dropped.
     #[arg(long)]
@@ -303,6 +308,13 @@ pub struct WorkspaceArgs {
     /// detection needs half of its pixels with depth above it.
     #[arg(long, default_value_t = 0.012)]
     pub min_height: f64,
+    /// Detections scored from this up to the score threshold count as no object by themselves,
+    /// but confirm a depth object they and the depth agree on: an uncovered part of a detected
+    /// object's core that touches the detections too long to count as another object by its
+    /// shape alone (a drill's battery against a bowl), when each covers half of the other. At or
+    /// above the score threshold: off.
+    #[arg(long, default_value_t = 0.7)]
+    pub confirm_score: f32,
 }
 
 impl WorkspaceArgs {
@@ -313,6 +325,9 @@ impl WorkspaceArgs {
                 return Err(Error::Input(format!("{name} {v} must be in (0, 1) metres")));
             }
         }
+        if !(0.0..=1.0).contains(&self.confirm_score) {
+            return Err(Error::Input(format!("--confirm-score {} must be in [0, 1]", self.confirm_score)));
+        }
         let mask = self.workspace.as_deref().map(|p| image::read_mask(p, width, height).map(|m| m.data)).transpose()?;
         Ok(WorkspacePrior {
             enabled: !self.no_workspace_prior,
@@ -321,6 +336,8 @@ impl WorkspaceArgs {
             mask,
             depth_objects: !self.no_depth_objects,
             raised_grasp_centres: !self.grasp_anywhere_on_mask,
+            merge_parts: !self.grasp_every_part,
+            confirm_score: self.confirm_score,
             ..WorkspacePrior::default()
         })
     }

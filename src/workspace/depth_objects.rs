@@ -70,8 +70,9 @@ impl WorkspacePrior {
     /// there); a core of which the detections cover `COVERED` or more is a detected object and
     /// is left alone, but for its uncovered parts of `min_area` or more that lie mostly outside
     /// every detection's box and touch the detections along at most
-    /// `CONTACT_SHARE` of their edge (another object touching the detected one), which are cores
-    /// of their own. The other cores grow over the raised pixels the detections do not cover
+    /// `CONTACT_SHARE` of their edge (another object touching the detected one), or that one of
+    /// the `unsure` masks (detections under the score threshold, which stand for no object by
+    /// themselves) confirms, each covering half of the other: those are cores of their own. The other cores grow over the raised pixels the detections do not cover
     /// (breadth first, all at once), and raised patches that no core reaches (flat objects) are
     /// objects of their own unless covered likewise. Objects of `min_area` pixels up to a quarter
     /// of the frame that the prior would keep ([`WorkspacePrior::judge`]) are returned, but for
@@ -82,6 +83,7 @@ impl WorkspacePrior {
         relief: &Relief,
         detections: &[(Vec<bool>, [f32; 4])],
         min_area: usize,
+        unsure: &[Vec<bool>],
     ) -> Vec<DepthObject> {
         let (depth, width, intr, plane, up) = (relief.depth, relief.width, relief.intr, relief.plane, &relief.heights);
         let n = depth.len();
@@ -134,7 +136,8 @@ impl WorkspacePrior {
         // no detection covers is a core of its own when it has `min_area` pixels, lies mostly
         // outside every detection's box and touches the detections along a short stretch of its
         // edge (a drill against a mug), not along a long one (the rest of an object that its
-        // mask covers in part).
+        // mask covers in part), unless an unsure detection and the part each cover half of the
+        // other (two weak signals agreeing: a drill's battery along a bowl).
         for part in patches(&|i| label[i] == usize::MAX && !covered[i]) {
             if part.len() < min_area || detections.iter().any(|(_, b)| inside_box(&part, b, width) * 2 >= part.len()) {
                 continue;
@@ -146,7 +149,11 @@ impl WorkspacePrior {
                 edge += around.iter().any(|j| j.is_none_or(|j| !in_part.contains(&j))) as usize;
                 contact += around.iter().flatten().any(|&j| covered[j]) as usize;
             }
-            if contact as f64 <= CONTACT_SHARE * edge as f64 {
+            let confirmed = unsure.iter().any(|u| {
+                let both = part.iter().filter(|&&i| u[i]).count();
+                both * 2 >= part.len() && both * 2 >= u.iter().filter(|&&v| v).count()
+            });
+            if confirmed || contact as f64 <= CONTACT_SHARE * edge as f64 {
                 for &i in &part {
                     label[i] = regions.len() + 1;
                 }
@@ -203,6 +210,7 @@ mod tests {
             &Relief::new(&d, w, &intr, &plane),
             &[(first.clone(), [70.0, 50.0, 90.0, 70.0])],
             50,
+            &[],
         );
         assert_eq!(found.len(), 1, "the second box only");
         assert_eq!((found[0].bbox, found[0].area), ([95.0, 20.0, 110.0, 35.0], 225));
@@ -211,7 +219,7 @@ mod tests {
             "a box-filling mask is 1 in every cell"
         );
         assert_eq!(
-            prior.uncovered_objects(&Relief::new(&d, w, &intr, &plane), &[], 50).len(),
+            prior.uncovered_objects(&Relief::new(&d, w, &intr, &plane), &[], 50, &[]).len(),
             2,
             "nothing detected: both boxes"
         );
@@ -221,7 +229,8 @@ mod tests {
             .uncovered_objects(
                 &Relief::new(&d, w, &intr, &plane),
                 &[(first.clone(), [70.0, 50.0, 90.0, 70.0]), (part, [95.0, 20.0, 100.0, 35.0])],
-                50
+                50,
+                &[]
             )
             .is_empty());
         // A sparse detection (two 3 x 3 corners of the second box, 8 % of it) whose box spans the
@@ -237,14 +246,15 @@ mod tests {
                 .uncovered_objects(
                     &Relief::new(&d, w, &intr, &plane),
                     &[(first.clone(), [70.0, 50.0, 90.0, 70.0]), (corners, [95.0, 20.0, 110.0, 35.0])],
-                    50
+                    50,
+                    &[]
                 )
                 .is_empty(),
             "a fragment's object"
         );
         assert!(
             prior
-                .uncovered_objects(&Relief::new(&d, w, &intr, &plane), &[(first, [70.0, 50.0, 90.0, 70.0])], 300)
+                .uncovered_objects(&Relief::new(&d, w, &intr, &plane), &[(first, [70.0, 50.0, 90.0, 70.0])], 300, &[])
                 .is_empty(),
             "under the smallest area"
         );
@@ -264,21 +274,32 @@ mod tests {
             &Relief::new(&d, w, &intr, &plane),
             &[(first.clone(), [70.0, 50.0, 90.0, 70.0])],
             50,
+            &[],
         );
         assert_eq!(found.len(), 1, "the touching box");
         assert_eq!((found[0].bbox, found[0].area), ([90.0, 64.0, 110.0, 84.0], 400));
         // The same pixels are the rest of the detection when its box holds them ...
         let wide = [(first, [70.0, 50.0, 110.0, 84.0])];
-        assert!(prior.uncovered_objects(&Relief::new(&d, w, &intr, &plane), &wide, 50).is_empty());
+        assert!(prior.uncovered_objects(&Relief::new(&d, w, &intr, &plane), &wide, 50, &[]).is_empty());
         // ... or when they touch its mask along a long edge: a mask over the first box's left
         // half leaves its right half (10 x 20, touching along 20 of its 56 edge pixels).
         let (d1, ..) = scene();
         let half = rect_mask(w, h, 70..80, 50..70);
         assert!(
             prior
-                .uncovered_objects(&Relief::new(&d1, w, &intr, &plane), &[(half, [70.0, 50.0, 80.0, 70.0])], 50)
+                .uncovered_objects(&Relief::new(&d1, w, &intr, &plane), &[(half, [70.0, 50.0, 80.0, 70.0])], 50, &[])
                 .is_empty(),
             "the rest of a partly covered object"
+        );
+        // An unsure detection over that half confirms it as another object, but only where the
+        // two cover half of each other: not a mask reaching far past it.
+        let relief = Relief::new(&d1, w, &intr, &plane);
+        let detected = [(rect_mask(w, h, 70..80, 50..70), [70.0, 50.0, 80.0, 70.0])];
+        let found = prior.uncovered_objects(&relief, &detected, 50, &[rect_mask(w, h, 80..90, 52..70)]);
+        assert_eq!(found.iter().map(|o| o.area).collect::<Vec<_>>(), vec![200], "the confirmed half");
+        assert!(
+            prior.uncovered_objects(&relief, &detected, 50, &[rect_mask(w, h, 80..110, 30..90)]).is_empty(),
+            "an unsure mask 9 times the part"
         );
     }
 }

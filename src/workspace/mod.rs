@@ -12,14 +12,16 @@
 //! `workspace_mask.png`), when fewer than half of its pixels lie inside that mask.
 //!
 //! Its parts: `plane` fits the support plane and measures each pixel's height above it,
-//! `depth_objects` finds the raised patches that no detection covers, and `regions` holds the
-//! connected-patch and box helpers that both use.
+//! `depth_objects` finds the raised patches that no detection covers, `parts` finds touching masks
+//! that are parts of one object, and `regions` holds the connected-patch and box helpers.
 
 mod depth_objects;
+mod parts;
 mod plane;
 mod regions;
 
 pub use depth_objects::DepthObject;
+pub use parts::{first_part_of, Contact};
 pub use plane::{Relief, SupportPlane};
 
 use crate::camera::Intrinsics;
@@ -49,6 +51,15 @@ pub struct WorkspacePrior {
     /// seen through a ring or a handle, or a mask's spill onto the table, holds nothing); an
     /// object with no such pixel in its mask keeps its whole mask.
     pub raised_grasp_centres: bool,
+    /// Give touching masks that are parts of one object (one height and one colour where they
+    /// meet: [`Contact::one_object`]) one grasp, that of the first of them.
+    pub merge_parts: bool,
+    /// Detections scored from this up to the segmentation's score threshold stand for no object
+    /// by themselves, but confirm a depth object: the uncovered part of a detected object's core
+    /// that touches the detections along too long a stretch to count as another object by its
+    /// shape alone is one when such a detection and the part each cover half of the other. At or
+    /// above the score threshold: none (the segmentation then runs at its own threshold).
+    pub confirm_score: f32,
 }
 
 impl Default for WorkspacePrior {
@@ -63,6 +74,8 @@ impl Default for WorkspacePrior {
             depth_objects: true,
             min_object_px: 400.0,
             raised_grasp_centres: true,
+            merge_parts: true,
+            confirm_score: 0.7,
         }
     }
 }
@@ -81,6 +94,13 @@ pub enum Verdict {
 }
 
 impl WorkspacePrior {
+    /// The score the segmentation must run down to for unsure detections that confirm depth
+    /// objects, given its own score threshold: None when nothing would be confirmed (the prior or
+    /// the depth objects off, or `confirm_score` not under the threshold).
+    pub fn confirming_under(&self, score_thresh: f32) -> Option<f32> {
+        (self.enabled && self.depth_objects && self.confirm_score < score_thresh).then_some(self.confirm_score)
+    }
+
     /// Judges one detection's mask (`width * height`, true = object) against the support plane
     /// (None: no plane was found, only the user mask applies) on the raw depth (holes kept).
     pub fn judge(
@@ -177,6 +197,15 @@ mod fixtures {
 mod tests {
     use super::fixtures::{plane_of, raise, rect_mask, scene};
     use super::*;
+
+    #[test]
+    fn unsure_detections_are_asked_for_only_where_they_can_confirm() {
+        let p = WorkspacePrior::default();
+        assert_eq!(p.confirming_under(0.9), Some(0.7));
+        assert_eq!(p.confirming_under(0.7), None, "not under the threshold");
+        assert_eq!(WorkspacePrior { depth_objects: false, ..p.clone() }.confirming_under(0.9), None);
+        assert_eq!(WorkspacePrior { enabled: false, ..p }.confirming_under(0.9), None);
+    }
 
     #[test]
     fn the_table_above_the_floor_is_the_support() {
