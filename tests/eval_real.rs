@@ -104,4 +104,9 @@ fn the_shared_real_frames_run() {
     assert!(o.status.success());
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!((v["frames"].as_u64(), v["objects"].as_u64()), (Some(4), Some(28)));
+    // Issue 16's target, which the default cascade reached on 2026-12-24 (26 of 28, 3 of 33
+    // astray): at least 90 % of the objects grasped, at most 10 % of the grasps on no object.
+    let (grasped, strays, grasps) =
+        (v["grasped"].as_u64().unwrap(), v["strays"].as_u64().unwrap(), v["grasps"].as_u64().unwrap());
+    assert!(grasped * 10 >= 28 * 9 && strays * 10 <= grasps, "{grasped} of 28 grasped, {strays} of {grasps} astray");
 }
