@@ -444,18 +444,16 @@ impl<B: Backend> Detector<B> {
         // grasps in object order.
         use rayon::prelude::*;
         let masks: Vec<&[f32]> = objects.iter().map(|o| o.mask_prob.as_slice()).collect();
-        let mut repeated =
-            crate::segmentation::repeated_masks::repeated(&masks, w, thresh, self.opts.duplicate_overlap);
+        let repeated = crate::segmentation::repeated_masks::repeated(&masks, w, thresh, self.opts.duplicate_overlap);
         let (params, lambda) = (&self.opts.decode, self.opts.lambda);
         let prior = &self.opts.workspace;
-        if let (Some(relief), true) = (&relief, prior.merge_parts) {
-            // Parts of one object (touching masks of one height and colour) share one grasp.
+        // Each object's first part, where touching masks of one height and colour are parts of one
+        // object.
+        let part_of = relief.as_ref().filter(|_| prior.merge_parts).map(|relief| {
             let kept: Vec<Vec<bool>> =
                 masks.iter().zip(&repeated).map(|(m, &r)| m.iter().map(|&p| !r && p > thresh).collect()).collect();
-            for (k, first) in crate::workspace::first_part_of(&kept, &frame.rgb, relief).into_iter().enumerate() {
-                repeated[k] |= first != k;
-            }
-        }
+            crate::workspace::first_part_of(&kept, &frame.rgb, relief)
+        });
         let raised = relief.as_ref().filter(|_| prior.raised_grasp_centres).map(|r| r.raised(prior.min_height_m));
         let image_grasps: Vec<Option<ImageGrasp>> = (0..objects.len())
             .into_par_iter()
@@ -486,6 +484,11 @@ impl<B: Backend> Detector<B> {
             grasps.retain(|g| g.width_open_m <= max);
         }
         let dropped_over_max_width = found - grasps.len();
+        if let Some(part_of) = &part_of {
+            // One grasp per object of several parts: the first part's that is left (in object order).
+            let mut taken = vec![false; objects.len()];
+            grasps.retain(|g| !std::mem::replace(&mut taken[part_of[g.object]], true));
+        }
         if self.opts.extrinsic.is_identity() {
             // No hand-eye transform: the robot frame is the camera frame, whose z points into the
             // scene, so the highest object is the nearest to the camera.

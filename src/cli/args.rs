@@ -294,7 +294,7 @@ pub struct WorkspaceArgs {
     pub grasp_anywhere_on_mask: bool,
     /// Give every mask its own grasp; by default touching masks that meet at one height and in one
     /// colour (a box's faces reported as two detections, the rest of an object found in the
-    /// depth) are parts of one object and get one grasp, the first one's.
+    /// depth) are parts of one object and get one grasp, that of the first of them left with one.
     #[arg(long)]
     pub grasp_every_part: bool,
     /// Workspace mask image of the frame's size (non-zero = workspace, as GraspNet's

@@ -138,6 +138,7 @@ impl WorkspacePrior {
         // edge (a drill against a mug), not along a long one (the rest of an object that its
         // mask covers in part), unless an unsure detection and the part each cover half of the
         // other (two weak signals agreeing: a drill's battery along a bowl).
+        let unsure_px: Vec<usize> = unsure.iter().map(|u| u.iter().filter(|&&v| v).count()).collect();
         for part in patches(&|i| label[i] == usize::MAX && !covered[i]) {
             if part.len() < min_area || detections.iter().any(|(_, b)| inside_box(&part, b, width) * 2 >= part.len()) {
                 continue;
@@ -149,11 +150,13 @@ impl WorkspacePrior {
                 edge += around.iter().any(|j| j.is_none_or(|j| !in_part.contains(&j))) as usize;
                 contact += around.iter().flatten().any(|&j| covered[j]) as usize;
             }
-            let confirmed = unsure.iter().any(|u| {
-                let both = part.iter().filter(|&&i| u[i]).count();
-                both * 2 >= part.len() && both * 2 >= u.iter().filter(|&&v| v).count()
-            });
-            if confirmed || contact as f64 <= CONTACT_SHARE * edge as f64 {
+            let confirmed = || {
+                unsure.iter().zip(&unsure_px).any(|(u, &px)| {
+                    let both = part.iter().filter(|&&i| u[i]).count();
+                    both * 2 >= part.len() && both * 2 >= px
+                })
+            };
+            if contact as f64 <= CONTACT_SHARE * edge as f64 || confirmed() {
                 for &i in &part {
                     label[i] = regions.len() + 1;
                 }

@@ -52,7 +52,8 @@ pub struct WorkspacePrior {
     /// object with no such pixel in its mask keeps its whole mask.
     pub raised_grasp_centres: bool,
     /// Give touching masks that are parts of one object (one height and one colour where they
-    /// meet: [`Contact::one_object`]) one grasp, that of the first of them.
+    /// meet: [`Contact::one_object`]) one grasp, that of the first of them left with one (in
+    /// object order: by score, depth objects last).
     pub merge_parts: bool,
     /// Detections scored from this up to the segmentation's score threshold stand for no object
     /// by themselves, but confirm a depth object: the uncovered part of a detected object's core
