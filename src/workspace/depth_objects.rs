@@ -72,8 +72,9 @@ impl WorkspacePrior {
     /// every detection's box and touch the detections along at most
     /// `CONTACT_SHARE` of their edge (another object touching the detected one), or that one of
     /// the `unsure` masks (detections under the score threshold, which stand for no object by
-    /// themselves) confirms, each covering half of the other: those are cores of their own. The other cores grow over the raised pixels the detections do not cover
-    /// (breadth first, all at once), and raised patches that no core reaches (flat objects) are
+    /// themselves) confirms, each covering half of the other: those are cores of their own. The
+    /// other cores grow over the raised pixels the detections do not cover (breadth first, all at
+    /// once), and raised patches that no core reaches (flat objects) are
     /// objects of their own unless covered likewise. Objects of `min_area` pixels up to a quarter
     /// of the frame that the prior would keep ([`WorkspacePrior::judge`]) are returned, but for
     /// the rest of a detected object whose mask covers it only in part (a detection lying 80 %
