@@ -97,3 +97,29 @@ pub fn circle(img: &mut RgbImage, x: f32, y: f32, r: f32, c: [u8; 3]) {
         line(img, at(k), at(k + 1), c, 2);
     }
 }
+
+/// Draws the outline of `mask` (the image's size, true = inside) in colour `c`, 2 pixels thick:
+/// its pixels with a 4-neighbour outside it or on the image's edge, and the next pixel inward.
+pub fn outline(img: &mut RgbImage, mask: &[bool], c: [u8; 3]) {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let inside =
+        |x: i64, y: i64| x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && mask[y as usize * w + x as usize];
+    let edge = |x: i64, y: i64| {
+        inside(x, y) && [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|&(dx, dy)| !inside(x + dx, y + dy))
+    };
+    let mut paint = vec![false; w * h];
+    for y in 0..h as i64 {
+        for x in 0..w as i64 {
+            if edge(x, y) {
+                for (dx, dy) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    if inside(x + dx, y + dy) {
+                        paint[(y + dy) as usize * w + (x + dx) as usize] = true;
+                    }
+                }
+            }
+        }
+    }
+    for (p, _) in img.pixels_mut().zip(&paint).filter(|(_, &m)| m) {
+        p.0 = c;
+    }
+}

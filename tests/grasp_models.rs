@@ -69,6 +69,7 @@ fn gpu_grasp_nets_match_pytorch() {
 fn shared_grconvnet() -> Option<(Weights, Tensor, Vec<Tensor>)> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/grconvnet");
     if !dir.join("grconvnet3-cornell-rgbd-ch16.safetensors").exists() {
+        assert!(std::env::var("SSGD_REQUIRE_SHARED").as_deref() != Ok("1"), "{} is absent", dir.display());
         println!("SKIPPED: ../shared/grconvnet is absent; the official GR-ConvNet parity was NOT checked");
         return None;
     }

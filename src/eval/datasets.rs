@@ -200,6 +200,18 @@ pub fn graspnet_samples(scenes: &Path, camera: &str) -> Result<Vec<SegSample>> {
     Ok(out)
 }
 
+/// What a real frame is labelled with.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RealTruth {
+    /// Hand-labelled circles (`objects.json`): recall, strays and second grasps.
+    Circles(Vec<LabelledObject>),
+    /// An instance-id image (`frameN-labels.png`, uint16, 0 = no object): recall, strays and
+    /// second grasps.
+    Instances(PathBuf),
+    /// A binary foreground mask (`frameN-fgmask.png`, non-zero = some object): strays only.
+    Foreground(PathBuf),
+}
+
 /// One frame of a directory in the `../shared/real_frames` layout.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RealFrame {
@@ -209,18 +221,25 @@ pub struct RealFrame {
     pub rgb: PathBuf,
     /// Aligned 16-bit depth in millimetres (`frameN-depth.png`).
     pub depth: PathBuf,
-    /// The hand-labelled objects on it.
-    pub objects: Vec<LabelledObject>,
+    /// Its own intrinsics (`frameN-camera.json`), which override the folder's `camera.json`.
+    pub camera: Option<PathBuf>,
+    /// What it is labelled with.
+    pub truth: RealTruth,
 }
 
-/// The frames of `dir` (`frameN-rgb.png` beside `frameN-depth.png`, `objects.json` with
-/// `{"frameN": [[u, v, r, name], ...]}`; keys starting with `_` are comments), in name order.
-/// An error names a frame without depth or labels, a malformed label, or a label without a frame.
+/// The frames of `dir` (`frameN-rgb.png` beside `frameN-depth.png`), in name order, each
+/// labelled by `frameN-labels.png` (instance ids), else `frameN-fgmask.png` (foreground), else
+/// its entry in `objects.json` (`{"frameN": [[u, v, r, name], ...]}`; keys starting with `_` are
+/// comments). An error names a frame without depth or labels, a malformed label, or a label
+/// without a frame.
 pub fn real_frames(dir: &Path) -> Result<Vec<RealFrame>> {
     let labels_path = dir.join("objects.json");
-    let text = std::fs::read_to_string(&labels_path).map_err(|e| Error::io(&labels_path, e))?;
-    let labels: serde_json::Map<String, serde_json::Value> =
-        serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", labels_path.display())))?;
+    let labels: serde_json::Map<String, serde_json::Value> = if labels_path.is_file() {
+        let text = std::fs::read_to_string(&labels_path).map_err(|e| Error::io(&labels_path, e))?;
+        serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", labels_path.display())))?
+    } else {
+        serde_json::Map::new()
+    };
     let bad = |key: &str, what: &str| Error::Input(format!("{}: {key}: {what}", labels_path.display()));
     let mut frames = Vec::new();
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -236,21 +255,37 @@ pub fn real_frames(dir: &Path) -> Result<Vec<RealFrame>> {
         if !depth.is_file() {
             return Err(Error::Input(format!("{}: no depth {} beside it", rgb.display(), depth.display())));
         }
-        let list = labels
-            .get(name)
-            .and_then(|v| v.as_array())
-            .ok_or_else(|| bad(name, "no list of objects for this frame"))?;
-        let mut objects = Vec::new();
-        for (k, o) in list.iter().enumerate() {
-            let f = |i: usize| o.get(i).and_then(|v| v.as_f64()).filter(|v| v.is_finite());
-            match (f(0), f(1), f(2), o.get(3).and_then(|v| v.as_str()), o.as_array().map(|a| a.len())) {
-                (Some(u), Some(v), Some(r), Some(n), Some(4)) if r > 0.0 => {
-                    objects.push(LabelledObject { u, v, r, name: n.to_string() })
+        let (ids, fg) = (dir.join(format!("{name}-labels.png")), dir.join(format!("{name}-fgmask.png")));
+        let truth = if ids.is_file() {
+            RealTruth::Instances(ids)
+        } else if fg.is_file() {
+            RealTruth::Foreground(fg)
+        } else {
+            let Some(list) = labels.get(name) else {
+                return Err(Error::Input(format!(
+                    "{}: no labels for this frame (an entry in {}, {} or {})",
+                    rgb.display(),
+                    labels_path.display(),
+                    ids.display(),
+                    fg.display()
+                )));
+            };
+            let list = list.as_array().ok_or_else(|| bad(name, "not a list of objects"))?;
+            let mut objects = Vec::new();
+            for (k, o) in list.iter().enumerate() {
+                let f = |i: usize| o.get(i).and_then(|v| v.as_f64()).filter(|v| v.is_finite());
+                match (f(0), f(1), f(2), o.get(3).and_then(|v| v.as_str()), o.as_array().map(|a| a.len())) {
+                    (Some(u), Some(v), Some(r), Some(n), Some(4)) if r > 0.0 => {
+                        objects.push(LabelledObject { u, v, r, name: n.to_string() })
+                    }
+                    _ => return Err(bad(name, &format!("object {k} is not [u, v, r > 0, name]"))),
                 }
-                _ => return Err(bad(name, &format!("object {k} is not [u, v, r > 0, name]"))),
             }
-        }
-        frames.push(RealFrame { name: name.to_string(), rgb, depth, objects });
+            RealTruth::Circles(objects)
+        };
+        let camera = dir.join(format!("{name}-camera.json"));
+        let camera = camera.is_file().then_some(camera);
+        frames.push(RealFrame { name: name.to_string(), rgb, depth, camera, truth });
     }
     if let Some(k) = labels.keys().find(|k| !k.starts_with('_') && !frames.iter().any(|f| &f.name == *k)) {
         return Err(bad(k, "labelled, but there is no such -rgb.png frame"));

@@ -206,8 +206,13 @@ impl CascadeMetrics {
     }
 }
 
+/// How far out a circle label holds a grasp, in radii: a grasp on a rim or a handle lies at
+/// about the labelled radius, and a little past it for a handle.
+pub const CIRCLE_MARGIN: f64 = 1.25;
+
 /// An object labelled by hand on a real frame: a centre pixel and a radius (`objects.json` of
-/// `../shared/real_frames`). A grasp whose centre lies within the radius is on the object.
+/// `../shared/real_frames`). A grasp whose centre lies within [`CIRCLE_MARGIN`] radii is on the
+/// object.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LabelledObject {
     /// Centre column.
@@ -221,14 +226,14 @@ pub struct LabelledObject {
 }
 
 impl LabelledObject {
-    /// Whether the point (x, y) lies within the object's radius.
+    /// Whether the point (x, y) lies within [`CIRCLE_MARGIN`] of the object's radius.
     pub fn contains(&self, x: f64, y: f64) -> bool {
-        (x - self.u).hypot(y - self.v) <= self.r
+        (x - self.u).hypot(y - self.v) <= CIRCLE_MARGIN * self.r
     }
 }
 
 /// Grasps matched one-to-one to hand-labelled objects: the largest matching in which each grasp
-/// takes at most one object whose radius holds its centre and each object at most one grasp
+/// takes at most one object whose circle ([`LabelledObject::contains`]) holds its centre and each object at most one grasp
 /// (augmenting paths, so that a grasp inside two overlapping circles never costs the other
 /// object its match).
 #[derive(Clone, Debug, PartialEq)]
@@ -237,9 +242,9 @@ pub struct CircleMatch {
     pub grasp_object: Vec<Option<usize>>,
     /// The grasp each object was matched to (None: the object was missed).
     pub object_grasp: Vec<Option<usize>>,
-    /// Grasps whose centre lies within no object's radius.
+    /// Grasps whose centre lies within no object's circle.
     pub strays: usize,
-    /// Grasps within some object's radius left unmatched: second grasps on an object.
+    /// Grasps within some object's circle left unmatched: second grasps on an object.
     pub seconds: usize,
 }
 
@@ -278,6 +283,85 @@ impl CircleMatch {
     /// Objects with a grasp.
     pub fn grasped(&self) -> usize {
         self.object_grasp.iter().flatten().count()
+    }
+}
+
+/// How far from a grasp's centre pixel, on a label image's background, the object under it is
+/// looked for: a grasp across a thin object or on its outline lands a pixel or two beside it.
+pub const LABEL_SEARCH_PX: i64 = 4;
+
+/// Grasps scored on a real frame's label image (instance ids, or a foreground mask as ids 0 / 1):
+/// each grasp is on the object under its centre pixel or, where that pixel is background, on the
+/// most common object within [`LABEL_SEARCH_PX`]; the first grasp on an object grasps it, the
+/// others are second grasps; an object counts towards recall when it has at least `min_px`
+/// pixels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LabelMatch {
+    /// The object id each grasp is on, in the order given (0: on no object).
+    pub grasp_object: Vec<u32>,
+    /// The ids of the objects that count (at least `min_px` pixels), ascending.
+    pub objects: Vec<u32>,
+    /// Whether each of [`Self::objects`] has a grasp.
+    pub object_grasped: Vec<bool>,
+    /// Grasps on no object.
+    pub strays: usize,
+    /// Grasps on an object an earlier grasp is on.
+    pub seconds: usize,
+}
+
+impl LabelMatch {
+    /// Scores the grasp centres `(x, y)` on the `width`-wide id image `ids`.
+    pub fn new(ids: &[u32], width: usize, centres: &[(f64, f64)], min_px: usize) -> Self {
+        let n = ids.iter().copied().max().unwrap_or(0) as usize + 1;
+        let mut area = vec![0usize; n];
+        for &id in ids {
+            area[id as usize] += 1;
+        }
+        let grasp_object: Vec<u32> = centres.iter().map(|&(x, y)| Self::object_near(ids, width, x, y)).collect();
+        let mut hits = vec![0usize; n];
+        for &k in &grasp_object {
+            hits[k as usize] += 1;
+        }
+        let objects: Vec<u32> = (1..n).filter(|&k| area[k] > 0 && area[k] >= min_px).map(|k| k as u32).collect();
+        let object_grasped = objects.iter().map(|&k| hits[k as usize] > 0).collect();
+        let seconds = hits.iter().skip(1).map(|&h| h.saturating_sub(1)).sum();
+        LabelMatch { grasp_object, objects, object_grasped, strays: hits[0], seconds }
+    }
+
+    /// The object id under pixel (x, y) (rounded, clamped to the image) or, where that is 0, the
+    /// most common non-zero id within [`LABEL_SEARCH_PX`] (a disc; the smaller id on a tie).
+    pub fn object_near(ids: &[u32], width: usize, x: f64, y: f64) -> u32 {
+        let at = SceneGrasps::object_at(ids, width, x as f32, y as f32);
+        let height = ids.len() / width.max(1);
+        if at != 0 || height == 0 {
+            return at;
+        }
+        let (c, r) =
+            ((x.round().max(0.0) as i64).min(width as i64 - 1), (y.round().max(0.0) as i64).min(height as i64 - 1));
+        let mut count: Vec<(u32, usize)> = Vec::new();
+        let s = LABEL_SEARCH_PX;
+        for dy in -s..=s {
+            for dx in -s..=s {
+                let (cc, rr) = (c + dx, r + dy);
+                if dx * dx + dy * dy > s * s || cc < 0 || rr < 0 || cc >= width as i64 || rr >= height as i64 {
+                    continue;
+                }
+                let id = ids[rr as usize * width + cc as usize];
+                if id != 0 {
+                    match count.iter_mut().find(|(k, _)| *k == id) {
+                        Some(e) => e.1 += 1,
+                        None => count.push((id, 1)),
+                    }
+                }
+            }
+        }
+        count.sort_by_key(|&(k, n)| (std::cmp::Reverse(n), k));
+        count.first().map_or(0, |&(k, _)| k)
+    }
+
+    /// Objects that count and have a grasp.
+    pub fn grasped(&self) -> usize {
+        self.object_grasped.iter().filter(|&&g| g).count()
     }
 }
 
@@ -359,6 +443,50 @@ mod tests {
         assert_eq!(m.object_grasp, vec![Some(1), Some(0), Some(4)]);
         assert_eq!((m.grasped(), m.strays, m.seconds), (3, 1, 1));
         let none = CircleMatch::new(&objects, &[]);
+        assert_eq!((none.grasped(), none.strays, none.seconds), (0, 0, 0));
+    }
+
+    #[test]
+    fn a_circle_holds_a_grasp_out_to_a_quarter_past_its_radius() {
+        let o = LabelledObject { u: 50.0, v: 50.0, r: 20.0, name: String::new() };
+        assert!(o.contains(50.0, 74.9) && o.contains(75.0, 50.0), "a rim or handle grasp at 1.25 r");
+        assert!(!o.contains(75.1, 50.0) && !o.contains(68.0, 68.0), "past 1.25 r (68, 68 is 25.5 px out)");
+    }
+
+    #[test]
+    fn grasps_on_a_label_image_by_hand() {
+        // A 12 x 8 image: object 1 (3 x 3 = 9 px) at the top left, object 2 (4 x 4 = 16 px) at
+        // the bottom right, object 3 a single pixel, under the 5-pixel minimum.
+        let (w, h) = (12usize, 8usize);
+        let mut ids = vec![0u32; w * h];
+        for r in 0..3 {
+            for c in 0..3 {
+                ids[r * w + c] = 1;
+            }
+        }
+        for r in 4..8 {
+            for c in 8..12 {
+                ids[r * w + c] = 2;
+            }
+        }
+        ids[7 * w] = 3;
+        // Grasp 0 on object 1; grasp 1 on background at (5, 5), object 2's pixel (8, 5) 3 px
+        // away and object 1's nearest (2, 2) 4.2 px away; grasp 2 a second grasp on object 1;
+        // grasp 3 on the small object 3; grasp 4 at (7, 0), 5 px from object 1 and 4.1 px from
+        // object 2: on nothing.
+        let centres = [(1.0, 1.0), (5.0, 5.0), (2.4, 2.4), (0.0, 7.0), (7.0, 0.0)];
+        let m = LabelMatch::new(&ids, w, &centres, 5);
+        assert_eq!(m.grasp_object, vec![1, 2, 1, 3, 0]);
+        assert_eq!(m.objects, vec![1, 2], "object 3 is under the minimum and does not count");
+        assert_eq!((m.grasped(), m.strays, m.seconds), (2, 1, 1));
+        assert_eq!(LabelMatch::object_near(&ids, w, 4.0, 2.0), 1, "object 1's pixels 2 px to the left");
+        assert_eq!(LabelMatch::object_near(&ids, w, 6.0, 0.0), 1, "(2, 0) exactly 4 px away is within reach");
+        assert_eq!(LabelMatch::object_near(&ids, w, 7.0, 0.0), 0, "nothing within 4 px");
+        // Two objects in reach: the one with more pixels in the disc.
+        let mut two = vec![0u32; 9 * 3];
+        (two[0], two[9], two[18], two[9 + 7]) = (5, 5, 5, 6);
+        assert_eq!(LabelMatch::object_near(&two, 9, 3.0, 1.0), 5, "3 pixels of 5 within 4 px of (3, 1) against 1 of 6");
+        let none = LabelMatch::new(&ids, w, &[], 5);
         assert_eq!((none.grasped(), none.strays, none.seconds), (0, 0, 0));
     }
 }
