@@ -59,11 +59,12 @@ pub fn detections_json(d: &Detections, pose: &PoseOptions, backend: &str, adapte
         "image": { "width": w, "height": h },
         "objects_detected": d.objects.len(),
         "workspace": {
-            "dropped_flat": d.dropped_by_workspace[0],
-            "dropped_off_support": d.dropped_by_workspace[1],
-            "dropped_outside_mask": d.dropped_by_workspace[2],
+            "verdict": d.surface_fit.name(),
+            "dropped_flat": d.dropped_by_workspace.flat,
+            "dropped_off_support": d.dropped_by_workspace.off_support,
+            "dropped_outside_mask": d.dropped_by_workspace.outside_mask,
             "depth_objects": d.depth_objects,
-            "support_plane": d.support.as_ref().map(|s| json!({ "normal": [s.normal.x, s.normal.y, s.normal.z], "camera_height_m": s.offset })),
+            "support_plane": d.support.as_ref().map(|s| json!({ "normal": [s.normal.x, s.normal.y, s.normal.z], "camera_height_m": s.offset, "inlier_share": s.points.1 as f64 / s.points.0.max(1) as f64 })),
         },
         "scaling": {
             "segmentation_input": { "width": d.scaling.segmentation_input.0, "height": d.scaling.segmentation_input.1 },

@@ -36,7 +36,7 @@ use crate::grasp::{ImageGrasp, DEFAULT_LAMBDA};
 use crate::models::segmentation::{Detection, SegConfig, SegmentationModel};
 use crate::models::{GraspArch, GraspNetwork};
 use crate::weights::Weights;
-use crate::workspace::{Relief, SupportPlane, Verdict, WorkspacePrior};
+use crate::workspace::{Dropped, Relief, SupportPlane, SurfaceFit, Verdict, WorkspacePrior};
 use crate::Tensor;
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -189,9 +189,12 @@ pub struct Detections {
     pub objects: Vec<Detection>,
     /// Detections the workspace prior dropped: flat (texture, shadow, floor), off the support
     /// region (furniture past the table), outside the user's workspace mask.
-    pub dropped_by_workspace: [usize; 3],
+    pub dropped_by_workspace: Dropped,
     /// The fitted support plane (None with the prior off or no plane in the depth).
     pub support: Option<SupportPlane>,
+    /// How well the support plane explains the frame: with [`SurfaceFit::Poor`] its verdicts
+    /// were set aside and it added no depth objects.
+    pub surface_fit: SurfaceFit,
     /// How many of `objects`, at the end, are raised patches of the depth that the segmentation
     /// did not report ([`WorkspacePrior::depth_objects`]); their score is 0.
     pub depth_objects: usize,
@@ -205,6 +208,21 @@ pub struct Detections {
     pub tensors: Vec<(String, Tensor)>,
     /// The scales the networks saw the frame at.
     pub scaling: Scaling,
+}
+
+/// What the workspace prior leaves of the segmentation's detections
+/// ([`Detector::workspace_filter`]).
+struct Filtered<T> {
+    /// The detections kept.
+    kept: Vec<Detection>,
+    /// Their device masks (None when none is left).
+    masks: Option<T>,
+    /// Those dropped, by reason.
+    dropped: Dropped,
+    /// The support plane, where one was found.
+    support: Option<SupportPlane>,
+    /// How well it explains the frame.
+    fit: SurfaceFit,
 }
 
 /// The scales the networks saw a frame at ([`crate::models::segmentation::SegConfig::resize_scale`],
@@ -350,9 +368,14 @@ impl<B: Backend> Detector<B> {
         }
         let t = Instant::now();
         let (sure, device_masks, unsure) = self.set_apart_unsure(seg.detections, device_masks)?;
-        let (mut objects, mut device_masks, dropped, support) =
+        let Filtered { kept: mut objects, masks: mut device_masks, dropped, support, fit: surface_fit } =
             self.workspace_filter(sure, device_masks, &frame.depth, intr, w, h)?;
-        let relief = support.as_ref().map(|plane| Relief::new(&frame.depth, w, intr, plane));
+        // A plane that explains the frame badly judges no pixel's height: no depth objects, no
+        // raised grasp centres, no parts of one object.
+        let relief = support
+            .as_ref()
+            .filter(|_| surface_fit == SurfaceFit::Fits)
+            .map(|plane| Relief::new(&frame.depth, w, intr, plane));
         let mut depth_objects = 0;
         if let (Some(relief), true) = (&relief, self.opts.workspace.depth_objects) {
             let kept: Vec<(Vec<bool>, [f32; 4])> = objects
@@ -388,6 +411,7 @@ impl<B: Backend> Detector<B> {
                 objects,
                 dropped_by_workspace: dropped,
                 support,
+                surface_fit,
                 depth_objects,
                 timings_ms: timings,
                 depth_holes_filled: holes,
@@ -510,6 +534,7 @@ impl<B: Backend> Detector<B> {
             objects,
             dropped_by_workspace: dropped,
             support,
+            surface_fit,
             depth_objects,
             timings_ms: timings,
             depth_holes_filled: holes,
@@ -543,9 +568,9 @@ impl<B: Backend> Detector<B> {
         Ok((dets, masks, unsure))
     }
 
-    /// The detections the workspace prior keeps (all of them with the prior off), their device
-    /// masks (None when none is left), the dropped counts by [`Verdict`] and the support plane.
-    #[allow(clippy::type_complexity)]
+    /// The detections the workspace prior keeps (all of them with the prior off or a poor fit),
+    /// their device masks (None when none is left), the dropped counts, the support plane and
+    /// how well it fits ([`SurfaceFit`]).
     fn workspace_filter(
         &self,
         dets: Vec<Detection>,
@@ -554,11 +579,14 @@ impl<B: Backend> Detector<B> {
         intr: &Intrinsics,
         w: usize,
         h: usize,
-    ) -> Result<(Vec<Detection>, Option<B::Tensor>, [usize; 3], Option<SupportPlane>)> {
+    ) -> Result<Filtered<B::Tensor>> {
         let prior = &self.opts.workspace;
         let masks = match masks {
             Some(m) if prior.enabled => m,
-            other => return Ok((dets, other, [0; 3], None)),
+            other => {
+                let fit = SurfaceFit::Off;
+                return Ok(Filtered { kept: dets, masks: other, dropped: Dropped::default(), support: None, fit });
+            }
         };
         if let Some(m) = &prior.mask {
             if m.len() != w * h {
@@ -568,25 +596,22 @@ impl<B: Backend> Detector<B> {
         let support = SupportPlane::fit(raw, w, h, intr, prior.plane_tolerance_m, &self.opts.extrinsic);
         let thresh = self.opts.seg.mask_thresh;
         use rayon::prelude::*;
-        let verdicts: Vec<Verdict> = dets
+        let mut verdicts: Vec<Verdict> = dets
             .par_iter()
             .map(|d| {
                 let m: Vec<bool> = d.mask_prob.iter().map(|&p| p > thresh).collect();
                 prior.judge(&m, raw, w, intr, support.as_ref())
             })
             .collect();
-        let mut dropped = [0usize; 3];
-        for v in &verdicts {
-            match v {
-                Verdict::Object => {}
-                Verdict::Flat => dropped[0] += 1,
-                Verdict::OffSupport => dropped[1] += 1,
-                Verdict::OutsideMask => dropped[2] += 1,
-            }
+        let fit = if support.is_some() { SurfaceFit::judge(&verdicts) } else { SurfaceFit::NoPlane };
+        if fit == SurfaceFit::Poor {
+            // The plane's verdicts are set aside; the user's mask still applies.
+            verdicts.iter_mut().filter(|v| **v != Verdict::OutsideMask).for_each(|v| *v = Verdict::Object);
         }
+        let dropped = Dropped::of(&verdicts);
         let keep: Vec<usize> = (0..dets.len()).filter(|&i| verdicts[i] == Verdict::Object).collect();
         if keep.len() == dets.len() {
-            return Ok((dets, Some(masks), dropped, support));
+            return Ok(Filtered { kept: dets, masks: Some(masks), dropped, support, fit });
         }
         let b = &self.backend;
         let kept_masks = if keep.is_empty() {
@@ -599,7 +624,7 @@ impl<B: Backend> Detector<B> {
         };
         let kept: Vec<Detection> =
             dets.into_iter().zip(&verdicts).filter(|(_, v)| **v == Verdict::Object).map(|(d, _)| d).collect();
-        Ok((kept, kept_masks, dropped, support))
+        Ok(Filtered { kept, masks: kept_masks, dropped, support, fit })
     }
 
     #[allow(clippy::too_many_arguments)]

@@ -94,6 +94,72 @@ pub enum Verdict {
     OutsideMask,
 }
 
+/// Detections the workspace prior dropped, by reason ([`Verdict`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Dropped {
+    /// Too few pixels above the support plane ([`Verdict::Flat`]).
+    pub flat: usize,
+    /// The foot outside the support region ([`Verdict::OffSupport`]).
+    pub off_support: usize,
+    /// Mostly outside the user's workspace mask ([`Verdict::OutsideMask`]).
+    pub outside_mask: usize,
+}
+
+impl Dropped {
+    /// The counts of `verdicts`.
+    pub fn of(verdicts: &[Verdict]) -> Self {
+        let count = |v: Verdict| verdicts.iter().filter(|&&x| x == v).count();
+        Dropped {
+            flat: count(Verdict::Flat),
+            off_support: count(Verdict::OffSupport),
+            outside_mask: count(Verdict::OutsideMask),
+        }
+    }
+}
+
+/// How well the support surface explains a frame: whether its verdicts are used.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SurfaceFit {
+    /// The prior is off (or there was nothing to judge).
+    Off,
+    /// The depth holds no plane: only the user's workspace mask applies.
+    NoPlane,
+    /// The plane explains the frame: its verdicts apply and it adds depth objects.
+    Fits,
+    /// The plane explains the frame badly ([`SurfaceFit::judge`]): its verdicts are set aside
+    /// (the detections kept, but for the user mask's), and it adds no depth objects.
+    Poor,
+}
+
+/// Detections off the support region from which a plane may explain a frame badly.
+const POOR_FIT_MIN_OFF: usize = 2;
+
+impl SurfaceFit {
+    /// The fit of a plane whose verdicts on the frame's detections are `verdicts`: poor when at
+    /// least half of the detections it judges (those inside the user's mask), and at least
+    /// [`POOR_FIT_MIN_OFF`], lie off its support region: a plane fitted to another surface than
+    /// the one the objects stand on, or a support region that the objects cover and split.
+    pub fn judge(verdicts: &[Verdict]) -> Self {
+        let judged = verdicts.iter().filter(|&&v| v != Verdict::OutsideMask).count();
+        let off = verdicts.iter().filter(|&&v| v == Verdict::OffSupport).count();
+        if off >= POOR_FIT_MIN_OFF && 2 * off >= judged {
+            SurfaceFit::Poor
+        } else {
+            SurfaceFit::Fits
+        }
+    }
+
+    /// Its name in the JSON (`workspace.verdict`).
+    pub fn name(self) -> &'static str {
+        match self {
+            SurfaceFit::Off => "off",
+            SurfaceFit::NoPlane => "no_plane",
+            SurfaceFit::Fits => "fits",
+            SurfaceFit::Poor => "poor_fit",
+        }
+    }
+}
+
 impl WorkspacePrior {
     /// The score the segmentation must run down to for unsure detections that confirm depth
     /// objects, given its own score threshold: None when nothing would be confirmed (the prior or
@@ -248,5 +314,29 @@ mod tests {
         let plane = plane_of(&d, w, h, &intr);
         let prior = WorkspacePrior::default();
         assert_eq!(prior.judge(&rect_mask(w, h, 5..25, 30..60), &d, w, &intr, Some(&plane)), Verdict::OffSupport);
+    }
+
+    #[test]
+    fn a_plane_with_most_detections_off_its_region_fits_poorly() {
+        use Verdict::{Flat, Object, OffSupport, OutsideMask};
+        let fit = SurfaceFit::judge;
+        assert_eq!(fit(&[]), SurfaceFit::Fits, "nothing to judge");
+        assert_eq!(
+            fit(&[Object, Flat, Flat, Object]),
+            SurfaceFit::Fits,
+            "flat detections: texture on the table it explains"
+        );
+        assert_eq!(fit(&[OffSupport]), SurfaceFit::Fits, "one chair past the table");
+        assert_eq!(fit(&[Object, Object, OffSupport, Object, OffSupport]), SurfaceFit::Fits, "2 of 5 off");
+        assert_eq!(fit(&[Object, OffSupport, OffSupport, Object]), SurfaceFit::Poor, "half off");
+        assert_eq!(fit(&[OffSupport; 5]), SurfaceFit::Poor, "every detection off: the frame the prior emptied");
+        assert_eq!(fit(&[Flat, Flat, Flat, OffSupport, OffSupport, OffSupport]), SurfaceFit::Poor);
+        // The user's mask is the user's word: detections outside it are not the plane's to judge.
+        assert_eq!(fit(&[OutsideMask, OutsideMask, OutsideMask, OffSupport, OffSupport, Object]), SurfaceFit::Poor);
+        assert_eq!(fit(&[OutsideMask, OutsideMask, Object, Object, Object, OffSupport]), SurfaceFit::Fits);
+        assert_eq!(
+            Dropped::of(&[Flat, OutsideMask, OffSupport, Flat, Object]),
+            Dropped { flat: 2, off_support: 1, outside_mask: 1 }
+        );
     }
 }

@@ -322,7 +322,9 @@ fn eval_on(detector: &dyn Cascade, a: &RealEvalArgs, folders: &[Folder]) -> Resu
             per_frame.push(json!({
                 "frame": f.name, "objects": s.objects, "grasped": s.objects.map(|_| s.grasped), "grasps": s.grasps,
                 "strays": s.strays, "second_grasps": s.seconds, "missed": s.missed, "detections": d.objects.len(),
-                "dropped_by_workspace": d.dropped_by_workspace,
+                "dropped_by_workspace": [d.dropped_by_workspace.flat, d.dropped_by_workspace.off_support, d.dropped_by_workspace.outside_mask],
+                "surface": d.surface_fit.name(),
+                "inlier_share": d.support.as_ref().map(|s| s.points.1 as f64 / s.points.0.max(1) as f64),
             }));
             tally.add(&s);
             done += 1;
