@@ -63,6 +63,7 @@ pub fn detections_json(d: &Detections, pose: &PoseOptions, backend: &str, adapte
             "dropped_flat": d.dropped_by_workspace.flat,
             "dropped_off_support": d.dropped_by_workspace.off_support,
             "dropped_outside_mask": d.dropped_by_workspace.outside_mask,
+            "dropped_outside_box": { "detections": d.dropped_by_workspace.outside_box, "grasps": d.grasps_outside_box },
             "depth_objects": d.depth_objects,
             "support_plane": d.support.as_ref().map(|s| json!({ "normal": [s.normal.x, s.normal.y, s.normal.z], "camera_height_m": s.offset, "inlier_share": s.points.1 as f64 / s.points.0.max(1) as f64 })),
         },

@@ -1,9 +1,11 @@
 //! Drawing grasps on the RGB image: each grasp's pre-grasp rectangle (the open gripper's jaws),
 //! its closing-width line, and a rank marker, in a colour per rank.
 
+use crate::camera::{Extrinsic, Intrinsics};
 use crate::frame::RgbdFrame;
 use crate::grasp::ImageGrasp;
 use crate::pipeline::Detections;
+use crate::workspace::WorkspaceBox;
 use image::{Rgb, RgbImage};
 
 const PALETTE: [[u8; 3]; 8] = [
@@ -121,5 +123,33 @@ pub fn outline(img: &mut RgbImage, mask: &[bool], c: [u8; 3]) {
     }
     for (p, _) in img.pixels_mut().zip(&paint).filter(|(_, &m)| m) {
         p.0 = c;
+    }
+}
+
+/// Draws the edges of the robot-frame workspace box `b` as the camera `intr`, posed by
+/// `extrinsic`, sees them (white, 2 pixels), so that a user can check the box against the scene.
+pub fn workspace_box(img: &mut RgbImage, b: &WorkspaceBox, intr: &Intrinsics, extrinsic: &Extrinsic) {
+    let (w, h) = (img.width() as f64, img.height() as f64);
+    for (p, q) in b.image_edges(intr, extrinsic) {
+        // Each edge clipped to the image (Liang-Barsky), so that one seen from nearby does not
+        // take a million steps.
+        let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+        let (mut t0, mut t1) = (0f64, 1f64);
+        // Each bound as den * t <= num.
+        for (num, den) in [(p[0] + 1.0, -dx), (w - p[0], dx), (p[1] + 1.0, -dy), (h - p[1], dy)] {
+            if den == 0.0 {
+                if num < 0.0 {
+                    t1 = -1.0;
+                }
+            } else if den < 0.0 {
+                t0 = t0.max(num / den);
+            } else {
+                t1 = t1.min(num / den);
+            }
+        }
+        if t0 <= t1 {
+            let at = |t: f64| [(p[0] + t * dx) as f32, (p[1] + t * dy) as f32];
+            line(img, at(t0), at(t1), [255, 255, 255], 2);
+        }
     }
 }

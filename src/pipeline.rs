@@ -36,9 +36,9 @@ use crate::grasp::{ImageGrasp, DEFAULT_LAMBDA};
 use crate::models::segmentation::{Detection, SegConfig, SegmentationModel};
 use crate::models::{GraspArch, GraspNetwork};
 use crate::weights::Weights;
-use crate::workspace::{Dropped, Relief, SupportPlane, SurfaceFit, Verdict, WorkspacePrior};
+use crate::workspace::{Dropped, Relief, SupportPlane, SurfaceFit, Verdict, WorkspaceBox, WorkspacePrior};
 use crate::Tensor;
-use nalgebra::Vector3;
+use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 use std::sync::Arc;
 use std::time::Instant;
@@ -69,6 +69,9 @@ pub struct DetectorOptions {
     pub duplicate_overlap: f32,
     /// The support-plane workspace prior (drops detections that are not objects on the table).
     pub workspace: WorkspacePrior,
+    /// Where the arm may grasp, a box in the robot frame (needs [`Self::extrinsic`]): detections
+    /// mostly outside it and grasps outside it are dropped, with or without the prior.
+    pub workspace_box: Option<WorkspaceBox>,
     /// Pre-grasp standoff, gripper width limit and frame names of the output poses.
     pub pose: PoseOptions,
     /// Keep the intermediate tensors (for `--dump-dir`).
@@ -138,6 +141,7 @@ impl Default for DetectorOptions {
             extrinsic: Extrinsic::default(),
             duplicate_overlap: 0.6,
             workspace: WorkspacePrior::default(),
+            workspace_box: None,
             pose: PoseOptions::default(),
             keep_tensors: false,
         }
@@ -204,11 +208,17 @@ pub struct Detections {
     pub depth_holes_filled: usize,
     /// Grasps dropped because they open wider than [`PoseOptions::max_width_m`].
     pub dropped_over_max_width: usize,
+    /// Grasps dropped because their robot-frame position lies outside
+    /// [`DetectorOptions::workspace_box`].
+    pub grasps_outside_box: usize,
     /// Named intermediate tensors (with [`DetectorOptions::keep_tensors`]).
     pub tensors: Vec<(String, Tensor)>,
     /// The scales the networks saw the frame at.
     pub scaling: Scaling,
 }
+
+/// The grid step, pixels, on which a detection's points are checked against the workspace box.
+const BOX_STEP: usize = 2;
 
 /// What the workspace prior leaves of the segmentation's detections
 /// ([`Detector::workspace_filter`]).
@@ -337,6 +347,12 @@ impl<B: Backend> Detector<B> {
         let t_all = Instant::now();
         frame.check_depth_units()?;
         intr.check_size(w, h)?;
+        if self.opts.workspace_box.is_some() && self.opts.extrinsic.is_identity() {
+            return Err(Error::Input(
+                "--workspace-box is a box in the robot frame: give the camera's pose in it (--extrinsic; Python T_robot_camera)"
+                    .into(),
+            ));
+        }
         let mut d = self.cascade(frame, intr)?;
         d.timings_ms.push(("total".to_string(), ms(t_all)));
         Ok(d)
@@ -401,6 +417,48 @@ impl<B: Backend> Detector<B> {
             }
         }
         timings.push(("workspace_prior".to_string(), ms(t)));
+        let (mut dropped, mut _freed_on_return) = (dropped, Vec::new());
+        if let Some(bx) = &self.opts.workspace_box {
+            let t = Instant::now();
+            let first_depth = objects.len() - depth_objects;
+            let (thresh, extrinsic, raw) = (self.opts.seg.mask_thresh, &self.opts.extrinsic, &frame.depth);
+            use rayon::prelude::*;
+            let outside: Vec<bool> = objects
+                .par_iter()
+                .map(|o| {
+                    // The mask's pixels within its box, on a grid of every second row and
+                    // column: a share to well under a percent, at a quarter of the cost.
+                    let [x1, y1, x2, y2] = o.bbox;
+                    let (xs, ys) = (
+                        (x1.max(0.0) as usize..(x2.ceil() as usize).min(w)).step_by(BOX_STEP),
+                        (y1.max(0.0) as usize..(y2.ceil() as usize).min(h)).step_by(BOX_STEP),
+                    );
+                    let px = ys
+                        .flat_map(|y| xs.clone().map(move |x| (x, y)))
+                        .filter(|&(x, y)| o.mask_prob[y * w + x] > thresh);
+                    bx.excludes(px, raw, w, intr, extrinsic)
+                })
+                .collect();
+            dropped.outside_box = outside.iter().filter(|&&o| o).count();
+            depth_objects -= outside[first_depth..].iter().filter(|&&o| o).count();
+            let kept: Vec<usize> = (0..objects.len()).filter(|&i| !outside[i]).collect();
+            if kept.len() < objects.len() {
+                device_masks = match (&device_masks, kept.is_empty()) {
+                    (Some(m), false) => Some(b.gather_rows(
+                        m,
+                        &b.upload(&Tensor::new(&[kept.len()], kept.iter().map(|&i| i as f32).collect())?)?,
+                    )?),
+                    _ => None,
+                };
+                // The dropped detections' full-frame masks are freed when the cascade returns,
+                // as the kept ones are with the result, not inside this stage's timing.
+                let (kept, out): (Vec<_>, Vec<_>) =
+                    std::mem::take(&mut objects).into_iter().zip(&outside).partition(|(_, &o)| !o);
+                objects = kept.into_iter().map(|(d, _)| d).collect();
+                _freed_on_return = out.into_iter().map(|(d, _)| d).collect();
+            }
+            timings.push(("workspace_box".to_string(), ms(t)));
+        }
         let scaling = Scaling {
             segmentation_input: seg.resized,
             grasp_crop_min_px: crop_side(self.opts.crop_size, self.opts.crop_focal_px, intr.fx),
@@ -416,6 +474,7 @@ impl<B: Backend> Detector<B> {
                 timings_ms: timings,
                 depth_holes_filled: holes,
                 dropped_over_max_width: 0,
+                grasps_outside_box: 0,
                 tensors,
                 scaling,
             });
@@ -508,6 +567,11 @@ impl<B: Backend> Detector<B> {
             grasps.retain(|g| g.width_open_m <= max);
         }
         let dropped_over_max_width = found - grasps.len();
+        let before_box = grasps.len();
+        if let Some(bx) = &self.opts.workspace_box {
+            grasps.retain(|g| bx.contains(&Point3::from(g.robot_xyz_m)));
+        }
+        let grasps_outside_box = before_box - grasps.len();
         if let Some(part_of) = &part_of {
             // One grasp per object of several parts: the first part's that is left (in object order).
             let mut taken = vec![false; objects.len()];
@@ -539,6 +603,7 @@ impl<B: Backend> Detector<B> {
             timings_ms: timings,
             depth_holes_filled: holes,
             dropped_over_max_width,
+            grasps_outside_box,
             tensors,
             scaling,
         })

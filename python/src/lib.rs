@@ -125,7 +125,7 @@ impl Detector {
     #[new]
     #[pyo3(signature = (seg_weights=None, grasp_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5,
         mask_thresh=0.5, detections=100, resize="focal", min_size=None, max_size=None, crop_size=224, lambda_=0.4,
-        duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, raised_grasp_centres=true, merge_parts=true, plane_tolerance=0.008, min_height=0.012, confirm_score=0.7,
+        duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, raised_grasp_centres=true, merge_parts=true, plane_tolerance=0.008, min_height=0.012, confirm_score=0.7, workspace_box=None,
         approach_offset=0.1, max_width=None, fit_opening=true, finger_reach=0.02, camera_frame_id="camera_color_optical_frame".to_string(),
         robot_frame_id="base_link".to_string(), threads=None))]
     #[allow(clippy::too_many_arguments)]
@@ -151,6 +151,7 @@ impl Detector {
         plane_tolerance: f64,
         min_height: f64,
         confirm_score: f32,
+        workspace_box: Option<Vec<f64>>,
         approach_offset: f64,
         max_width: Option<f64>,
         fit_opening: bool,
@@ -206,6 +207,8 @@ impl Detector {
                 plane_tolerance,
                 min_height,
                 confirm_score,
+                // The CLI's text form, so that its checks and messages are the CLI's.
+                workspace_box: workspace_box.map(|b| b.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")),
             },
             backend: BackendArgs { backend: choice, threads: None },
         };

@@ -247,7 +247,10 @@ class Detector:
     masks of one height and colour, parts of one object, one grasp; the CLI's
     ``--grasp-every-part`` is ``merge_parts=False``),
     ``plane_tolerance`` and ``min_height`` (metres), ``confirm_score`` (detections from this
-    score up to ``score_thresh`` only confirm depth objects; the CLI's ``--confirm-score``), ``approach_offset`` (pre-grasp standoff,
+    score up to ``score_thresh`` only confirm depth objects; the CLI's ``--confirm-score``),
+    ``workspace_box`` (``(xmin, xmax, ymin, ymax, zmin, zmax)`` metres in the robot frame of the
+    ``T_robot_camera`` given to :meth:`detect`, which it then needs: detections mostly outside it
+    and grasps outside it are dropped; the CLI's ``--workspace-box``), ``approach_offset`` (pre-grasp standoff,
     metres), ``max_width`` (the gripper's largest opening, metres: a wider opening is narrowed
     to it where the object fits within it, else the grasp is dropped),
     ``fit_opening`` (narrow an opening whose closing width would not reach the object; False:
@@ -285,6 +288,7 @@ class Detector:
         plane_tolerance: float = 0.008,
         min_height: float = 0.012,
         confirm_score: float = 0.7,
+        workspace_box: Optional[Sequence[float]] = None,
         approach_offset: float = 0.1,
         max_width: Optional[float] = None,
         fit_opening: bool = True,
@@ -314,6 +318,7 @@ class Detector:
             plane_tolerance=plane_tolerance,
             min_height=min_height,
             confirm_score=confirm_score,
+            workspace_box=None if workspace_box is None else [float(v) for v in workspace_box],
             approach_offset=approach_offset,
             max_width=max_width,
             fit_opening=fit_opening,

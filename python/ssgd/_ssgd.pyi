@@ -29,6 +29,7 @@ class Detector:
         plane_tolerance: float = 0.008,
         min_height: float = 0.012,
         confirm_score: float = 0.7,
+        workspace_box: Optional[List[float]] = None,
         approach_offset: float = 0.1,
         max_width: Optional[float] = None,
         fit_opening: bool = True,

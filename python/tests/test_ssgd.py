@@ -150,6 +150,25 @@ def test_bad_input_is_a_python_exception(frame, detector):
         ssgd.Detector(seg_weights="/no/such/file.safetensors", backend="cpu")
 
 
+def test_a_workspace_box_in_the_robot_frame_drops_what_lies_outside(frame):
+    rgb, depth, K = frame
+    # The camera 0.7 m above the robot's origin looking down (pi about x): robot x = image x.
+    T = np.array([[1.0, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 0.7], [0, 0, 0, 1]])
+    everything = ssgd.Detector(backend="cpu").detect(rgb, depth, K, T_robot_camera=T)
+    right = ssgd.Detector(backend="cpu", workspace_box=(0.035, 1, -1, 1, -0.1, 0.5)).detect(rgb, depth, K, T_robot_camera=T)
+    assert 0 < len(right.grasps) < len(everything.grasps)
+    assert all(g.robot_xyz_m[0] >= 0.035 for g in right.grasps)
+    assert right.to_dict()["workspace"]["dropped_outside_box"]["detections"] > 0
+    nothing = ssgd.Detector(backend="cpu", workspace_box=(5, 6, 5, 6, 5, 6)).detect(rgb, depth, K, T_robot_camera=T)
+    assert len(nothing.grasps) == 0
+    with pytest.raises(ValueError, match="robot frame"):
+        ssgd.Detector(backend="cpu", workspace_box=(0, 1, 0, 1, 0, 1)).detect(rgb, depth, K)
+    with pytest.raises(ValueError, match="xmin 1 is above xmax 0"):
+        ssgd.Detector(backend="cpu", workspace_box=(1, 0, 0, 1, 0, 1))
+    with pytest.raises(ValueError, match="expected six"):
+        ssgd.Detector(backend="cpu", workspace_box=(0, 1, 0, 1))
+
+
 def test_frames_of_other_cameras_are_scaled_to_the_trained_focal_length(frame, detector):
     rgb, depth, K = frame
     # The example's camera is one the weights were trained at: both rules give the same result.

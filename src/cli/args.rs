@@ -10,7 +10,7 @@ use crate::io::image;
 use crate::models::segmentation::SegConfig;
 use crate::pipeline::{Detections, Detector, DetectorOptions, PoseOptions};
 use crate::weights::{Shipped, Weights};
-use crate::workspace::WorkspacePrior;
+use crate::workspace::{WorkspaceBox, WorkspacePrior};
 use std::path::PathBuf;
 
 /// The weights file given, or the shipped model ([`Shipped::open`]: `SSGD_WEIGHTS_DIR`, else
@@ -301,6 +301,13 @@ pub struct WorkspaceArgs {
     /// workspace_mask.png): detections with less than half of their pixels inside are dropped.
     #[arg(long)]
     pub workspace: Option<PathBuf>,
+    /// Where the arm may grasp, a box in the robot frame of --extrinsic:
+    /// xmin,xmax,ymin,ymax,zmin,zmax (metres). Detections with fewer than half of their points
+    /// (their mask's depth, carried to the robot frame) inside, and grasps whose position lies
+    /// outside, are dropped (JSON workspace.dropped_outside_box), with or without the prior: no
+    /// grasp on the robot itself or past the table's edge.
+    #[arg(long, value_name = "XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX", allow_hyphen_values = true)]
+    pub workspace_box: Option<String>,
     /// RANSAC inlier distance of the support-plane fit, metres.
     #[arg(long, default_value_t = 0.008)]
     pub plane_tolerance: f64,
@@ -432,6 +439,7 @@ impl CascadeArgs {
             },
             lambda: self.grasp.lambda,
             camera,
+            workspace_box: self.workspace.workspace_box.as_deref().map(WorkspaceBox::parse).transpose()?,
             ..Default::default()
         })
     }

@@ -2,7 +2,7 @@
 
 use super::args::{CameraArgs, CascadeArgs, FrameArgs, JsonArgs, PoseArgs};
 use super::{dump, emit_json};
-use crate::camera::Extrinsic;
+use crate::camera::{Extrinsic, Intrinsics};
 use crate::core::error::Result;
 use crate::io::image;
 use crate::output::detections_json;
@@ -52,13 +52,30 @@ pub fn run(a: &DetectArgs) -> Result<()> {
         let opts = a.cascade.options(seg, grasp, frame.width, frame.height, camera)?;
         Ok(DetectorOptions { extrinsic, pose: pose.clone(), keep_tensors: a.dump_dir.is_some(), ..opts })
     };
+    let mut box_ = None;
+    let options = |seg: &Weights, grasp: &Weights| {
+        let opts = options(seg, grasp)?;
+        box_ = opts.workspace_box;
+        Ok(opts)
+    };
     let (d, (backend, adapter)) = a.cascade.with_detector(options, |det| Ok((det.detect(&frame)?, det.labels())))?;
     if let Some(dir) = &a.dump_dir {
         let refs: Vec<(&str, &crate::Tensor)> = d.tensors.iter().map(|(n, t)| (n.as_str(), t)).collect();
         dump(dir, &refs)?;
     }
     if let Some(path) = &a.overlay {
-        image::write_png(path, &overlay::detections(&frame, &d, a.cascade.seg.mask_thresh))?;
+        let mut img = overlay::detections(&frame, &d, a.cascade.seg.mask_thresh);
+        if let Some(b) = &box_ {
+            let intr = camera.unwrap_or_else(|| Intrinsics::default_for(frame.width, frame.height));
+            overlay::workspace_box(&mut img, b, &intr, &extrinsic);
+        }
+        image::write_png(path, &img)?;
+    }
+    if d.grasps.is_empty() && (d.dropped_by_workspace.outside_box > 0 || d.grasps_outside_box > 0) {
+        eprintln!(
+            "ssgd: no grasp: --workspace-box dropped {} detections (mostly outside it) and {} grasps (outside it)",
+            d.dropped_by_workspace.outside_box, d.grasps_outside_box
+        );
     }
     emit_json(&detections_json(&d, &pose, backend, &adapter, frame.width, frame.height), a.out.json.as_deref())
 }

@@ -19,10 +19,12 @@ mod depth_objects;
 mod parts;
 mod plane;
 mod regions;
+mod robot_box;
 
 pub use depth_objects::DepthObject;
 pub use parts::{first_part_of, Contact};
 pub use plane::{Relief, SupportPlane};
+pub use robot_box::{WorkspaceBox, MIN_INSIDE_SHARE};
 
 use crate::camera::Intrinsics;
 use crate::frame::has_depth;
@@ -103,6 +105,8 @@ pub struct Dropped {
     pub off_support: usize,
     /// Mostly outside the user's workspace mask ([`Verdict::OutsideMask`]).
     pub outside_mask: usize,
+    /// Mostly outside the user's workspace box in the robot frame ([`WorkspaceBox::excludes`]).
+    pub outside_box: usize,
 }
 
 impl Dropped {
@@ -113,6 +117,7 @@ impl Dropped {
             flat: count(Verdict::Flat),
             off_support: count(Verdict::OffSupport),
             outside_mask: count(Verdict::OutsideMask),
+            outside_box: 0,
         }
     }
 }
@@ -336,7 +341,7 @@ mod tests {
         assert_eq!(fit(&[OutsideMask, OutsideMask, Object, Object, Object, OffSupport]), SurfaceFit::Fits);
         assert_eq!(
             Dropped::of(&[Flat, OutsideMask, OffSupport, Flat, Object]),
-            Dropped { flat: 2, off_support: 1, outside_mask: 1 }
+            Dropped { flat: 2, off_support: 1, outside_mask: 1, outside_box: 0 }
         );
     }
 }
