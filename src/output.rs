@@ -71,6 +71,7 @@ pub fn detections_json(d: &Detections, pose: &PoseOptions, backend: &str, adapte
             "segmentation_input": { "width": d.scaling.segmentation_input.0, "height": d.scaling.segmentation_input.1 },
             "grasp_crop_min_px": d.scaling.grasp_crop_min_px,
         },
+        "approach": { "requested": pose.approach.name(), "used": d.approach.name() },
         "max_width_m": pose.max_width_m,
         "fit_opening": pose.fit_opening,
         "finger_reach_m": pose.finger_reach_m,

@@ -31,7 +31,7 @@ use crate::frame::{has_depth, RgbdFrame};
 use crate::grasp::decode::{object_grasp, DecodeParams};
 use crate::grasp::input::crops_tensor;
 use crate::grasp::opening;
-use crate::grasp::pose::Pose;
+use crate::grasp::pose::{point_below_top, Approach, Pose};
 use crate::grasp::{ImageGrasp, DEFAULT_LAMBDA};
 use crate::models::segmentation::{Detection, SegConfig, SegmentationModel};
 use crate::models::{GraspArch, GraspNetwork};
@@ -101,6 +101,10 @@ pub struct PoseOptions {
     pub camera_frame_id: String,
     /// The robot frame's name (the frame `T_robot_camera` maps into).
     pub robot_frame_id: String,
+    /// Along which direction the grasps are executed: against the support plane's normal (the
+    /// camera's axis where no plane was found) or along the camera's axis
+    /// ([`crate::grasp::pose`]'s convention).
+    pub approach: Approach,
 }
 
 impl Default for PoseOptions {
@@ -112,6 +116,7 @@ impl Default for PoseOptions {
             finger_reach_m: opening::FINGER_REACH_M,
             camera_frame_id: "camera_color_optical_frame".into(),
             robot_frame_id: "base_link".into(),
+            approach: Approach::Table,
         }
     }
 }
@@ -199,6 +204,9 @@ pub struct Detections {
     /// How well the support plane explains the frame: with [`SurfaceFit::Poor`] its verdicts
     /// were set aside and it added no depth objects.
     pub surface_fit: SurfaceFit,
+    /// The approach the grasps' poses were given for: [`PoseOptions::approach`], or the camera's
+    /// axis where the table's was asked for and no plane was found.
+    pub approach: Approach,
     /// How many of `objects`, at the end, are raised patches of the depth that the segmentation
     /// did not report ([`WorkspacePrior::depth_objects`]); their score is 0.
     pub depth_objects: usize,
@@ -216,6 +224,21 @@ pub struct Detections {
     /// The scales the networks saw the frame at.
     pub scaling: Scaling,
 }
+
+/// An angle folded into (-π/2, π/2] (a closing axis's two directions are one grasp).
+fn fold_half_turn(yaw: f64) -> f64 {
+    if yaw > std::f64::consts::FRAC_PI_2 {
+        yaw - std::f64::consts::PI
+    } else if yaw <= -std::f64::consts::FRAC_PI_2 {
+        yaw + std::f64::consts::PI
+    } else {
+        yaw
+    }
+}
+
+/// How far from the grasp point, along the table, the object's top over it is looked for
+/// (metres): about a fingertip's width.
+const TOP_RADIUS_M: f64 = 0.015;
 
 /// The grid step, pixels, on which a detection's points are checked against the workspace box.
 const BOX_STEP: usize = 2;
@@ -464,6 +487,7 @@ impl<B: Backend> Detector<B> {
             grasp_crop_min_px: crop_side(self.opts.crop_size, self.opts.crop_focal_px, intr.fx),
         };
         let Some(device_masks) = device_masks else {
+            let approach = if support.is_some() { self.opts.pose.approach } else { Approach::Camera };
             return Ok(Detections {
                 grasps: Vec::new(),
                 objects,
@@ -475,6 +499,7 @@ impl<B: Backend> Detector<B> {
                 depth_holes_filled: holes,
                 dropped_over_max_width: 0,
                 grasps_outside_box: 0,
+                approach,
                 tensors,
                 scaling,
             });
@@ -556,10 +581,13 @@ impl<B: Backend> Detector<B> {
                 object_grasp([&host[0], &host[1], &host[2], &host[3]], i, crop, &cm, params, lambda).1
             })
             .collect();
+        // The table's normal for the approach, where a plane was found.
+        let on_table = support.as_ref().filter(|_| self.opts.pose.approach == Approach::Table);
+        let approach_used = if on_table.is_some() { Approach::Table } else { Approach::Camera };
         let mut grasps = Vec::new();
         for (i, g) in image_grasps.into_iter().enumerate() {
             if let Some(g) = g {
-                grasps.push(self.robot_grasp(i, &objects[i], g, intr, &frame.depth, &depth, w, h));
+                grasps.push(self.robot_grasp(i, &objects[i], g, intr, &frame.depth, &depth, w, h, on_table));
             }
         }
         let found = grasps.len();
@@ -604,6 +632,7 @@ impl<B: Backend> Detector<B> {
             depth_holes_filled: holes,
             dropped_over_max_width,
             grasps_outside_box,
+            approach: approach_used,
             tensors,
             scaling,
         })
@@ -703,20 +732,15 @@ impl<B: Backend> Detector<B> {
         filled: &[f32],
         w: usize,
         h: usize,
+        table: Option<&SupportPlane>,
     ) -> RobotGrasp {
         let (xi, yi) = ((g.x.round().max(0.0) as usize).min(w - 1), (g.y.round().max(0.0) as usize).min(h - 1));
         let z = robust_depth(raw, w, h, xi, yi).unwrap_or(filled[yi * w + xi]) as f64;
-        let pc = intr.deproject(g.x as f64, g.y as f64, z);
-        let pr = self.opts.extrinsic.point(&pc);
+        let surface = intr.deproject(g.x as f64, g.y as f64, z);
         // The gripper's opening axis in the image is (cos θ, -sin θ) (rows grow downwards).
         let (ct, st) = ((g.angle as f64).cos(), (g.angle as f64).sin());
         let axis = self.opts.extrinsic.direction(&Vector3::new(ct, -st, 0.0));
-        let mut yaw = axis.y.atan2(axis.x);
-        if yaw > std::f64::consts::FRAC_PI_2 {
-            yaw -= std::f64::consts::PI;
-        } else if yaw <= -std::f64::consts::FRAC_PI_2 {
-            yaw += std::f64::consts::PI;
-        }
+        let mut yaw = fold_half_turn(axis.y.atan2(axis.x));
         let metres_per_px = z * ((ct / intr.fx).powi(2) + (st / intr.fy).powi(2)).sqrt();
         // The pixels within the fingers' reach: no deeper than it below the grasp point along
         // the approach (the camera's axis, as `camera_pose`); a pixel without depth counts as
@@ -743,8 +767,32 @@ impl<B: Backend> Detector<B> {
             }
             None => g,
         };
-        let camera_pose = Pose::in_camera(&pc, g.angle as f64, intr);
+        let (pc, camera_pose) = match table {
+            Some(plane) => {
+                // The object's points within its box, for its top over the grasp point.
+                let thresh = self.opts.seg.mask_thresh;
+                let [x1, y1, x2, y2] = d.bbox;
+                let (xs, ys) = (
+                    x1.max(0.0) as usize..(x2.ceil() as usize).min(w),
+                    y1.max(0.0) as usize..(y2.ceil() as usize).min(h),
+                );
+                let points = ys
+                    .flat_map(|y| xs.clone().map(move |x| (x, y)))
+                    .filter(|&(x, y)| d.mask_prob[y * w + x] > thresh && has_depth(raw[y * w + x]))
+                    .map(|(x, y)| intr.deproject(x as f64, y as f64, raw[y * w + x] as f64));
+                let reach = self.opts.pose.finger_reach_m;
+                let pc = point_below_top(&surface, points, &plane.normal, plane.offset, reach, TOP_RADIUS_M);
+                (pc, Pose::on_table(&pc, g.angle as f64, intr, &plane.normal))
+            }
+            None => (surface, Pose::in_camera(&surface, g.angle as f64, intr)),
+        };
+        let pr = self.opts.extrinsic.point(&pc);
         let robot_pose = camera_pose.transformed(&self.opts.extrinsic);
+        if table.is_some() {
+            // The closing axis as the pose has it, parallel to the table.
+            let y = robot_pose.axes().column(1).into_owned();
+            yaw = fold_half_turn(y.y.atan2(y.x));
+        }
         let offset = self.opts.pose.approach_offset_m;
         RobotGrasp {
             object,

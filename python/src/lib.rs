@@ -127,7 +127,7 @@ impl Detector {
         mask_thresh=0.5, detections=100, resize="focal", min_size=None, max_size=None, crop_size=224, lambda_=0.4,
         duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, raised_grasp_centres=true, merge_parts=true, plane_tolerance=0.008, min_height=0.012, confirm_score=0.7, workspace_box=None,
         approach_offset=0.1, max_width=None, fit_opening=true, finger_reach=0.02, camera_frame_id="camera_color_optical_frame".to_string(),
-        robot_frame_id="base_link".to_string(), threads=None))]
+        robot_frame_id="base_link".to_string(), approach="table", threads=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -158,6 +158,7 @@ impl Detector {
         finger_reach: f64,
         camera_frame_id: String,
         robot_frame_id: String,
+        approach: &str,
         threads: Option<usize>,
     ) -> PyResult<Self> {
         let choice = backend_choice(backend)?;
@@ -212,7 +213,13 @@ impl Detector {
             },
             backend: BackendArgs { backend: choice, threads: None },
         };
+        let approach = match approach {
+            "table" => ssgd::grasp::pose::Approach::Table,
+            "camera" => ssgd::grasp::pose::Approach::Camera,
+            other => return Err(PyValueError::new_err(format!("approach {other:?}: expected \"table\" or \"camera\""))),
+        };
         let pose = PoseOptions {
+            approach,
             approach_offset_m: approach_offset,
             max_width_m: max_width,
             fit_opening,

@@ -14,8 +14,10 @@ Frames and units (every field):
 
 - camera frame: OpenCV's optical frame (x right, y down, z forward), metres;
 - robot frame: the camera frame carried by ``T_robot_camera`` (identity by default);
-- gripper pose: origin at the fingertip centre, z the approach direction (the camera's optical
-  axis), y the closing axis (the line between the fingers), x = y × z; quaternions are unit
+- gripper pose: origin at the fingertip centre, z the approach direction (against the support
+  plane's normal with ``approach="table"``, the default; the camera's optical axis with
+  ``"camera"`` or where no plane is found: the result's ``approach``), y the closing axis (the
+  line between the fingers), x = y × z; quaternions are unit
   ``(x, y, z, w)`` with ``w >= 0``;
 - angles in radians, widths in metres (``*_m``) or pixels (``*_px``).
 """
@@ -256,7 +258,10 @@ class Detector:
     ``fit_opening`` (narrow an opening whose closing width would not reach the object; False:
     the network's opening, the CLI's ``--opening-as-predicted``), ``finger_reach`` (metres past the
     grasp point's surface that the fingertips close: the fit measures the object there),
-    ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names). ``threads``: CPU threads
+    ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names), ``approach``
+    (``"table"``: against the support plane's normal, the fingers' line parallel to the table, the
+    grasp point the finger reach below the object's top; the camera's axis where no plane is
+    found; ``"camera"``: along the camera's optical axis; the CLI's ``--approach``). ``threads``: CPU threads
     of this Detector's own pool (None: all cores, the CLI's default; ``RAYON_NUM_THREADS`` sizes
     that), for a robot stack that keeps cores for its other work.
 
@@ -295,6 +300,7 @@ class Detector:
         finger_reach: float = 0.02,
         camera_frame_id: str = "camera_color_optical_frame",
         robot_frame_id: str = "base_link",
+        approach: str = "table",
         threads: Optional[int] = None,
     ):
         self._native = _ssgd.Detector(
@@ -325,6 +331,7 @@ class Detector:
             finger_reach=finger_reach,
             camera_frame_id=camera_frame_id,
             robot_frame_id=robot_frame_id,
+            approach=approach,
             threads=threads,
         )
 

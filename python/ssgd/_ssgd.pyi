@@ -36,6 +36,7 @@ class Detector:
         finger_reach: float = 0.02,
         camera_frame_id: str = "camera_color_optical_frame",
         robot_frame_id: str = "base_link",
+        approach: str = "table",
         threads: Optional[int] = None,
     ) -> None: ...
     @property

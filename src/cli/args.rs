@@ -6,6 +6,7 @@ use crate::backend::Backend;
 use crate::camera::Intrinsics;
 use crate::core::error::{Error, Result};
 use crate::frame::RgbdFrame;
+use crate::grasp::pose::Approach;
 use crate::io::image;
 use crate::models::segmentation::SegConfig;
 use crate::pipeline::{Detections, Detector, DetectorOptions, PoseOptions};
@@ -353,6 +354,13 @@ impl WorkspaceArgs {
 /// How `detect` gives the grasps' poses.
 #[derive(clap::Args, Clone)]
 pub struct PoseArgs {
+    /// Along which direction the gripper approaches: "table", against the support plane's normal
+    /// (straight down onto the table from any camera; the fingers' line parallel to the table;
+    /// the grasp point the finger reach below the object's top over the grasp pixel; the
+    /// camera's axis where no plane is found, as the JSON's "approach" says), or "camera", along
+    /// the camera's optical axis from the grasp pixel's surface point.
+    #[arg(long, default_value = "table", value_parser = approach_of)]
+    pub approach: Approach,
     /// Pre-grasp standoff along the approach axis, metres (each grasp's "pre_grasp" position).
     #[arg(long, default_value_t = 0.1, value_parser = non_negative)]
     pub approach_offset: f64,
@@ -382,10 +390,20 @@ pub struct PoseArgs {
     pub robot_frame_id: String,
 }
 
+/// `--approach table|camera`.
+fn approach_of(s: &str) -> std::result::Result<Approach, String> {
+    match s {
+        "table" => Ok(Approach::Table),
+        "camera" => Ok(Approach::Camera),
+        _ => Err(format!("{s:?}: expected table or camera")),
+    }
+}
+
 impl PoseArgs {
     /// The pose options these arguments describe.
     pub fn options(&self) -> PoseOptions {
         PoseOptions {
+            approach: self.approach,
             approach_offset_m: self.approach_offset,
             max_width_m: self.max_width,
             fit_opening: !self.opening_as_predicted,

@@ -1,12 +1,20 @@
 //! Full 6-DoF grasp poses: the gripper frame of a planar grasp, in the camera and robot frames.
 //!
-//! The gripper convention:
-//! - origin at the fingertip centre, the grasp point on the object (the deprojected grasp pixel);
-//! - z the approach direction: the camera's optical axis, along which a grasp detected in the
-//!   image plane is executed (for a top-down camera, straight down onto the table);
-//! - y the closing axis, the line between the fingers: the image grasp angle carried through the
-//!   intrinsics, `(cos θ / fx, -sin θ / fy, 0)` normalised, pointing to the image's right half
-//!   (`θ` in (-π/2, π/2], so that of the two equivalent finger orders one is always given);
+//! The gripper convention, for each [`Approach`]:
+//! - origin at the fingertip centre, the grasp point on the object;
+//! - z the approach direction:
+//!   - [`Approach::Table`] (the default): against the support surface's normal, straight down
+//!     onto the table whatever the camera's slant; the grasp point lies on the normal through the
+//!     surface seen at the grasp pixel, [`PoseOptions::finger_reach_m`](crate::pipeline::PoseOptions)
+//!     below the object's top there (no lower than half its height: [`point_below_top`]);
+//!   - [`Approach::Camera`]: the camera's optical axis, along which a grasp detected in the image
+//!     plane is executed (for a top-down camera the same as the table's); the grasp point is the
+//!     deprojected grasp pixel;
+//! - y the closing axis, the line between the fingers: the image grasp line carried onto the
+//!   plane through the grasp point that is parallel to the table (table approach: the fingers'
+//!   line parallel to the table) or to the image (camera approach: `(cos θ / fx, -sin θ / fy, 0)`
+//!   normalised), pointing to the image's right half (`θ` in (-π/2, π/2], so that of the two
+//!   equivalent finger orders one is always given);
 //! - x = y × z, so that (x, y, z) is right-handed.
 //!
 //! The camera frame is OpenCV's optical frame (x right, y down, z forward); positions are metres,
@@ -32,6 +40,26 @@ impl Pose {
     pub fn in_camera(point: &Point3<f64>, angle: f64, intr: &Intrinsics) -> Self {
         let y = Vector3::new(angle.cos() / intr.fx, -angle.sin() / intr.fy, 0.0).normalize();
         let z = Vector3::z();
+        let x = y.cross(&z);
+        Self::from_parts(point, &Matrix3::from_columns(&[x, y, z]))
+    }
+
+    /// The pose of a grasp at camera-frame `point` whose image angle is `angle`, seen through
+    /// `intr`, approached against `up` (the support surface's unit normal towards the camera): z
+    /// = -up, y the image grasp line carried onto the plane through `point` normal to `up`
+    /// (where the viewing rays graze that plane, the image direction projected onto it).
+    pub fn on_table(point: &Point3<f64>, angle: f64, intr: &Intrinsics, up: &Vector3<f64>) -> Self {
+        let z = -up.normalize();
+        // The pixel of `point` and one a pixel along the grasp line, each ray met with the plane.
+        let (u, v) = (intr.fx * point.x / point.z + intr.cx, intr.fy * point.y / point.z + intr.cy);
+        let ray = Vector3::new((u + angle.cos() - intr.cx) / intr.fx, (v - angle.sin() - intr.cy) / intr.fy, 1.0);
+        let denom = ray.dot(&z);
+        let along = if denom.abs() > 1e-6 * ray.norm() {
+            ray * (point.coords.dot(&z) / denom) - point.coords
+        } else {
+            Vector3::new(angle.cos() / intr.fx, -angle.sin() / intr.fy, 0.0)
+        };
+        let y = (along - z * along.dot(&z)).normalize();
         let x = y.cross(&z);
         Self::from_parts(point, &Matrix3::from_columns(&[x, y, z]))
     }
@@ -68,6 +96,52 @@ impl Pose {
         let [px, py, pz] = self.position_m;
         [px - distance * z.x, py - distance * z.y, pz - distance * z.z]
     }
+}
+
+/// Along which direction a grasp is executed ([`Pose`]'s convention).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Approach {
+    /// Against the support surface's normal (the camera's axis where no plane was found).
+    #[default]
+    Table,
+    /// Along the camera's optical axis.
+    Camera,
+}
+
+impl Approach {
+    /// Its name in the CLI and the JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Approach::Table => "table",
+            Approach::Camera => "camera",
+        }
+    }
+}
+
+/// The grasp point of a table approach: on the support's normal through `surface` (the point seen
+/// at the grasp pixel, camera frame), `reach` metres below the highest of the object's `points`
+/// whose feet lie within `radius` metres of `surface`'s foot (the top of the object there, which
+/// an oblique camera may see only from the side), and no lower than half that height. The plane
+/// is `up · p + offset = 0`, `up` its unit normal towards the camera.
+pub fn point_below_top(
+    surface: &Point3<f64>,
+    points: impl IntoIterator<Item = Point3<f64>>,
+    up: &Vector3<f64>,
+    offset: f64,
+    reach: f64,
+    radius: f64,
+) -> Point3<f64> {
+    let height = |p: &Point3<f64>| up.dot(&p.coords) + offset;
+    let foot = surface - up * height(surface);
+    let top = points
+        .into_iter()
+        .filter(|p| {
+            let d = p - up * height(p) - foot;
+            d.norm_squared() <= radius * radius
+        })
+        .map(|p| height(&p))
+        .fold(height(surface), f64::max);
+    foot + up * (top - reach).max(0.5 * top)
 }
 
 #[cfg(test)]
@@ -116,5 +190,66 @@ mod tests {
         assert!((robot.axes() - expect).abs().max() < 1e-12);
         let p = t.point(&Point3::new(0.02, 0.03, 0.65));
         assert!((Vector3::from(robot.position_m) - p.coords).norm() < 1e-12);
+    }
+
+    /// A camera tilted 45 degrees over a table: the table's up normal in camera coordinates.
+    fn tilted_up() -> Vector3<f64> {
+        // Camera looking down at 45 degrees: camera z forward-and-down; the table's up is -y
+        // rotated by 45 degrees about x towards -z.
+        let a = std::f64::consts::FRAC_PI_4;
+        Vector3::new(0.0, -a.cos(), -a.sin())
+    }
+
+    #[test]
+    fn a_table_approach_goes_against_the_normal_with_the_fingers_parallel_to_the_table() {
+        let (c, up) = (camera(), tilted_up());
+        let p = Point3::new(0.05, 0.02, 0.8);
+        for angle in [0.0, 0.3, -1.2, std::f64::consts::FRAC_PI_2] {
+            let pose = Pose::on_table(&p, angle, &c, &up);
+            let a = pose.axes();
+            let (x, y, z) = (a.column(0).into_owned(), a.column(1).into_owned(), a.column(2).into_owned());
+            assert!((z + up).norm() < 1e-12, "z against the normal");
+            assert!(y.dot(&up).abs() < 1e-12, "the closing axis parallel to the table");
+            assert!((x.cross(&y) - z).norm() < 1e-12 && (y.norm() - 1.0).abs() < 1e-12);
+            // The closing axis, seen by the camera, lies along the image grasp line.
+            let project = |v: Vector3<f64>| (c.fx * v.x / v.z + c.cx, c.fy * v.y / v.z + c.cy);
+            let (u0, v0) = project(p.coords);
+            let (u1, v1) = project(p.coords + 0.01 * y);
+            let n = (u1 - u0).hypot(v1 - v0);
+            assert!(
+                ((u1 - u0) / n - angle.cos()).abs() < 1e-9 && ((v1 - v0) / n + angle.sin()).abs() < 1e-9,
+                "angle {angle}"
+            );
+            // The pre-grasp lies back along the normal, above the grasp.
+            let pre = Vector3::from(pose.backed_off(0.1));
+            assert!((pre - p.coords - 0.1 * up).norm() < 1e-12);
+        }
+        // A grasp along the image's x on a 45-degree view: the table's x is the camera's x, so
+        // the closing axis is the camera's x exactly, and x = y × z is known.
+        let pose = Pose::on_table(&Point3::new(0.0, 0.0, 0.8), 0.0, &c, &up);
+        let a = pose.axes();
+        assert!((a.column(1) - Vector3::x()).norm() < 1e-12);
+        let s = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((a.column(0) - Vector3::new(0.0, -s, s)).norm() < 1e-12, "{}", a.column(0));
+        // Straight down onto a table the camera faces: the camera approach's pose.
+        let flat = Pose::on_table(&p, 0.3, &c, &-Vector3::z());
+        let cam = Pose::in_camera(&p, 0.3, &c);
+        assert!((flat.axes() - cam.axes()).abs().max() < 1e-12);
+    }
+
+    #[test]
+    fn the_grasp_point_lies_the_finger_reach_below_the_top_on_the_normal() {
+        // The table z = 1 in camera coordinates, seen straight down (up = -z, offset 1): a 6 cm
+        // tall box whose top is at z = 0.94, and its side seen at z = 0.97 next to the top's edge.
+        let up = -Vector3::z();
+        let side = Point3::new(0.0, 0.0, 0.97);
+        let top: Vec<Point3<f64>> = (0..5).map(|k| Point3::new(0.004 * k as f64, 0.0, 0.94)).collect();
+        let far = Point3::new(0.2, 0.0, 0.85);
+        let g = point_below_top(&side, top.iter().copied().chain([far]), &up, 1.0, 0.02, 0.015);
+        assert!((g - Point3::new(0.0, 0.0, 0.96)).norm() < 1e-12, "2 cm below the 6 cm top, not the far 15 cm: {g}");
+        // A 2 cm tall object: half its height, not the table.
+        let low = Point3::new(0.0, 0.0, 0.98);
+        let g = point_below_top(&low, [low], &up, 1.0, 0.02, 0.015);
+        assert!((g.z - 0.99).abs() < 1e-12);
     }
 }

@@ -210,7 +210,11 @@ def grasp_weights(args, method):
 
 def ssgd_pose(args, method, out, failed):
     cmd = [args.ssgd, "detect", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
-           "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json"]
+           "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json",
+           # The executed trial goes down the vertical to 2 cm under the grasp point's surface
+           # (sim_gripper.execute): the camera approach's grasp point, the surface seen at the
+           # grasp pixel; the table approach's is already the finger reach under the object's top.
+           "--approach", "camera"]
     if args.seg_weights:
         cmd += ["--seg-weights", args.seg_weights]
     if args.max_width:

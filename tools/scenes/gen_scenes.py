@@ -36,8 +36,9 @@ pybullet's EGL plugin and ER_BULLET_HARDWARE_OPENGL (OpenGL through Mesa's llvmp
 thread: shadow map, specular highlights, random light direction), then adds D435-like depth
 errors and colour-camera effects (tools/scenes/real_sensor.py). --min/--max-objects, --tray-prob,
 --cloth-prob, --table-colours, --check-grasps and --grasp-labels belong to the top style;
-`--touch-prob` (arrangements pushed together, a small object laid in a bowl, mug or plate) and
-`--thin-prob` (pens, markers, books and phones lying flat) to the real style, off by default so
+`--touch-prob` (arrangements pushed together, a small object laid in a bowl, mug or plate),
+`--thin-prob` (pens, markers, books and phones lying flat) and `--stack-prob` (objects set down on
+others, stacks two and three high) to the real style, off by default so
 that earlier seeds give the same scenes.
 
 Scene folders appear complete or not at all, and annotations.json is rewritten every 20 scenes,
@@ -48,7 +49,7 @@ with the same generator and packages.
 Usage: .venv/bin/python -m tools.scenes.gen_scenes --out data/train --count 200 --split train --seed 0
        [--check-grasps] [--tray-prob 0.3] [--cloth-prob 0.3] [--grasp-labels data/grasp_labels]
        .venv/bin/python -m tools.scenes.gen_scenes --style real --out data/real_train --count 400 --split train --seed 7000
-       [--touch-prob 0.5] [--thin-prob 0.15]
+       [--touch-prob 0.5] [--thin-prob 0.15] [--stack-prob 0.5]
 """
 import argparse
 import json
@@ -403,7 +404,7 @@ def scene(idx, args, rng, coco):
 
 def scene_real(idx, args, rng, coco, world):
     """One scene of the `real` style (tools/scenes/real_world.py, real_sensor.py)."""
-    bodies, cam, light = real_world.build_scene(rng, *world, real_world.Variety(args.touch_prob, args.thin_prob), args.sensor)
+    bodies, cam, light = real_world.build_scene(rng, *world, real_world.Variety(args.touch_prob, args.thin_prob, args.stack_prob), args.sensor)
     rgb, depth, seg = real_world.render(cam, light)
     empty = float((seg < 0).mean())
     if empty > 0.05:
@@ -525,6 +526,9 @@ def main():
                          "where one is drawn")
     ap.add_argument("--thin-prob", type=float, default=0.0,
                     help="real style: share of objects that are thin (pens and markers lying down, books, phones)")
+    ap.add_argument("--stack-prob", type=float, default=0.0,
+                    help="real style: share of an arrangement's objects set down on top of one already there (stacks "
+                         "two and three high: a box on a book, a bowl on a box)")
     ap.add_argument("--resolution", default="640x480", metavar="WxH",
                     help="real style: the camera's image size; its focal length scales with the height (a RealSense at "
                          "1280x720 has fx 900-945) unless --focal says otherwise")
@@ -542,7 +546,7 @@ def main():
     if (args.resolution != "640x480" or args.focal) and args.style != "real":
         ap.error("--resolution and --focal are for --style real")
     args.sensor = real_world.Sensor.at(width, height, args.focal)
-    for name in ("touch_prob", "thin_prob"):
+    for name in ("touch_prob", "thin_prob", "stack_prob"):
         v = getattr(args, name)
         if not 0.0 <= v <= 1.0:
             ap.error(f"--{name.replace('_', '-')} {v} must be in [0, 1]")

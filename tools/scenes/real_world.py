@@ -267,9 +267,21 @@ class Variety:
     """Arrangements the plain generator seldom makes (all off by default, so that earlier seeds
     give the same scenes): `touch_prob`, the share of arrangements whose objects are pushed
     against a neighbour, with a small object laid in an open container (a bowl, a mug) where
-    one is drawn; `thin_prob`, the share of objects that are thin (pens, markers, books)."""
+    one is drawn; `thin_prob`, the share of objects that are thin (pens, markers, books);
+    `stack_prob`, the share of objects of an arrangement set down on top of one already there
+    (a box on a book, a bowl on a box, stacks two and three high) rather than on the table."""
     touch_prob: float = 0.0
     thin_prob: float = 0.0
+    stack_prob: float = 0.0
+
+
+def stack_on(rng, body, under):
+    """Sets `body` down on top of `under`, its centre within a third of `under`'s top from the
+    middle (it may still slide off as the scene settles: then it rests beside it)."""
+    lo, hi = p.getAABB(under)
+    cx, cy = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2
+    dx, dy = (hi[0] - lo[0]) / 3, (hi[1] - lo[1]) / 3
+    place_resting(body, cx + rng.uniform(-dx, dx) / 2, cy + rng.uniform(-dy, dy) / 2, hi[2])
 
 
 def slide_into_contact(body, other, gap=0.002, step=0.004, max_steps=60):
@@ -332,6 +344,12 @@ def arrangement(rng, objects, table, centre, half, n, variety=Variety()):
         upright = rng.random() < 0.75
         orn = p.getQuaternionFromEuler([0, 0, rng.uniform(0, 2 * math.pi)] if upright else list(rng.uniform(0, 2 * math.pi, 3)))
         body = objects.load(rng, [xy[0], xy[1], table.top + 0.3], orn, variety.thin_prob)
+        if variety.stack_prob and bodies and rng.random() < variety.stack_prob:
+            # On a body already there (a stack grows on its top), settled before the next one.
+            stack_on(rng, body, bodies[int(rng.integers(len(bodies)))])
+            settle(60)
+            bodies.append(body)
+            continue
         place_resting(body, xy[0], xy[1], table.top)
         if touching and bodies:
             slide_into_contact(body, bodies[int(np.argmin([np.hypot(*(xy - s)) for s in spots]))])
