@@ -263,14 +263,19 @@ struct Graph {
     edges: BTreeMap<Vec<String>, BTreeSet<Vec<String>>>,
 }
 
+/// The crate's own import graph.
 fn graph() -> Graph {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    graph_of(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"))
+}
+
+/// The import graph of the crate whose sources lie under `src`.
+fn graph_of(src: &Path) -> Graph {
     let mut files = Vec::new();
-    rust_files(&src, &mut files);
-    let modules: BTreeSet<Vec<String>> = files.iter().map(|f| module_of(&src, f)).collect();
+    rust_files(src, &mut files);
+    let modules: BTreeSet<Vec<String>> = files.iter().map(|f| module_of(src, f)).collect();
     let mut edges = BTreeMap::new();
     for f in &files {
-        let m = module_of(&src, f);
+        let m = module_of(src, f);
         let code = code_only(&std::fs::read_to_string(f).expect("readable"));
         let targets: BTreeSet<Vec<String>> = referenced_modules(&code, &m, &modules)
             .into_iter()
@@ -289,9 +294,8 @@ fn rank(top: &str) -> usize {
         .unwrap_or_else(|| panic!("top-level module {top} is not in LAYERS (tests/architecture.rs)"))
 }
 
-#[test]
-fn every_module_imports_only_from_lower_layers() {
-    let g = graph();
+/// The imports of `g` that reach up the layers, as `from -> to`.
+fn upward_imports(g: &Graph) -> Vec<String> {
     let mut upward = Vec::new();
     for (from, targets) in &g.edges {
         let Some(top) = from.first() else { continue };
@@ -301,14 +305,11 @@ fn every_module_imports_only_from_lower_layers() {
             }
         }
     }
-    println!("{} modules, {} imports between them", g.edges.len(), g.edges.values().map(|t| t.len()).sum::<usize>());
-    assert!(upward.is_empty(), "imports reaching up the layers:\n{}", upward.join("\n"));
+    upward
 }
 
-#[test]
-fn the_files_of_a_module_import_each_other_without_loops() {
-    let g = graph();
-    // Depth-first search for a cycle among file modules.
+/// An import loop among the file modules of `g` (depth-first search), as the modules along it.
+fn import_loop(g: &Graph) -> Option<Vec<String>> {
     fn visit(
         v: &Vec<String>,
         g: &Graph,
@@ -338,11 +339,59 @@ fn the_files_of_a_module_import_each_other_without_loops() {
     let mut state = BTreeMap::new();
     for v in g.edges.keys() {
         if !state.contains_key(v) {
-            if let Some(cycle) = visit(v, &g, &mut state, &mut Vec::new()) {
-                panic!("an import loop: {}", cycle.join(" -> "));
+            if let Some(cycle) = visit(v, g, &mut state, &mut Vec::new()) {
+                return Some(cycle);
             }
         }
     }
+    None
+}
+
+#[test]
+fn every_module_imports_only_from_lower_layers() {
+    let g = graph();
+    let upward = upward_imports(&g);
+    println!("{} modules, {} imports between them", g.edges.len(), g.edges.values().map(|t| t.len()).sum::<usize>());
+    assert!(upward.is_empty(), "imports reaching up the layers:\n{}", upward.join("\n"));
+}
+
+#[test]
+fn the_files_of_a_module_import_each_other_without_loops() {
+    if let Some(cycle) = import_loop(&graph()) {
+        panic!("an import loop: {}", cycle.join(" -> "));
+    }
+}
+
+/// The two checks catch what they are for: a crate written to a temporary folder with one
+/// upward import (`core` reaching `cli`) and one loop (`cli::a` and `cli::b` importing each
+/// other), and the same crate with both taken out, which passes.
+#[test]
+fn a_planted_loop_and_a_planted_upward_import_are_caught() {
+    let src = std::env::temp_dir().join(format!("ssgd-architecture-{}", std::process::id())).join("src");
+    let _ = std::fs::remove_dir_all(&src);
+    for dir in ["core", "cli"] {
+        std::fs::create_dir_all(src.join(dir)).unwrap();
+    }
+    let write = |files: &[(&str, &str)]| {
+        for (name, text) in files {
+            std::fs::write(src.join(name), text).unwrap();
+        }
+    };
+    write(&[
+        ("lib.rs", "pub mod core;\npub mod cli;\n"),
+        ("core/mod.rs", "pub mod tensor;\nuse crate::cli::a::Thing;\n"),
+        ("core/tensor.rs", "pub struct Tensor;\n"),
+        ("cli/mod.rs", "pub mod a;\npub mod b;\nuse crate::core::tensor::Tensor;\n"),
+        ("cli/a.rs", "use super::b::Other;\npub struct Thing;\n"),
+        ("cli/b.rs", "pub struct Other;\nfn f() -> super::a::Thing { super::a::Thing }\n"),
+    ]);
+    let g = graph_of(&src);
+    assert_eq!(upward_imports(&g), ["core -> cli::a"], "the planted upward import");
+    let cycle = import_loop(&g).expect("the planted loop");
+    assert!(cycle.contains(&"cli::a".to_string()) && cycle.contains(&"cli::b".to_string()), "{cycle:?}");
+    write(&[("core/mod.rs", "pub mod tensor;\n"), ("cli/b.rs", "pub struct Other;\n")]);
+    let g = graph_of(&src);
+    assert!(upward_imports(&g).is_empty() && import_loop(&g).is_none(), "and without them, none");
 }
 
 /// The checker sees what it must: upward imports and loops in small hand-written sources.

@@ -216,7 +216,9 @@ impl Detector {
         let approach = match approach {
             "table" => ssgd::grasp::pose::Approach::Table,
             "camera" => ssgd::grasp::pose::Approach::Camera,
-            other => return Err(PyValueError::new_err(format!("approach {other:?}: expected \"table\" or \"camera\""))),
+            other => {
+                return Err(PyValueError::new_err(format!("approach {other:?}: expected \"table\" or \"camera\"")))
+            }
         };
         let pose = PoseOptions {
             approach,

@@ -233,16 +233,32 @@ def test_the_gil_is_released_during_detect(frame, detector):
 
 def test_one_thread_at_a_time(frame, detector):
     rgb, depth, K = frame
-    errors = []
-    t = threading.Thread(target=lambda: detector.detect(rgb, depth, K))
+    errors, stop = [], threading.Event()
+
+    def busy():
+        # Detections back to back until the main thread has been refused once: the detector is
+        # almost always running, whatever the machine's speed.
+        while not stop.is_set():
+            try:
+                detector.detect(rgb, depth, K)
+            except RuntimeError:
+                pass  # the main thread held it: go on
+
+    t = threading.Thread(target=busy)
     t.start()
-    time.sleep(0.2)
+    deadline = time.time() + 120
     try:
-        detector.detect(*small(frame))
-    except RuntimeError as e:
-        errors.append(str(e))
-    t.join()
+        while not errors and time.time() < deadline:
+            try:
+                detector.detect(*small(frame))
+            except RuntimeError as e:
+                errors.append(str(e))
+    finally:
+        stop.set()
+        t.join()
     assert errors and "one thread at a time" in errors[0]
+    # Once the other thread is done, the detector serves this one.
+    assert detector.detect(*small(frame)).to_dict()["grasps"] is not None
 
 
 def rss_mib():
@@ -365,8 +381,16 @@ def test_the_rerun_example_deprojects_into_the_robot_frame(frame):
 
 
 def test_info():
-    names = [a["name"] for a in ssgd.adapters()]
-    print("adapters:", names)
+    adapters = ssgd.adapters()
+    print("adapters:", [a["name"] for a in adapters])
+    # The same list as the CLI's `ssgd info --json`, each adapter with its limits.
+    r = subprocess.run([SSGD_BIN, "info", "--json"], check=True, capture_output=True, text=True)
+    assert adapters == json.loads(r.stdout)["adapters"]
+    for a in adapters:
+        assert {"name", "backend", "device_type", "driver", "max_buffer_size", "timestamp_query"} <= set(a)
+        assert isinstance(a["name"], str) and a["name"] and a["max_buffer_size"] > 0
+    if os.environ.get("SSGD_REQUIRE_GPU") == "1":
+        assert adapters, "SSGD_REQUIRE_GPU=1 but no adapter"
     origin = dict(ssgd.weights_origin())
     assert set(origin) == {"ssgd_seg.safetensors", "ssgd_grasp.safetensors"}
 

@@ -31,7 +31,7 @@ const STEP_PX: f32 = 0.5;
 
 /// The length in pixels of the mask's chord through the centre of `g` along its opening axis
 /// (`(cos θ, -sin θ)` in image coordinates, rows growing downwards), gaps of up to
-/// [`BRIDGE_PX`] bridged; None when the centre is not on the mask. The mask is the pixels of
+/// `BRIDGE_PX` (3) bridged; None when the centre is not on the mask. The mask is the pixels of
 /// `mask_prob` (`height * width`, row-major) above `thresh` for whose index `within` holds (the
 /// pixels within the fingers' reach, [`FINGER_REACH_M`] by default).
 pub fn chord_px(

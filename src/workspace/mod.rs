@@ -142,7 +142,7 @@ const POOR_FIT_MIN_OFF: usize = 2;
 impl SurfaceFit {
     /// The fit of a plane whose verdicts on the frame's detections are `verdicts`: poor when at
     /// least half of the detections it judges (those inside the user's mask), and at least
-    /// [`POOR_FIT_MIN_OFF`], lie off its support region: a plane fitted to another surface than
+    /// `POOR_FIT_MIN_OFF` (2), lie off its support region: a plane fitted to another surface than
     /// the one the objects stand on, or a support region that the objects cover and split.
     pub fn judge(verdicts: &[Verdict]) -> Self {
         let judged = verdicts.iter().filter(|&&v| v != Verdict::OutsideMask).count();

@@ -284,7 +284,7 @@ def main():
     torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "step": step}, args.checkpoint)
     metrics = evaluate(model, args.test, args.device, args.depth)
     print(f"test metrics after {step} steps ({(time.time() - t0) / 60:.1f} min): {metrics}")
-    resized = lambda width, height: min(cfg["min_size"] / min(width, height), cfg["max_size"] / max(width, height))
+    resized = lambda width, height: min(cfg["min_size"] / min(width, height), cfg["max_size"] / max(width, height))  # noqa: E731
     declared = dict(cfg, focal_px=focal_px([d for group in train for d in group], resized))
     if args.init:
         # The threshold the weights it started from declare, until set_score_thresh chooses one.
