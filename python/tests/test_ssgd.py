@@ -92,17 +92,27 @@ def test_pose_frames_and_units(frame, detector):
     r_tq = detector.detect(rgb, depth, K, T_robot_camera=([0.4, -0.1, 0.9], q))
     r_m = detector.detect(rgb, depth, K, T_robot_camera=T)
     assert strip_timings(r_tq.to_dict()) == strip_timings(r_m.to_dict())
-    for g in r_m.grasps:
+    r_cam = ssgd.Detector(backend="cpu", approach="camera").detect(rgb, depth, K, T_robot_camera=T)
+    up = np.array(r_m.to_dict()["workspace"]["support_plane"]["normal"])
+    assert r_m.to_dict()["approach"] == {"requested": "table", "used": "table"}
+    assert r_cam.to_dict()["approach"] == {"requested": "camera", "used": "camera"}
+    for g, approach in [(g, "table") for g in r_m.grasps] + [(g, "camera") for g in r_cam.grasps]:
         Rc = rotation(g.camera_pose.quaternion_xyzw)
         assert np.allclose(Rc.T @ Rc, np.eye(3), atol=1e-9) and g.camera_pose.quaternion_xyzw[3] >= 0
-        assert np.allclose(Rc[:, 2], [0, 0, 1], atol=1e-9), "z is the approach: the optical axis"
+        if approach == "camera":
+            assert np.allclose(Rc[:, 2], [0, 0, 1], atol=1e-9), "z is the approach: the optical axis"
+        else:
+            assert np.allclose(Rc[:, 2], -up, atol=1e-9), "z is the approach: against the table's normal"
+            assert abs(Rc[:, 1] @ up) < 1e-9, "the fingers' line parallel to the table"
         # y, the closing axis, projects onto the image grasp line (cos θ, -sin θ).
         p = g.camera_pose.position
         ends = [p, p + 0.01 * Rc[:, 1]]
         uv = [np.array([K.fx * e[0] / e[2] + K.cx, K.fy * e[1] / e[2] + K.cy]) for e in ends]
         d = (uv[1] - uv[0]) / np.linalg.norm(uv[1] - uv[0])
         assert np.allclose(d, [np.cos(g.angle_rad), -np.sin(g.angle_rad)], atol=1e-6)
-        assert np.allclose(p, g.camera_xyz_m) and np.allclose(g.pixel, uv[0], atol=0.51)
+        assert np.allclose(p, g.camera_xyz_m)
+        if approach == "camera":
+            assert np.allclose(g.pixel, uv[0], atol=0.51), "the grasp pixel's surface point"
         # The robot pose is T_robot_camera times the camera pose.
         Mc, Mr = g.camera_pose.matrix(), g.robot_pose.matrix()
         assert np.allclose(T @ Mc, Mr, atol=1e-9)

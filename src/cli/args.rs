@@ -3,7 +3,7 @@
 
 use crate::backend::choice::{backend_labels, AnyBackend, BackendChoice};
 use crate::backend::Backend;
-use crate::camera::Intrinsics;
+use crate::camera::{Extrinsic, Intrinsics};
 use crate::core::error::{Error, Result};
 use crate::frame::RgbdFrame;
 use crate::grasp::pose::Approach;
@@ -467,14 +467,14 @@ impl CascadeArgs {
     pub fn with_detector<T>(
         &self,
         opts: impl FnOnce(&Weights, &Weights) -> Result<DetectorOptions>,
-        f: impl FnOnce(&dyn Cascade) -> Result<T>,
+        f: impl FnOnce(&mut dyn Cascade) -> Result<T>,
     ) -> Result<T> {
         let seg = self.seg_weights.open()?;
         let grasp = self.grasp.open()?;
         let opts = opts(&seg, &grasp)?;
         match self.backend.select()? {
-            AnyBackend::Cpu(b) => f(&Detector::new(b, &seg, &grasp, opts)?),
-            AnyBackend::Gpu(b) => f(&Detector::new(*b, &seg, &grasp, opts)?),
+            AnyBackend::Cpu(b) => f(&mut Detector::new(b, &seg, &grasp, opts)?),
+            AnyBackend::Gpu(b) => f(&mut Detector::new(*b, &seg, &grasp, opts)?),
         }
     }
 }
@@ -487,6 +487,8 @@ pub trait Cascade {
     fn detect_seen_by(&self, frame: &RgbdFrame, camera: &Intrinsics) -> Result<Detections>;
     /// `"cpu"` or `"gpu"`, and the adapter name.
     fn labels(&self) -> (&'static str, String);
+    /// Sets the camera-to-robot transform of the next frames.
+    fn set_extrinsic(&mut self, extrinsic: Extrinsic);
 }
 
 impl<B: Backend> Cascade for Detector<B> {
@@ -498,5 +500,8 @@ impl<B: Backend> Cascade for Detector<B> {
     }
     fn labels(&self) -> (&'static str, String) {
         backend_labels(self.backend())
+    }
+    fn set_extrinsic(&mut self, extrinsic: Extrinsic) {
+        Detector::set_extrinsic(self, extrinsic)
     }
 }

@@ -8,6 +8,8 @@ pub mod detect;
 pub mod eval;
 pub mod grasp;
 pub mod info;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 pub mod segment;
 
 use crate::core::error::{Error, Result};
@@ -42,6 +44,10 @@ pub enum Command {
     Eval(eval::EvalCommand),
     /// Time a stage: latency median/p90/min after warm-up, throughput, peak memory.
     Bench(bench::BenchArgs),
+    /// Run as a ROS 2 node: colour, aligned depth and CameraInfo in, grasps in the planning frame
+    /// out (GraspArray, PoseArray, MarkerArray); the camera's pose from /tf_static and /tf.
+    #[cfg(feature = "ros2")]
+    Ros2(ros2::Ros2Args),
 }
 
 /// Writes a JSON value to `path` (atomically) or to stdout when `path` is None.
@@ -84,5 +90,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Segment(a) => segment::run(&a),
         Command::Detect(a) => detect::run(&a),
         Command::Eval(c) => eval::run(&c),
+        #[cfg(feature = "ros2")]
+        Command::Ros2(a) => ros2::run(&a),
     }
 }

@@ -1,0 +1,305 @@
+//! `ssgd ros2` (cargo feature `ros2`) over loopback DDS, no ROS installation: the node runs as a
+//! subprocess on a domain of its own; this test is a second DDS participant that publishes the
+//! example frame as rgb8 + 16UC1 + CameraInfo and the camera's pose on /tf_static, and listens to
+//! the node's outputs. Bad frames (a mono8 colour image, a CameraInfo of another size, an all-zero
+//! depth) must each give a warning and no output, and the node must go on to answer the good
+//! frame with one grasp per object, equal to `ssgd detect --extrinsic` on the same frame (poses to
+//! 1e-6), in base_link, the pre-grasp back along the approach.
+#![cfg(feature = "ros2")]
+
+use serde_json::Value;
+use ssgd::cli::ros2::msgs::{
+    CameraInfo, GraspArray, Header, Image, PoseArray, Quaternion, TfMessage, Time, Transform, TransformStamped, Vector3,
+};
+use std::io::BufRead;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::{Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
+
+fn example(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scene_pile").join(name).to_str().unwrap().to_string()
+}
+
+/// The camera's pose in base_link: 0.7 m above it, looking down, turned 0.3 rad about the vertical.
+const T_XYZ: [f64; 3] = [0.35, -0.05, 0.7];
+
+fn t_quaternion() -> [f64; 4] {
+    // Pi about x (looking down), then 0.3 rad about the robot's z.
+    let q = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), 0.3)
+        * nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), std::f64::consts::PI);
+    [q.i, q.j, q.k, q.w]
+}
+
+fn images(stamp: Time) -> (Image, Image, CameraInfo) {
+    let rgb = image::open(example("rgb.png")).unwrap().to_rgb8();
+    let depth = image::open(example("depth.png")).unwrap().to_luma16();
+    let (w, h) = rgb.dimensions();
+    let header = Header { stamp, frame_id: "camera_color_optical_frame".into() };
+    let colour = Image {
+        header: header.clone(),
+        height: h,
+        width: w,
+        encoding: "rgb8".into(),
+        is_bigendian: 0,
+        step: 3 * w,
+        data: rgb.into_raw(),
+    };
+    let depth = Image {
+        header: header.clone(),
+        height: h,
+        width: w,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: 2 * w,
+        data: depth.into_raw().iter().flat_map(|v| v.to_le_bytes()).collect(),
+    };
+    let c: Value = serde_json::from_str(&std::fs::read_to_string(example("camera.json")).unwrap()).unwrap();
+    let f = |k: &str| c[k].as_f64().unwrap();
+    let info = CameraInfo {
+        header,
+        height: h,
+        width: w,
+        distortion_model: "plumb_bob".into(),
+        d: vec![0.0; 5],
+        k: [f("fx"), 0.0, f("cx"), 0.0, f("fy"), f("cy"), 0.0, 0.0, 1.0],
+        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: [f("fx"), 0.0, f("cx"), 0.0, 0.0, f("fy"), f("cy"), 0.0, 0.0, 0.0, 1.0, 0.0],
+        ..Default::default()
+    };
+    (colour, depth, info)
+}
+
+/// `ssgd detect` on the example with the same camera pose, as the reference.
+fn detect_reference() -> Value {
+    let q = t_quaternion();
+    let ext = std::env::temp_dir().join(format!("ssgd-ros2-ext-{}.json", std::process::id()));
+    std::fs::write(&ext, serde_json::json!({"translation": T_XYZ, "quaternion_xyzw": q}).to_string()).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_ssgd"))
+        .args(["detect", "--backend", "cpu", "--rgb", &example("rgb.png"), "--depth", &example("depth.png")])
+        .args(["--camera", &example("camera.json"), "--extrinsic", ext.to_str().unwrap()])
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn the_node_answers_a_frame_as_detect_does_and_survives_bad_ones() {
+    session(0);
+}
+
+/// The node's time per frame (its GraspArray's latency_ms, frames sent one after another) beside
+/// `ssgd bench --stage all` on the same frame: `cargo test --release --features ros2 --test ros2
+/// -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn node_latency_against_detect() {
+    let latencies = session(8);
+    let mut l = latencies[1..].to_vec();
+    l.sort_by(f64::total_cmp);
+    let o = Command::new(env!("CARGO_BIN_EXE_ssgd"))
+        .args(["bench", "--stage", "all", "--backend", "cpu", "--iters", "8", "--warmup", "1"])
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap();
+    println!("node: frames after the first {l:?} ms, median {:.1} ms", l[l.len() / 2]);
+    println!("ssgd bench --stage all:\n{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+}
+
+/// One run of the node against this test's DDS participant: the bad frames, then the good frame
+/// checked against `ssgd detect`, then `extra` more good frames, one after another; the
+/// latencies (ms) of the good frames the node reported.
+fn session(extra: usize) -> Vec<f64> {
+    let domain = 100 + (std::process::id() % 100) as u16 + if extra > 0 { 100 } else { 0 };
+    // With extra frames the node runs until killed: frames sent while it runs replace each other.
+    let frames = if extra == 0 { "1" } else { "1000000" };
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ssgd"))
+        .args(["ros2", "--domain-id", &domain.to_string(), "--backend", "cpu", "--frames", frames])
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let log = Arc::new(Mutex::new(Vec::<String>::new()));
+    let reader = {
+        let (log, err) = (log.clone(), child.stderr.take().unwrap());
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                eprintln!("node: {line}");
+                log.lock().unwrap().push(line);
+            }
+        })
+    };
+    let said = |text: &str| log.lock().unwrap().iter().any(|l| l.contains(text));
+
+    let ctx = Context::with_options(ContextOptions::new().domain_id(domain)).unwrap();
+    let mut node = ctx.new_node(NodeName::new("/", "ssgd_test").unwrap(), NodeOptions::new()).unwrap();
+    let spinner = node.spinner().unwrap();
+    std::thread::spawn(move || futures::executor::block_on(spinner.spin()));
+    let reliable = QosProfile::publisher_default();
+    let latched = reliable.clone().durability(Durability::TransientLocal).history(History::KeepLast { depth: 10 });
+    let reliable = reliable.reliability_reliable(WhenFull::DEFAULT);
+    let topic = |ns: &str, base: &str, pkg: &str, ty: &str, q: &QosProfile| {
+        node.create_topic(&Name::new(ns, base).unwrap(), MessageTypeName::new(pkg, ty), q).unwrap()
+    };
+    let colour_t = topic("/camera/camera/color", "image_raw", "sensor_msgs", "Image", &reliable);
+    let depth_t = topic("/camera/camera/aligned_depth_to_color", "image_raw", "sensor_msgs", "Image", &reliable);
+    let info_t = topic("/camera/camera/color", "camera_info", "sensor_msgs", "CameraInfo", &reliable);
+    let tf_t = topic("/", "tf_static", "tf2_msgs", "TFMessage", &latched);
+    let grasps_t = topic("/ssgd", "grasps", "ssgd_msgs", "GraspArray", &reliable);
+    let poses_t = topic("/ssgd", "grasp_poses", "geometry_msgs", "PoseArray", &reliable);
+    let colour_p = node.create_publisher::<Image>(&colour_t, None).unwrap();
+    let depth_p = node.create_publisher::<Image>(&depth_t, None).unwrap();
+    let info_p = node.create_publisher::<CameraInfo>(&info_t, None).unwrap();
+    let tf_p = node.create_publisher::<TfMessage>(&tf_t, None).unwrap();
+    let grasps_s = node.create_subscription::<GraspArray>(&grasps_t, None).unwrap();
+    let poses_s = node.create_subscription::<PoseArray>(&poses_t, None).unwrap();
+    let q = t_quaternion();
+    let tf = TfMessage {
+        transforms: vec![TransformStamped {
+            header: Header { frame_id: "base_link".into(), ..Default::default() },
+            child_frame_id: "camera_color_optical_frame".into(),
+            transform: Transform {
+                translation: Vector3 { x: T_XYZ[0], y: T_XYZ[1], z: T_XYZ[2] },
+                rotation: Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] },
+            },
+        }],
+    };
+    tf_p.publish(tf).unwrap();
+
+    // Publishes `frame` every 200 ms until `done` holds (or `limit` passes); true when it held.
+    let mut n = 0;
+    let mut send_until = |frame: &(Image, Image, CameraInfo), done: &dyn Fn() -> bool, limit: Duration| {
+        let start = Instant::now();
+        while start.elapsed() < limit {
+            n += 1;
+            let stamp = Time { sec: n, nanosec: 0 };
+            let (mut c, mut d, mut i) = frame.clone();
+            (c.header.stamp, d.header.stamp, i.header.stamp) = (stamp, stamp, stamp);
+            info_p.publish(i).unwrap();
+            colour_p.publish(c).unwrap();
+            depth_p.publish(d).unwrap();
+            for _ in 0..20 {
+                if done() {
+                    return true;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+        false
+    };
+    let good = images(Time::default());
+    let mono =
+        (Image { encoding: "mono8".into(), step: good.0.width, ..good.0.clone() }, good.1.clone(), good.2.clone());
+    let other_size = (good.0.clone(), good.1.clone(), CameraInfo { width: 320, height: 240, ..good.2.clone() });
+    let zero = (good.0.clone(), Image { data: vec![0; good.1.data.len()], ..good.1.clone() }, good.2.clone());
+    let got_output = || matches!(grasps_s.take(), Ok(Some(_)));
+    for (frame, warning) in [
+        (&mono, "colour encoding \"mono8\": expected rgb8 or bgr8"),
+        (&other_size, "camera_info is for 320 x 240"),
+        (&zero, "depth has no valid pixel"),
+    ] {
+        // The node needs a few seconds to load its models and to be discovered.
+        assert!(send_until(frame, &|| said(warning), Duration::from_secs(60)), "no warning {warning:?}");
+        assert!(!got_output(), "no output for a bad frame ({warning})");
+        assert!(child.try_wait().unwrap().is_none(), "the node keeps running after {warning:?}");
+    }
+    let received: Arc<Mutex<Option<GraspArray>>> = Arc::default();
+    let poses: Arc<Mutex<Option<PoseArray>>> = Arc::default();
+    let start = Instant::now();
+    let arrived = send_until(
+        &good,
+        &|| {
+            if let Ok(Some((m, _))) = grasps_s.take() {
+                *received.lock().unwrap() = Some(m);
+            }
+            if let Ok(Some((m, _))) = poses_s.take() {
+                *poses.lock().unwrap() = Some(m);
+            }
+            received.lock().unwrap().is_some() && poses.lock().unwrap().is_some()
+        },
+        Duration::from_secs(30),
+    );
+    assert!(arrived, "no GraspArray and PoseArray for the good frame");
+    println!("good frame answered {:.1} s after it was first sent", start.elapsed().as_secs_f64());
+    let mut latencies = vec![received.lock().unwrap().as_ref().unwrap().latency_ms];
+    for _ in 0..extra {
+        let got: Arc<Mutex<Option<f64>>> = Arc::default();
+        let once = send_until(
+            &good,
+            &|| {
+                if let Ok(Some((m, _))) = grasps_s.take() {
+                    *got.lock().unwrap() = Some(m.latency_ms);
+                }
+                got.lock().unwrap().is_some()
+            },
+            Duration::from_secs(30),
+        );
+        assert!(once, "no answer to a later frame");
+        latencies.push(got.lock().unwrap().unwrap());
+        // The frames sent while it ran replace one another; let the node drain them.
+        std::thread::sleep(Duration::from_millis(2500));
+        while let Ok(Some(_)) = grasps_s.take() {}
+    }
+    let status = child.wait_timeout_or_kill(Duration::from_secs(if extra == 0 { 20 } else { 0 }));
+    reader.join().unwrap();
+    assert!(extra > 0 || status.is_some_and(|s| s.success()), "the node exits cleanly after --frames 1");
+
+    let g = received.lock().unwrap().take().unwrap();
+    let p = poses.lock().unwrap().take().unwrap();
+    let reference = detect_reference();
+    let want = reference["grasps"].as_array().unwrap();
+    assert_eq!(g.header.frame_id, "base_link");
+    assert_eq!(p.header.frame_id, "base_link");
+    assert_eq!(g.grasps.len(), want.len(), "one grasp per object, as detect");
+    assert_eq!(p.poses.len(), want.len());
+    assert!(g.latency_ms > 0.0);
+    let f = |v: &Value| v.as_f64().unwrap();
+    for ((got, pose), w) in g.grasps.iter().zip(&p.poses).zip(want) {
+        let r = &w["pose"]["robot"];
+        let (pos, q) = (&got.grasp_pose.pose.position, &got.grasp_pose.pose.orientation);
+        let wp: Vec<f64> = r["position_m"].as_array().unwrap().iter().map(f).collect();
+        let wq: Vec<f64> = r["quaternion_xyzw"].as_array().unwrap().iter().map(f).collect();
+        assert!((pos.x - wp[0]).abs() < 1e-6 && (pos.y - wp[1]).abs() < 1e-6 && (pos.z - wp[2]).abs() < 1e-6);
+        assert!([q.x, q.y, q.z, q.w].iter().zip(&wq).all(|(a, b)| (a - b).abs() < 1e-6), "{q:?} against {wq:?}");
+        assert_eq!(pose, &got.grasp_pose.pose, "the PoseArray holds the same poses");
+        assert!(
+            (got.width_open - f(&w["width_open_m"])).abs() < 1e-6
+                && (got.width_close - f(&w["width_close_m"])).abs() < 1e-6
+        );
+        // The pre-grasp lies back along the approach direction.
+        let d = &got.approach_direction;
+        let pre = [
+            pos.x - got.approach_distance * d.x,
+            pos.y - got.approach_distance * d.y,
+            pos.z - got.approach_distance * d.z,
+        ];
+        let wpre: Vec<f64> = w["pre_grasp"]["robot_xyz_m"].as_array().unwrap().iter().map(f).collect();
+        assert!(pre.iter().zip(&wpre).all(|(a, b)| (a - b).abs() < 1e-6), "{pre:?} against {wpre:?}");
+        assert_eq!(got.object_id as u64, w["object"].as_u64().unwrap());
+    }
+    latencies
+}
+
+/// Waiting for a child with a deadline.
+trait WaitTimeout {
+    fn wait_timeout_or_kill(&mut self, limit: Duration) -> Option<std::process::ExitStatus>;
+}
+
+impl WaitTimeout for std::process::Child {
+    fn wait_timeout_or_kill(&mut self, limit: Duration) -> Option<std::process::ExitStatus> {
+        let start = Instant::now();
+        while start.elapsed() < limit {
+            if let Ok(Some(s)) = self.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = self.kill();
+        None
+    }
+}
