@@ -447,6 +447,31 @@ fn the_workspace_prior_runs_the_same_on_both_backends() {
     }
 }
 
+#[test]
+fn the_workspace_box_drops_the_same_on_both_backends() {
+    // A box holding the half of the scene past the median grasp's robot x (the prior on: with
+    // extra arguments it stays on).
+    let all = detect_with("cpu", &["--plane-tolerance", "0.008"]);
+    let mut xs: Vec<f64> = all["grasps"].as_array().unwrap().iter().map(|g| f(&g["robot_xyz_m"][0])).collect();
+    xs.sort_by(f64::total_cmp);
+    assert!(xs.len() >= 2, "{} grasps to split", xs.len());
+    let cut = 0.5 * (xs[xs.len() / 2 - 1] + xs[xs.len() / 2]);
+    let bx = format!("{cut},10,-10,10,-10,10");
+    let args = ["--plane-tolerance", "0.008", "--workspace-box", bx.as_str()];
+    let cpu = detect_with("cpu", &args);
+    let kept = cpu["grasps"].as_array().unwrap();
+    assert!(!kept.is_empty() && kept.len() < xs.len(), "{} of {} grasps kept", kept.len(), xs.len());
+    assert!(kept.iter().all(|g| f(&g["robot_xyz_m"][0]) >= cut), "every grasp inside the box");
+    let out = &cpu["workspace"]["dropped_outside_box"];
+    assert!(out["detections"].as_u64().unwrap() + out["grasps"].as_u64().unwrap() >= 1, "{out}");
+    if common::gpu("ssgd detect CLI, workspace box").is_none() {
+        return;
+    }
+    let gpu = detect_with("gpu", &args);
+    assert_eq!(cpu["workspace"], gpu["workspace"]);
+    same_grasps(&cpu, &gpu);
+}
+
 /// The two results hold the same objects' grasps, their centres within a pixel.
 fn same_grasps(a: &Value, b: &Value) {
     let (ga, gb) = (a["grasps"].as_array().unwrap(), b["grasps"].as_array().unwrap());
