@@ -4,7 +4,8 @@
 //! the node's outputs. Bad frames (a mono8 colour image, a CameraInfo of another size, an all-zero
 //! depth) must each give a warning and no output, and the node must go on to answer the good
 //! frame with one grasp per object, equal to `ssgd detect --extrinsic` on the same frame (poses to
-//! 1e-6), in base_link, the pre-grasp back along the approach.
+//! 1e-6), in base_link, the pre-grasp back along the approach. `ssgd replay` on an MCAP bag
+//! written here with the mcap crate's writer must give the same grasps for every frame.
 #![cfg(feature = "ros2")]
 
 use serde_json::Value;
@@ -302,4 +303,123 @@ impl WaitTimeout for std::process::Child {
         let _ = self.kill();
         None
     }
+}
+
+/// Writes a bag of `n` frames (the example, stamps a second apart) with the mcap crate's writer:
+/// `/tf_static` once, then CameraInfo, colour and depth per frame; each message CDR-encoded.
+fn write_bag(path: &Path, n: usize) -> Vec<u64> {
+    use ssgd::cli::ros2::replay::to_cdr;
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(std::io::BufWriter::new(std::fs::File::create(path).unwrap()))
+        .unwrap();
+    let meta = std::collections::BTreeMap::new();
+    let mut channel = |topic: &str, ty: &str| {
+        let schema = w.add_schema(ty, "ros2msg", b"").unwrap();
+        w.add_channel(schema, topic, "cdr", &meta).unwrap()
+    };
+    let tf_c = channel("/tf_static", "tf2_msgs/msg/TFMessage");
+    let info_c = channel("/camera/camera/color/camera_info", "sensor_msgs/msg/CameraInfo");
+    let colour_c = channel("/camera/camera/color/image_raw", "sensor_msgs/msg/Image");
+    let depth_c = channel("/camera/camera/aligned_depth_to_color/image_raw", "sensor_msgs/msg/Image");
+    let write = |w: &mut mcap::Writer<_>, channel_id: u16, t: u64, data: Vec<u8>| {
+        let h = mcap::records::MessageHeader { channel_id, sequence: 0, log_time: t, publish_time: t };
+        w.write_to_known_channel(&h, &data).unwrap();
+    };
+    let q = t_quaternion();
+    let tf = TfMessage {
+        transforms: vec![TransformStamped {
+            header: Header { frame_id: "base_link".into(), ..Default::default() },
+            child_frame_id: "camera_color_optical_frame".into(),
+            transform: Transform {
+                translation: Vector3 { x: T_XYZ[0], y: T_XYZ[1], z: T_XYZ[2] },
+                rotation: Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] },
+            },
+        }],
+    };
+    write(&mut w, tf_c, 1_000, to_cdr(&tf).unwrap());
+    let mut colour_times = Vec::new();
+    for k in 0..n {
+        let t = (k as u64 + 1) * 1_000_000_000;
+        let (c, d, i) = images(Time { sec: k as i32 + 1, nanosec: 0 });
+        write(&mut w, info_c, t, to_cdr(&i).unwrap());
+        write(&mut w, colour_c, t + 1_000, to_cdr(&c).unwrap());
+        // The depth 10 ms after the colour, within the 50 ms that pairs them.
+        let d = Image {
+            header: Header { stamp: Time { sec: k as i32 + 1, nanosec: 10_000_000 }, ..d.header.clone() },
+            ..d
+        };
+        write(&mut w, depth_c, t + 10_000_000, to_cdr(&d).unwrap());
+        colour_times.push(t + 10_000_000);
+    }
+    w.finish().unwrap();
+    colour_times
+}
+
+/// Replays a bag of `n` frames; the output's GraspArrays, their log times, and the seconds taken.
+fn replay(n: usize) -> (Vec<(GraspArray, u64)>, Vec<String>, f64) {
+    let dir = std::env::temp_dir().join(format!("ssgd-replay-{}-{n}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (bag, out) = (dir.join("in.mcap"), dir.join("out.mcap"));
+    write_bag(&bag, n);
+    let start = Instant::now();
+    let o = Command::new(env!("CARGO_BIN_EXE_ssgd"))
+        .args(["replay", "--bag", bag.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"])
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap();
+    let secs = start.elapsed().as_secs_f64();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    println!("{err}");
+    assert!(o.status.success(), "{err}");
+    let data = std::fs::read(&out).unwrap();
+    let (mut grasps, mut schemas) = (Vec::new(), Vec::new());
+    for m in mcap::MessageStream::new(&data).unwrap() {
+        let m = m.unwrap();
+        if let Some(s) = &m.channel.schema {
+            if !schemas.contains(&s.name) {
+                schemas.push(s.name.clone());
+            }
+        }
+        if m.channel.topic == "/ssgd/grasps" {
+            grasps
+                .push((ssgd::cli::ros2::replay::from_cdr::<GraspArray>(&m.data, "/ssgd/grasps").unwrap(), m.log_time));
+        }
+    }
+    (grasps, schemas, secs)
+}
+
+#[test]
+fn a_bag_replayed_gives_detects_grasps_for_every_frame() {
+    let (grasps, schemas, _) = replay(3);
+    assert_eq!(grasps.len(), 3, "one GraspArray per frame");
+    assert_eq!(
+        schemas,
+        ["geometry_msgs/msg/PoseArray", "visualization_msgs/msg/MarkerArray", "ssgd_msgs/msg/GraspArray"]
+    );
+    let want = detect_reference();
+    let want = want["grasps"].as_array().unwrap();
+    for (k, (g, log_time)) in grasps.iter().enumerate() {
+        // At the log time of the message that completed the frame (its depth), stamped as its colour.
+        assert_eq!(*log_time, (k as u64 + 1) * 1_000_000_000 + 10_000_000);
+        assert_eq!(g.header.stamp, Time { sec: k as i32 + 1, nanosec: 0 });
+        assert_eq!(g.header.frame_id, "base_link");
+        assert_eq!(g.grasps.len(), want.len());
+        for (got, w) in g.grasps.iter().zip(want) {
+            let wp: Vec<f64> =
+                w["pose"]["robot"]["position_m"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let p = &got.grasp_pose.pose.position;
+            assert!((p.x - wp[0]).abs() < 1e-6 && (p.y - wp[1]).abs() < 1e-6 && (p.z - wp[2]).abs() < 1e-6);
+        }
+    }
+}
+
+/// A 30-frame bag's replay time: `cargo test --release --features ros2 --test ros2 -- --ignored
+/// --nocapture replay_of_30_frames`.
+#[test]
+#[ignore]
+fn replay_of_30_frames() {
+    let (grasps, _, secs) = replay(30);
+    assert_eq!(grasps.len(), 30);
+    println!("30 frames replayed in {secs:.1} s ({:.0} ms a frame)", 1e3 * secs / 30.0);
 }

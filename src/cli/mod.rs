@@ -48,6 +48,10 @@ pub enum Command {
     /// out (GraspArray, PoseArray, MarkerArray); the camera's pose from /tf_static and /tf.
     #[cfg(feature = "ros2")]
     Ros2(ros2::Ros2Args),
+    /// Run the cascade on every synchronised frame of a ROS 2 MCAP bag and write the node's
+    /// messages to an MCAP file (Foxglove opens it).
+    #[cfg(feature = "ros2")]
+    Replay(ros2::replay::ReplayArgs),
 }
 
 /// Writes a JSON value to `path` (atomically) or to stdout when `path` is None.
@@ -92,5 +96,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Eval(c) => eval::run(&c),
         #[cfg(feature = "ros2")]
         Command::Ros2(a) => ros2::run(&a),
+        #[cfg(feature = "ros2")]
+        Command::Replay(a) => ros2::replay::run(&a),
     }
 }

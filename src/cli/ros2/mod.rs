@@ -11,23 +11,25 @@
 //! bad (encoding, sizes, no depth), is a warning on stderr and no output; the node goes on.
 
 pub mod convert;
+pub mod frames;
 pub mod msgs;
+pub mod replay;
 pub mod tf;
 
 use super::args::{CascadeArgs, PoseArgs};
-use crate::camera::Extrinsic;
 use crate::core::error::{Error, Result};
 use crate::pipeline::DetectorOptions;
 use crate::weights::Weights;
-use msgs::{CameraInfo, GraspArray, Header, Image, MarkerArray, PoseArray, TfMessage};
+use frames::{Job, Pairer};
+use msgs::{CameraInfo, GraspArray, Image, MarkerArray, PoseArray, TfMessage};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-/// Arguments of `ssgd ros2`.
+/// The topics and frames of the node and the bag replay.
 #[derive(clap::Args)]
-pub struct Ros2Args {
+pub struct TopicArgs {
     /// Colour image topic (sensor_msgs/Image, rgb8 or bgr8).
     #[arg(long, default_value = "/camera/camera/color/image_raw")]
     pub color_topic: String,
@@ -45,13 +47,21 @@ pub struct Ros2Args {
     /// (geometry_msgs/PoseArray), NS/markers (visualization_msgs/MarkerArray).
     #[arg(long, default_value = "/ssgd")]
     pub output_namespace: String,
-    /// The DDS domain; default: ROS_DOMAIN_ID, else 0.
-    #[arg(long)]
-    pub domain_id: Option<u16>,
     /// A colour and a depth image are one frame when their stamps are at most this far apart,
     /// seconds.
     #[arg(long, default_value_t = 0.05)]
     pub sync_tolerance: f64,
+}
+
+/// Arguments of `ssgd ros2`.
+#[derive(clap::Args)]
+pub struct Ros2Args {
+    /// Topics and frames.
+    #[command(flatten)]
+    pub topics: TopicArgs,
+    /// The DDS domain; default: ROS_DOMAIN_ID, else 0.
+    #[arg(long)]
+    pub domain_id: Option<u16>,
     /// Stop after publishing this many frames (for tests and timing); default: run until killed.
     #[arg(long)]
     pub frames: Option<usize>,
@@ -61,14 +71,6 @@ pub struct Ros2Args {
     /// Models, thresholds, the workspace prior (and --workspace-box) and the backend.
     #[command(flatten)]
     pub cascade: CascadeArgs,
-}
-
-/// One frame waiting for the cascade.
-struct Job {
-    colour: Image,
-    depth: Image,
-    info: CameraInfo,
-    camera_in_planning: Extrinsic,
 }
 
 /// The single-slot mailbox between the receiving thread and the cascade: a new job replaces the
@@ -99,6 +101,7 @@ impl Mailbox {
 }
 
 /// Warnings on stderr, each the same message at most once per `every`: repeated, not flooding.
+#[derive(Default)]
 struct Warner {
     last: std::collections::HashMap<String, Instant>,
 }
@@ -135,11 +138,6 @@ fn domain(given: Option<u16>) -> Result<u16> {
     }
 }
 
-/// The frame's stamp, seconds.
-fn stamp(h: &Header) -> f64 {
-    h.stamp.seconds()
-}
-
 /// Receives the inputs until `stop`, posting each new synchronised frame whose camera pose in
 /// the planning frame is known.
 fn receive(node: &mut Node, a: &Ros2Args, mailbox: &Mailbox, stop: &std::sync::atomic::AtomicBool) -> Result<()> {
@@ -153,9 +151,9 @@ fn receive(node: &mut Node, a: &Ros2Args, mailbox: &Mailbox, stop: &std::sync::a
     let topic = |n: &mut Node, t: &str, pkg: &str, ty: &str, q| {
         n.create_topic(&name(t)?, MessageTypeName::new(pkg, ty), q).map_err(|e| ros_err(t, e))
     };
-    let colour_t = topic(node, &a.color_topic, "sensor_msgs", "Image", &sensor)?;
-    let depth_t = topic(node, &a.depth_topic, "sensor_msgs", "Image", &sensor)?;
-    let info_t = topic(node, &a.info_topic, "sensor_msgs", "CameraInfo", &sensor)?;
+    let colour_t = topic(node, &a.topics.color_topic, "sensor_msgs", "Image", &sensor)?;
+    let depth_t = topic(node, &a.topics.depth_topic, "sensor_msgs", "Image", &sensor)?;
+    let info_t = topic(node, &a.topics.info_topic, "sensor_msgs", "CameraInfo", &sensor)?;
     let tf_static_t = topic(node, "/tf_static", "tf2_msgs", "TFMessage", &latched)?;
     let tf_t = topic(node, "/tf", "tf2_msgs", "TFMessage", &tf_qos)?;
     let sub_err = |e| ros_err("subscription", e);
@@ -164,50 +162,38 @@ fn receive(node: &mut Node, a: &Ros2Args, mailbox: &Mailbox, stop: &std::sync::a
     let info = node.create_subscription::<CameraInfo>(&info_t, None).map_err(sub_err)?;
     let tf_static = node.create_subscription::<TfMessage>(&tf_static_t, None).map_err(sub_err)?;
     let tf = node.create_subscription::<TfMessage>(&tf_t, None).map_err(sub_err)?;
-    let mut tree = tf::TfTree::default();
-    let (mut last_colour, mut last_depth, mut last_info): (Option<Image>, Option<Image>, Option<CameraInfo>) =
-        (None, None, None);
-    let mut warn = Warner { last: Default::default() };
+    let mut pairer = Pairer::new(a.topics.sync_tolerance, &a.topics.planning_frame);
+    let mut warn = Warner::default();
     let every = Duration::from_secs(2);
     while !stop.load(std::sync::atomic::Ordering::Relaxed) {
         let mut heard = false;
         while let Ok(Some((m, _))) = tf_static.take() {
-            tree.insert(&m.transforms);
+            pairer.transforms(&m.transforms);
             heard = true;
         }
         while let Ok(Some((m, _))) = tf.take() {
-            tree.insert(&m.transforms);
+            pairer.transforms(&m.transforms);
             heard = true;
         }
         while let Ok(Some((m, _))) = info.take() {
-            last_info = Some(m);
+            pairer.info(m);
             heard = true;
         }
         let mut new_frame = false;
         while let Ok(Some((m, _))) = colour.take() {
-            last_colour = Some(m);
+            pairer.colour(m);
             new_frame = true;
         }
         while let Ok(Some((m, _))) = depth.take() {
-            last_depth = Some(m);
+            pairer.depth(m);
             new_frame = true;
         }
         if new_frame {
-            if let (Some(c), Some(d)) = (&last_colour, &last_depth) {
-                if (stamp(&c.header) - stamp(&d.header)).abs() <= a.sync_tolerance {
-                    match (&last_info, tree.lookup(&a.planning_frame, &c.header.frame_id)) {
-                        (None, _) => warn.warn(every, format!("no CameraInfo on {} yet", a.info_topic)),
-                        (Some(_), None) => warn.warn(
-                            every,
-                            format!(
-                                "no transform from {:?} to the planning frame {:?} (on /tf_static or /tf): no grasps published",
-                                c.header.frame_id, a.planning_frame
-                            ),
-                        ),
-                        (Some(i), Some(t)) => {
-                            let (colour, depth) = (last_colour.take().unwrap_or_default(), last_depth.take().unwrap_or_default());
-                            mailbox.post(Job { colour, depth, info: i.clone(), camera_in_planning: Extrinsic(t) });
-                        }
+            match pairer.take() {
+                Ok(job) => mailbox.post(job),
+                Err(r) => {
+                    if let Some(w) = pairer.warning(&r, &a.topics.info_topic) {
+                        warn.warn(every, w);
                     }
                 }
             }
@@ -228,7 +214,7 @@ pub fn run(a: &Ros2Args) -> Result<()> {
         .new_node(NodeName::new("/", "ssgd").map_err(|e| ros_err("node name", e))?, NodeOptions::new())
         .map_err(|e| ros_err("node", e))?;
     let out_qos = QosProfile::publisher_default();
-    let ns = a.output_namespace.trim_end_matches('/');
+    let ns = a.topics.output_namespace.trim_end_matches('/');
     let out_topic = |t: &str, pkg: &str, ty: &str| {
         node.create_topic(&name(&format!("{ns}/{t}"))?, MessageTypeName::new(pkg, ty), &out_qos)
             .map_err(|e| ros_err(t, e))
@@ -254,13 +240,13 @@ pub fn run(a: &Ros2Args) -> Result<()> {
     let stop = std::sync::atomic::AtomicBool::new(false);
     eprintln!(
         "ssgd ros2: domain {domain_id}, listening on {} + {} + {}, publishing {ns}/grasps, {ns}/grasp_poses, {ns}/markers in {:?}",
-        a.color_topic, a.depth_topic, a.info_topic, a.planning_frame
+        a.topics.color_topic, a.topics.depth_topic, a.topics.info_topic, a.topics.planning_frame
     );
     std::thread::scope(|s| {
         let receiver = s.spawn(|| receive(&mut node, a, &mailbox, &stop));
         let result = a.cascade.with_detector(options, |det| {
             let mut published = 0usize;
-            let mut warn = Warner { last: Default::default() };
+            let mut warn = Warner::default();
             while a.frames.is_none_or(|n| published < n) {
                 if receiver.is_finished() {
                     return Err(Error::Input("ros2: the receiving thread stopped".into()));
@@ -272,28 +258,14 @@ pub fn run(a: &Ros2Args) -> Result<()> {
                         format!("frames replaced while the cascade ran (latest-frame-only): {replaced}"),
                     );
                 }
-                let t = Instant::now();
-                let input = convert::intrinsics(&job.info)
-                    .and_then(|intr| Ok((convert::frame(&job.colour, &job.depth, &job.info)?, intr)));
-                let (frame, intr) = match input {
-                    Ok(v) => v,
-                    Err(e) => {
-                        warn.warn(Duration::from_secs(2), format!("{e}: frame skipped"));
+                let (p, g, m) = match frames::process(det, &job, &a.topics.planning_frame, pose.approach_offset_m)? {
+                    Ok(out) => out,
+                    Err(w) => {
+                        warn.warn(Duration::from_secs(2), w);
                         continue;
                     }
                 };
-                det.set_extrinsic(job.camera_in_planning);
-                let d = match det.detect_seen_by(&frame, &intr) {
-                    Ok(d) => d,
-                    Err(e @ Error::Input(_)) => {
-                        warn.warn(Duration::from_secs(2), format!("{e}: frame skipped"));
-                        continue;
-                    }
-                    Err(e) => return Err(e),
-                };
-                let header = Header { stamp: job.colour.header.stamp, frame_id: a.planning_frame.clone() };
-                let latency_ms = t.elapsed().as_secs_f64() * 1e3;
-                let (p, g, m) = convert::messages(&d, &header, pose.approach_offset_m, latency_ms);
+                let latency_ms = g.latency_ms;
                 let n = g.grasps.len();
                 poses_p.publish(p).map_err(|e| ros_err("publish", e))?;
                 grasps_p.publish(g).map_err(|e| ros_err("publish", e))?;
