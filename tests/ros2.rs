@@ -5,7 +5,8 @@
 //! depth) must each give a warning and no output, and the node must go on to answer the good
 //! frame with one grasp per object, equal to `ssgd detect --extrinsic` on the same frame (poses to
 //! 1e-6), in base_link, the pre-grasp back along the approach. `ssgd replay` on an MCAP bag
-//! written here with the mcap crate's writer must give the same grasps for every frame.
+//! written here with the mcap crate's writer, and on a ROS 1 bag written here byte by byte, must
+//! give the same grasps for every frame.
 #![cfg(feature = "ros2")]
 
 use serde_json::Value;
@@ -116,7 +117,8 @@ fn node_latency_against_detect() {
 /// checked against `ssgd detect`, then `extra` more good frames, one after another; the
 /// latencies (ms) of the good frames the node reported.
 fn session(extra: usize) -> Vec<f64> {
-    let domain = 100 + (std::process::id() % 100) as u16 + if extra > 0 { 100 } else { 0 };
+    // Domains up to 232 keep the RTPS ports under 65536.
+    let domain = 20 + (std::process::id() % 100) as u16 + if extra > 0 { 100 } else { 0 };
     // With extra frames the node runs until killed: frames sent while it runs replace each other.
     let frames = if extra == 0 { "1" } else { "1000000" };
     let mut child = Command::new(env!("CARGO_BIN_EXE_ssgd"))
@@ -307,7 +309,7 @@ impl WaitTimeout for std::process::Child {
 
 /// Writes a bag of `n` frames (the example, stamps a second apart) with the mcap crate's writer:
 /// `/tf_static` once, then CameraInfo, colour and depth per frame; each message CDR-encoded.
-fn write_bag(path: &Path, n: usize) -> Vec<u64> {
+fn write_bag(path: &Path, n: usize) {
     use ssgd::cli::ros2::replay::to_cdr;
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
@@ -338,7 +340,6 @@ fn write_bag(path: &Path, n: usize) -> Vec<u64> {
         }],
     };
     write(&mut w, tf_c, 1_000, to_cdr(&tf).unwrap());
-    let mut colour_times = Vec::new();
     for k in 0..n {
         let t = (k as u64 + 1) * 1_000_000_000;
         let (c, d, i) = images(Time { sec: k as i32 + 1, nanosec: 0 });
@@ -350,18 +351,238 @@ fn write_bag(path: &Path, n: usize) -> Vec<u64> {
             ..d
         };
         write(&mut w, depth_c, t + 10_000_000, to_cdr(&d).unwrap());
-        colour_times.push(t + 10_000_000);
     }
     w.finish().unwrap();
-    colour_times
+}
+
+/// ROS 1 serialisation: a string (length, then bytes).
+fn ros1_string(out: &mut Vec<u8>, s: &str) {
+    out.extend((s.len() as u32).to_le_bytes());
+    out.extend(s.as_bytes());
+}
+
+/// ROS 1 serialisation of `std_msgs/Header` (with its `seq`).
+fn ros1_header(out: &mut Vec<u8>, h: &Header) {
+    out.extend(0u32.to_le_bytes());
+    out.extend((h.stamp.sec as u32).to_le_bytes());
+    out.extend(h.stamp.nanosec.to_le_bytes());
+    ros1_string(out, &h.frame_id);
+}
+
+fn ros1_image(i: &Image) -> Vec<u8> {
+    let mut out = Vec::new();
+    ros1_header(&mut out, &i.header);
+    out.extend(i.height.to_le_bytes());
+    out.extend(i.width.to_le_bytes());
+    ros1_string(&mut out, &i.encoding);
+    out.push(i.is_bigendian);
+    out.extend(i.step.to_le_bytes());
+    out.extend((i.data.len() as u32).to_le_bytes());
+    out.extend(&i.data);
+    out
+}
+
+fn ros1_camera_info(c: &CameraInfo) -> Vec<u8> {
+    let mut out = Vec::new();
+    ros1_header(&mut out, &c.header);
+    out.extend(c.height.to_le_bytes());
+    out.extend(c.width.to_le_bytes());
+    ros1_string(&mut out, &c.distortion_model);
+    out.extend((c.d.len() as u32).to_le_bytes());
+    for v in c.d.iter().chain(&c.k).chain(&c.r).chain(&c.p) {
+        out.extend(v.to_le_bytes());
+    }
+    for v in [c.binning_x, c.binning_y, 0, 0, 0, 0] {
+        out.extend(v.to_le_bytes());
+    }
+    out.push(0);
+    out
+}
+
+fn ros1_tf(m: &TfMessage) -> Vec<u8> {
+    let mut out = (m.transforms.len() as u32).to_le_bytes().to_vec();
+    for t in &m.transforms {
+        ros1_header(&mut out, &t.header);
+        ros1_string(&mut out, &t.child_frame_id);
+        let (p, q) = (&t.transform.translation, &t.transform.rotation);
+        for v in [p.x, p.y, p.z, q.x, q.y, q.z, q.w] {
+            out.extend(v.to_le_bytes());
+        }
+    }
+    out
+}
+
+/// A record header's fields (`name=value`, each with its length).
+fn ros1_fields(fields: &[(&str, &[u8])]) -> Vec<u8> {
+    let mut header = Vec::new();
+    for (name, value) in fields {
+        header.extend(((name.len() + 1 + value.len()) as u32).to_le_bytes());
+        header.extend(name.as_bytes());
+        header.push(b'=');
+        header.extend(*value);
+    }
+    header
+}
+
+/// A bag record: its header, then its data, each with its length.
+fn ros1_record(out: &mut Vec<u8>, fields: &[(&str, &[u8])], data: &[u8]) {
+    let header = ros1_fields(fields);
+    out.extend((header.len() as u32).to_le_bytes());
+    out.extend(header);
+    out.extend((data.len() as u32).to_le_bytes());
+    out.extend(data);
+}
+
+/// A ROS 1 time (seconds, nanoseconds) from nanoseconds.
+fn ros1_time(ns: u64) -> [u8; 8] {
+    let mut t = [0u8; 8];
+    t[..4].copy_from_slice(&((ns / 1_000_000_000) as u32).to_le_bytes());
+    t[4..].copy_from_slice(&((ns % 1_000_000_000) as u32).to_le_bytes());
+    t
+}
+
+/// Writes a ROS 1 bag (format 2.0, as `rosbag record` lays it out: the bag header padded to 4 KiB,
+/// one uncompressed chunk per frame with its connection and index records, then the index
+/// section's connections and chunk infos) of the same frames and times as `write_bag`.
+fn write_ros1_bag(path: &Path, n: usize) {
+    const TOPICS: [(&str, &str, &str); 4] = [
+        ("/tf_static", "tf2_msgs/TFMessage", "94810edda583a504dfda3829e70d7eec"),
+        ("/camera/camera/color/camera_info", "sensor_msgs/CameraInfo", "c9a58c1b0b154e0e6da7578cb991d214"),
+        ("/camera/camera/color/image_raw", "sensor_msgs/Image", "060021388200f6f0f447d0fcd9c64743"),
+        ("/camera/camera/aligned_depth_to_color/image_raw", "sensor_msgs/Image", "060021388200f6f0f447d0fcd9c64743"),
+    ];
+    // A connection record: its data is a header of its own (topic, type, md5sum, definition).
+    let connection = |out: &mut Vec<u8>, id: u32| {
+        let (topic, ty, md5) = TOPICS[id as usize];
+        let data = ros1_fields(&[
+            ("topic", topic.as_bytes()),
+            ("type", ty.as_bytes()),
+            ("md5sum", md5.as_bytes()),
+            ("message_definition", b""),
+        ]);
+        ros1_record(out, &[("op", &[7]), ("conn", &id.to_le_bytes()), ("topic", topic.as_bytes())], &data);
+    };
+    let q = t_quaternion();
+    let tf = TfMessage {
+        transforms: vec![TransformStamped {
+            header: Header { frame_id: "base_link".into(), ..Default::default() },
+            child_frame_id: "camera_color_optical_frame".into(),
+            transform: Transform {
+                translation: Vector3 { x: T_XYZ[0], y: T_XYZ[1], z: T_XYZ[2] },
+                rotation: Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] },
+            },
+        }],
+    };
+    // Per chunk: (messages as (connection, time, bytes)).
+    let mut chunks: Vec<Vec<(u32, u64, Vec<u8>)>> = Vec::new();
+    for k in 0..n {
+        let t = (k as u64 + 1) * 1_000_000_000;
+        let (c, d, i) = images(Time { sec: k as i32 + 1, nanosec: 0 });
+        let d = Image {
+            header: Header { stamp: Time { sec: k as i32 + 1, nanosec: 10_000_000 }, ..d.header.clone() },
+            ..d
+        };
+        let mut chunk = Vec::new();
+        if k == 0 {
+            chunk.push((0, 1_000, ros1_tf(&tf)));
+        }
+        chunk.push((1, t, ros1_camera_info(&i)));
+        chunk.push((2, t + 1_000, ros1_image(&c)));
+        chunk.push((3, t + 10_000_000, ros1_image(&d)));
+        chunks.push(chunk);
+    }
+    let mut body = Vec::new();
+    let mut infos = Vec::new();
+    let mut seen = [false; 4];
+    for chunk in &chunks {
+        let chunk_pos = body.len() as u64;
+        let mut inner = Vec::new();
+        let mut index: Vec<Vec<(u64, u32)>> = vec![Vec::new(); 4];
+        for (conn, t, data) in chunk {
+            if !seen[*conn as usize] {
+                connection(&mut inner, *conn);
+                seen[*conn as usize] = true;
+            }
+            index[*conn as usize].push((*t, inner.len() as u32));
+            ros1_record(&mut inner, &[("op", &[2]), ("conn", &conn.to_le_bytes()), ("time", &ros1_time(*t))], data);
+        }
+        let size = (inner.len() as u32).to_le_bytes();
+        ros1_record(&mut body, &[("op", &[5]), ("compression", b"none"), ("size", &size)], &inner);
+        let mut counts = Vec::new();
+        for (conn, entries) in index.iter().enumerate().filter(|(_, e)| !e.is_empty()) {
+            let mut data = Vec::new();
+            for (t, offset) in entries {
+                data.extend(ros1_time(*t));
+                data.extend(offset.to_le_bytes());
+            }
+            let (c, count) = ((conn as u32).to_le_bytes(), (entries.len() as u32).to_le_bytes());
+            ros1_record(
+                &mut body,
+                &[("op", &[4]), ("ver", &1u32.to_le_bytes()), ("conn", &c), ("count", &count)],
+                &data,
+            );
+            counts.push((conn as u32, entries.len() as u32));
+        }
+        let (start, end) = (chunk.first().unwrap().1, chunk.last().unwrap().1);
+        infos.push((chunk_pos, start, end, counts));
+    }
+    // The bag header record is padded to 4096 bytes; chunk positions count from the file's start.
+    let head_len = 13 + 4096;
+    let mut index_section = Vec::new();
+    for id in 0..4 {
+        connection(&mut index_section, id);
+    }
+    for (pos, start, end, counts) in &infos {
+        let mut data = Vec::new();
+        for (c, k) in counts {
+            data.extend(c.to_le_bytes());
+            data.extend(k.to_le_bytes());
+        }
+        let (pos, start, end) = ((head_len + pos).to_le_bytes(), ros1_time(*start), ros1_time(*end));
+        let count = (counts.len() as u32).to_le_bytes();
+        let fields: [(&str, &[u8]); 6] = [
+            ("op", &[6]),
+            ("ver", &1u32.to_le_bytes()),
+            ("chunk_pos", &pos),
+            ("start_time", &start),
+            ("end_time", &end),
+            ("count", &count),
+        ];
+        ros1_record(&mut index_section, &fields, &data);
+    }
+    let index_pos = (head_len + body.len() as u64).to_le_bytes();
+    let (conns, nchunks) = (4u32.to_le_bytes(), (chunks.len() as u32).to_le_bytes());
+    let fields: [(&str, &[u8]); 4] =
+        [("op", &[3]), ("index_pos", &index_pos), ("conn_count", &conns), ("chunk_count", &nchunks)];
+    let header = ros1_fields(&fields);
+    let pad = 4096 - 8 - header.len();
+    let header =
+        [&(header.len() as u32).to_le_bytes()[..], &header, &(pad as u32).to_le_bytes(), &vec![b' '; pad]].concat();
+    let file = [b"#ROSBAG V2.0\n".as_slice(), &header, &body, &index_section].concat();
+    std::fs::write(path, file).unwrap();
+}
+
+/// Which writer makes the bag a replay test reads.
+#[derive(Clone, Copy)]
+enum BagKind {
+    /// ROS 2 MCAP, by the mcap crate's writer.
+    Mcap,
+    /// ROS 1 bag 2.0, by `write_ros1_bag` (this file's own writer of the format).
+    Ros1,
 }
 
 /// Replays a bag of `n` frames; the output's GraspArrays, their log times, and the seconds taken.
-fn replay(n: usize) -> (Vec<(GraspArray, u64)>, Vec<String>, f64) {
+fn replay(n: usize, kind: BagKind) -> (Vec<(GraspArray, u64)>, Vec<String>, f64) {
     let dir = std::env::temp_dir().join(format!("ssgd-replay-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let (bag, out) = (dir.join("in.mcap"), dir.join("out.mcap"));
-    write_bag(&bag, n);
+    let (bag, out) = match kind {
+        BagKind::Mcap => (dir.join("in.mcap"), dir.join("out.mcap")),
+        BagKind::Ros1 => (dir.join("in.bag"), dir.join("out-ros1.mcap")),
+    };
+    match kind {
+        BagKind::Mcap => write_bag(&bag, n),
+        BagKind::Ros1 => write_ros1_bag(&bag, n),
+    }
     let start = Instant::now();
     let o = Command::new(env!("CARGO_BIN_EXE_ssgd"))
         .args(["replay", "--bag", bag.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"])
@@ -391,8 +612,18 @@ fn replay(n: usize) -> (Vec<(GraspArray, u64)>, Vec<String>, f64) {
 
 #[test]
 fn a_bag_replayed_gives_detects_grasps_for_every_frame() {
-    let (grasps, schemas, _) = replay(3);
-    assert_eq!(grasps.len(), 3, "one GraspArray per frame");
+    check_replay(replay(3, BagKind::Mcap), 3);
+}
+
+#[test]
+fn a_ros1_bag_replayed_gives_detects_grasps_for_every_frame() {
+    check_replay(replay(2, BagKind::Ros1), 2);
+}
+
+/// Every frame's GraspArray equals `ssgd detect`'s grasps (positions to 1e-6), in base_link, at
+/// the log time of the depth image that completed the frame, stamped as its colour image.
+fn check_replay((grasps, schemas, _): (Vec<(GraspArray, u64)>, Vec<String>, f64), n: usize) {
+    assert_eq!(grasps.len(), n, "one GraspArray per frame");
     assert_eq!(
         schemas,
         ["geometry_msgs/msg/PoseArray", "visualization_msgs/msg/MarkerArray", "ssgd_msgs/msg/GraspArray"]
@@ -419,7 +650,34 @@ fn a_bag_replayed_gives_detects_grasps_for_every_frame() {
 #[test]
 #[ignore]
 fn replay_of_30_frames() {
-    let (grasps, _, secs) = replay(30);
+    let (grasps, _, secs) = replay(30, BagKind::Mcap);
     assert_eq!(grasps.len(), 30);
     println!("30 frames replayed in {secs:.1} s ({:.0} ms a frame)", 1e3 * secs / 30.0);
+}
+
+/// A ROS 1 bag whose index was never written (its header's index_pos 0, as a recording cut off
+/// leaves it) and a file that is no bag are clear errors, and no output file is written.
+#[test]
+fn an_unindexed_bag_and_a_non_bag_are_clear_errors() {
+    let dir = std::env::temp_dir().join(format!("ssgd-replay-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bag = dir.join("cut.bag");
+    write_ros1_bag(&bag, 1);
+    let mut data = std::fs::read(&bag).unwrap();
+    let at = data.windows(10).position(|w| w == b"index_pos=").unwrap() + 10;
+    data[at..at + 8].fill(0);
+    std::fs::write(&bag, data).unwrap();
+    let not_bag = dir.join("notes.bag");
+    std::fs::write(&not_bag, "not a bag").unwrap();
+    for (input, message) in [(&bag, "rosbag reindex"), (&not_bag, "neither an MCAP file nor a ROS 1 bag")] {
+        let out = dir.join("out.mcap");
+        let o = Command::new(env!("CARGO_BIN_EXE_ssgd"))
+            .args(["replay", "--bag", input.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"])
+            .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(message), "{err}");
+        assert!(!out.exists(), "no output for a bag that cannot be read");
+    }
 }

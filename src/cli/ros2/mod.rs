@@ -14,6 +14,7 @@ pub mod convert;
 pub mod frames;
 pub mod msgs;
 pub mod replay;
+pub mod ros1;
 pub mod tf;
 
 use super::args::{CascadeArgs, PoseArgs};
@@ -26,6 +27,9 @@ use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
+
+/// How long the node stays up after its last frame of `--frames N`.
+const LINGER: Duration = Duration::from_secs(2);
 
 /// The topics and frames of the node and the bag replay.
 #[derive(clap::Args)]
@@ -62,7 +66,8 @@ pub struct Ros2Args {
     /// The DDS domain; default: ROS_DOMAIN_ID, else 0.
     #[arg(long)]
     pub domain_id: Option<u16>,
-    /// Stop after publishing this many frames (for tests and timing); default: run until killed.
+    /// Stop after publishing this many frames, and 2 s more for reliable subscribers to get the
+    /// last (for tests and timing); default: run until killed.
     #[arg(long)]
     pub frames: Option<usize>,
     /// Pre-grasp standoff, gripper width limit, approach.
@@ -273,6 +278,9 @@ pub fn run(a: &Ros2Args) -> Result<()> {
                 published += 1;
                 eprintln!("ssgd ros2: frame {published}: {n} grasps in {latency_ms:.0} ms");
             }
+            // ros2-client's publishers cannot wait for their acknowledgements: the participant
+            // stays up a while so that reliable subscribers get the last frame (or its resend).
+            std::thread::sleep(LINGER);
             Ok(())
         });
         stop.store(true, std::sync::atomic::Ordering::Relaxed);

@@ -1,10 +1,11 @@
-//! `ssgd replay`: the cascade on every synchronised frame of a ROS 2 MCAP bag, writing the
-//! messages the node publishes (PoseArray, MarkerArray, GraspArray) to an MCAP file that Foxglove
-//! opens (CDR payloads with their `ros2msg` schemas), at the colour image's log time.
+//! `ssgd replay`: the cascade on every synchronised frame of a ROS 2 MCAP bag or a ROS 1 bag
+//! (`ros1.rs`), writing the messages the node publishes (PoseArray, MarkerArray, GraspArray) to an
+//! MCAP file that Foxglove opens (CDR payloads with their `ros2msg` schemas), each at the log time
+//! of the message that completed its frame.
 
 use super::frames::{self, Pairer};
 use super::msgs::{CameraInfo, Image, TfMessage};
-use super::{ros_err, TopicArgs};
+use super::{ros1, ros_err, TopicArgs};
 use crate::cli::args::{CascadeArgs, PoseArgs};
 use crate::cli::progress;
 use crate::core::error::{Error, Result};
@@ -13,12 +14,14 @@ use crate::weights::Weights;
 use byteorder::{BigEndian, LittleEndian};
 use serde::{de::DeserializeOwned, Serialize};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::io::Read;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `ssgd replay`.
 #[derive(clap::Args)]
 pub struct ReplayArgs {
-    /// The bag: a ROS 2 MCAP file (`ros2 bag record -s mcap`; CDR messages).
+    /// The bag: a ROS 2 MCAP file (`ros2 bag record -s mcap`; CDR messages) or a ROS 1 bag
+    /// (`rosbag record`, the RealSense viewer; format 2.0, plain, bz2 or lz4 chunks).
     #[arg(long)]
     pub bag: PathBuf,
     /// The MCAP file to write: the node's outputs, one set per frame.
@@ -129,20 +132,102 @@ fn schemas() -> [(&'static str, &'static str, String); 3] {
     ]
 }
 
+/// How a bag's messages are serialised.
+#[derive(Clone, Copy)]
+enum Encoding {
+    /// ROS 2: CDR with its encapsulation header.
+    Cdr,
+    /// ROS 1: little-endian, unaligned.
+    Ros1,
+}
+
+/// A bag opened for replay.
+enum Bag {
+    /// A ROS 2 MCAP file, held whole.
+    Mcap(Vec<u8>),
+    /// A ROS 1 bag, mapped.
+    Ros1(ros1::Ros1Bag),
+}
+
+impl Bag {
+    /// Opens `path` by its first bytes: MCAP or ROS 1 bag 2.0, anything else an error.
+    fn open(path: &Path) -> Result<Self> {
+        let mut head = vec![0u8; 4096];
+        let n = std::fs::File::open(path).and_then(|mut f| f.read(&mut head)).map_err(|e| Error::io(path, e))?;
+        head.truncate(n);
+        if head.starts_with(ros1::MAGIC) {
+            return Ok(Bag::Ros1(ros1::Ros1Bag::open(path, &head)?));
+        }
+        if !head.starts_with(b"\x89MCAP0\r\n") {
+            return Err(Error::Input(format!("{}: neither an MCAP file nor a ROS 1 bag", path.display())));
+        }
+        Ok(Bag::Mcap(std::fs::read(path).map_err(|e| Error::io(path, e))?))
+    }
+
+    /// The number of messages, for the progress bar.
+    fn count(&self, path: &Path) -> Result<usize> {
+        match self {
+            Bag::Mcap(data) => Ok(mcap::MessageStream::new(data).map_err(|e| mcap_err(path, e))?.count()),
+            Bag::Ros1(bag) => Ok(bag.count),
+        }
+    }
+
+    /// Calls `each(topic, log time in ns, payload, encoding)` with every message in order.
+    fn for_each(&self, path: &Path, mut each: impl FnMut(&str, u64, &[u8], Encoding) -> Result<()>) -> Result<()> {
+        match self {
+            Bag::Mcap(data) => {
+                for m in mcap::MessageStream::new(data).map_err(|e| mcap_err(path, e))? {
+                    let m = m.map_err(|e| mcap_err(path, e))?;
+                    each(&m.channel.topic, m.log_time, &m.data, Encoding::Cdr)?;
+                }
+                Ok(())
+            }
+            Bag::Ros1(bag) => bag.for_each(path, |m| each(m.topic, m.log_time, m.data, Encoding::Ros1)),
+        }
+    }
+}
+
+fn mcap_err(path: &Path, e: mcap::McapError) -> Error {
+    Error::Input(format!("{}: {e}", path.display()))
+}
+
+/// What a message of the bag means for the replay.
+enum Input {
+    Colour(Image),
+    Depth(Image),
+    Info(Box<CameraInfo>),
+    Transforms(TfMessage),
+}
+
+/// The message on `topic` decoded, where it is one the replay reads.
+fn decode(t: &TopicArgs, topic: &str, data: &[u8], enc: Encoding) -> Result<Option<Input>> {
+    let image = |data| match enc {
+        Encoding::Cdr => from_cdr::<Image>(data, topic),
+        Encoding::Ros1 => ros1::image(data, topic),
+    };
+    Ok(Some(if topic == t.color_topic {
+        Input::Colour(image(data)?)
+    } else if topic == t.depth_topic {
+        Input::Depth(image(data)?)
+    } else if topic == t.info_topic {
+        Input::Info(Box::new(match enc {
+            Encoding::Cdr => from_cdr(data, topic)?,
+            Encoding::Ros1 => ros1::camera_info(data, topic)?,
+        }))
+    } else if topic == "/tf_static" || topic == "/tf" {
+        Input::Transforms(match enc {
+            Encoding::Cdr => from_cdr(data, topic)?,
+            Encoding::Ros1 => ros1::tf_message(data, topic)?,
+        })
+    } else {
+        return Ok(None);
+    }))
+}
+
 /// Runs `ssgd replay`.
 pub fn run(a: &ReplayArgs) -> Result<()> {
-    let data = std::fs::read(&a.bag).map_err(|e| Error::io(&a.bag, e))?;
-    if data.starts_with(b"#ROSBAG V2.0") {
-        return Err(Error::Input(format!(
-            "{}: a ROS 1 bag; ssgd replay reads ROS 2 MCAP bags (convert it with `rosbags-convert --dst-storage mcap`)",
-            a.bag.display()
-        )));
-    }
-    if !data.starts_with(b"\x89MCAP0\r\n") {
-        return Err(Error::Input(format!("{}: not an MCAP file", a.bag.display())));
-    }
-    let bad = |e: mcap::McapError| Error::Input(format!("{}: {e}", a.bag.display()));
-    let total = mcap::MessageStream::new(&data).map_err(bad)?.count();
+    let bag = Bag::open(&a.bag)?;
+    let total = bag.count(&a.bag)?;
     let t = &a.topics;
     let mut pairer = Pairer::new(t.sync_tolerance, &t.planning_frame);
     let mut writer = mcap::WriteOptions::new()
@@ -164,24 +249,30 @@ pub fn run(a: &ReplayArgs) -> Result<()> {
     let options = |seg: &Weights, grasp: &Weights| {
         Ok(DetectorOptions { pose: pose.clone(), ..a.cascade.options(seg, grasp, 0, 0, None)? })
     };
-    let (mut frames_done, mut skipped) = (0usize, Vec::new());
+    let (mut frames_done, mut skipped, mut seen) = (0usize, Vec::new(), 0usize);
     let start = std::time::Instant::now();
     a.cascade.with_detector(options, |det| {
-        for (i, m) in mcap::MessageStream::new(&data).map_err(bad)?.enumerate() {
-            let m = m.map_err(bad)?;
-            let topic = m.channel.topic.as_str();
-            let mut new_frame = false;
-            if topic == t.color_topic {
-                pairer.colour(from_cdr::<Image>(&m.data, topic)?);
-                new_frame = true;
-            } else if topic == t.depth_topic {
-                pairer.depth(from_cdr::<Image>(&m.data, topic)?);
-                new_frame = true;
-            } else if topic == t.info_topic {
-                pairer.info(from_cdr::<CameraInfo>(&m.data, topic)?);
-            } else if topic == "/tf_static" || topic == "/tf" {
-                pairer.transforms(&from_cdr::<TfMessage>(&m.data, topic)?.transforms);
-            }
+        bag.for_each(&a.bag, |topic, log_time, data, enc| {
+            seen += 1;
+            let new_frame = match decode(t, topic, data, enc)? {
+                Some(Input::Colour(i)) => {
+                    pairer.colour(i);
+                    true
+                }
+                Some(Input::Depth(i)) => {
+                    pairer.depth(i);
+                    true
+                }
+                Some(Input::Info(i)) => {
+                    pairer.info(*i);
+                    false
+                }
+                Some(Input::Transforms(m)) => {
+                    pairer.transforms(&m.transforms);
+                    false
+                }
+                None => false,
+            };
             if new_frame {
                 match pairer.take() {
                     Ok(job) => match frames::process(det, &job, &t.planning_frame, pose.approach_offset_m)? {
@@ -191,8 +282,8 @@ pub fn run(a: &ReplayArgs) -> Result<()> {
                                 let header = mcap::records::MessageHeader {
                                     channel_id,
                                     sequence: frames_done as u32,
-                                    log_time: m.log_time,
-                                    publish_time: m.log_time,
+                                    log_time,
+                                    publish_time: log_time,
                                 };
                                 writer
                                     .write_to_known_channel(&header, payload)
@@ -209,9 +300,9 @@ pub fn run(a: &ReplayArgs) -> Result<()> {
                     }
                 }
             }
-            progress("replay", i + 1, total);
-        }
-        Ok(())
+            progress("replay", seen, total.max(seen));
+            Ok(())
+        })
     })?;
     writer.finish().map_err(|e| ros_err("MCAP finish", e))?;
     let bytes = writer.into_inner().into_inner();
@@ -224,8 +315,7 @@ pub fn run(a: &ReplayArgs) -> Result<()> {
         eprintln!("ssgd replay: warning ({n} times): {w}");
     }
     eprintln!(
-        "ssgd replay: {frames_done} frames of {} messages in {:.1} s, written to {}",
-        total,
+        "ssgd replay: {frames_done} frames of {seen} messages in {:.1} s, written to {}",
         start.elapsed().as_secs_f64(),
         a.out.display()
     );
