@@ -1,4 +1,4 @@
-//! The JSON of a detection result (DESIGN.md's contract, plus the full poses), the same for the
+//! The JSON of a detection result (docs/DESIGN.md's contract, plus the full poses), the same for the
 //! CLI, the library and the Python package, and the instance label image.
 
 use crate::grasp::pose::Pose;

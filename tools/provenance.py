@@ -2,7 +2,7 @@
 
 Generated scenes depend on more than their seed: a later generator, or another numpy or pybullet,
 draws other scenes from the same seed (the test split regenerated on 2026-12-17 holds 386
-visible objects where the one of the first session held 388). `write` records beside the data
+visible objects where the first one held 388). `write` records beside the data
 what is needed to make the same files again.
 """
 

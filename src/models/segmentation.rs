@@ -1,4 +1,4 @@
-//! The segmentation module of SS-GD: the reference model of DESIGN.md (torchvision `MaskRCNN`
+//! The segmentation module of SS-GD: the reference model of docs/DESIGN.md (torchvision `MaskRCNN`
 //! on the Swin body + FPN, class-agnostic, eval mode) loading its state_dict verbatim.
 //!
 //! Convolutions, RoIAlign and the heads run on the backend; anchor decoding, top-k, NMS and

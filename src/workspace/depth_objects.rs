@@ -15,7 +15,7 @@ const COVERED: f64 = 0.3;
 const FRAGMENT_INSIDE: f64 = 0.8;
 /// Largest share of its edge pixels along which an uncovered part of a detected object's core may
 /// touch the detections and still be another object (chosen on the validation splits: of 0.15,
-/// 0.2, 0.25 and 0.3, 0.15 grasped the most objects net of second grasps; `weights/README.md`).
+/// 0.2, 0.25 and 0.3, 0.15 grasped the most objects net of second grasps; `docs/experiments.md`).
 const CONTACT_SHARE: f64 = 0.15;
 /// Height above the support plane of an object's core (metres): objects touching at their
 /// bases are apart above it.

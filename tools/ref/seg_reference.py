@@ -1,4 +1,4 @@
-"""The reference segmentation model of DESIGN.md: torchvision MaskRCNN on the Swin body + FPN,
+"""The reference segmentation model of docs/DESIGN.md: torchvision MaskRCNN on the Swin body + FPN,
 class-agnostic (2 classes), two mask convs. `build(...)` makes the full-size model (swin_t,
 256 FPN channels, torchvision's defaults) or a shrunken one for fixtures; `input="rgbd"` makes
 the RGB-D variant (a fourth input channel, `depth_channel`, into the Swin patch embedding)."""

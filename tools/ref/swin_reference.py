@@ -1,4 +1,4 @@
-"""The reference Swin backbone of the segmentation model (DESIGN.md): torchvision Swin `features`
+"""The reference Swin backbone of the segmentation model (docs/DESIGN.md): torchvision Swin `features`
 whose outputs after modules 1, 3, 5, 7 (NHWC) go through LayerNorms `norms.{0..3}` and are
 permuted to NCHW. Keys: `features.*`, `norms.*` (prefixed `backbone.body.` in the full model)."""
 import torch

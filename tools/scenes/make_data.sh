@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Writes again the git-ignored data folders that the figures of weights/README.md are measured on,
-# with the commands given there (data/ does not outlive a machine). Each folder that already holds
-# all its scenes is left alone; an unfinished one is written again (the same seed, the same scenes),
-# its generator's output in data/NAME.log; each new one gets provenance.json (tools/provenance.py).
+# Writes again the git-ignored data folders that the figures of weights/README.md and
+# docs/experiments.md are measured on, with the commands given there (data/ does not outlive a
+# machine). Each folder that already holds all its scenes is left alone; an unfinished one is
+# written again (the same seed, the same scenes), its generator's output in data/NAME.log; each
+# new one gets provenance.json (tools/provenance.py).
 #
 #   bash tools/scenes/make_data.sh [eval] [cameras] [labels] [grasp-train] [grasp-train-c04]    # default: eval labels
 #
