@@ -55,14 +55,19 @@ impl Intrinsics {
             .map_err(|e| Error::Input(format!("cannot read camera file {}: {e}", path.display())))?;
         let c: Intrinsics =
             serde_json::from_str(&text).map_err(|e| Error::Input(format!("camera file {}: {e}", path.display())))?;
-        let finite = [c.fx, c.fy, c.cx, c.cy].iter().all(|v| v.is_finite());
-        if !finite || c.fx <= 0.0 || c.fy <= 0.0 || c.width == 0 || c.height == 0 {
-            return Err(Error::Input(format!(
-                "camera file {}: fx and fy must be positive and finite, width and height positive",
-                path.display()
-            )));
-        }
+        c.validate().map_err(|e| Error::Input(format!("camera file {}: {e}", path.display())))?;
         Ok(c)
+    }
+
+    /// An error unless fx, fy, cx and cy are finite, fx and fy positive, and the size positive.
+    pub fn validate(&self) -> Result<()> {
+        let finite = [self.fx, self.fy, self.cx, self.cy].iter().all(|v| v.is_finite());
+        if !finite || self.fx <= 0.0 || self.fy <= 0.0 || self.width == 0 || self.height == 0 {
+            return Err(Error::Input(
+                "fx and fy must be positive and finite, cx and cy finite, width and height positive".into(),
+            ));
+        }
+        Ok(())
     }
 
     /// The camera-frame point (x right, y down, z forward, metres) of pixel (u, v) at depth z.

@@ -92,6 +92,14 @@ pub struct Weights {
 }
 
 impl Weights {
+    /// The file at `path`, or where there is none the shipped model `shipped` ([`Shipped::open`]).
+    pub fn open_or_shipped(path: Option<&Path>, shipped: Shipped) -> Result<Self> {
+        match path {
+            Some(p) => Weights::open(p),
+            None => shipped.open(),
+        }
+    }
+
     /// Maps `path` and parses its header ("weights file ... not found" when there is no such file).
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();

@@ -1,20 +1,23 @@
 //! `ssgd._ssgd`: the native half of the Python package. The cascade of the `ssgd` crate on numpy
-//! arrays, with the CLI's options, checks and messages, and its JSON; `python/ssgd/__init__.py`
+//! arrays, its options set on the library's `DetectorOptions` (defaults and checks, with the
+//! CLI's messages, from the library), and its JSON; `python/ssgd/__init__.py`
 //! wraps it in documented classes (`ssgd.Detector`, `ssgd.Grasp`, ...). Inference runs with the
 //! GIL released.
 
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyOSError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use ssgd::backend::choice::{backend_labels, AnyBackend, BackendChoice};
 use ssgd::backend::cpu::CpuBackend;
 use ssgd::backend::gpu::GpuBackend;
 use ssgd::camera::{Extrinsic, Intrinsics};
-use ssgd::cli::args::{BackendArgs, CascadeArgs, GraspOptions, Resize, SegOptions, SegWeightsArgs, WorkspaceArgs};
 use ssgd::frame::RgbdFrame;
-use ssgd::models::segmentation::SegmentationModel;
-use ssgd::pipeline::{Detections, DetectorOptions, PoseOptions};
-use ssgd::weights::Shipped;
+use ssgd::grasp::pose::Approach;
+use ssgd::models::segmentation::{SegConfig, SegmentationModel};
+use ssgd::pipeline::{Detections, DetectorOptions};
+use ssgd::weights::{Shipped, Weights};
+use ssgd::workspace::WorkspaceBox;
 use std::path::PathBuf;
 use std::sync::{Mutex, TryLockError};
 
@@ -87,14 +90,6 @@ fn backend_choice(name: &str) -> PyResult<BackendChoice> {
     }
 }
 
-fn resize_rule(name: &str) -> PyResult<Resize> {
-    match name {
-        "focal" => Ok(Resize::Focal),
-        "size" => Ok(Resize::Size),
-        other => Err(PyValueError::new_err(format!("resize {other:?}: expected \"focal\" or \"size\""))),
-    }
-}
-
 /// The intrinsics of a 3 x 3 camera matrix for `width x height` images.
 fn intrinsics(k: &PyReadonlyArray2<f64>, width: usize, height: usize) -> PyResult<Intrinsics> {
     if k.shape() != [3, 3] {
@@ -120,46 +115,109 @@ fn extrinsic(t: Option<PyReadonlyArray2<f64>>) -> PyResult<Extrinsic> {
     Extrinsic::from_rows(&std::array::from_fn(|i| std::array::from_fn(|j| t[[i, j]]))).map_err(py_err)
 }
 
+/// One of `ssgd.Options`' fields (`key`, given as `v`) set on `o`; an unknown key is a
+/// TypeError, a value of the wrong type or form a ValueError (the ranges are checked by
+/// `DetectorOptions::validate`, with the CLI's messages).
+fn set_option(o: &mut DetectorOptions, key: &str, v: &Bound<'_, PyAny>) -> PyResult<()> {
+    match key {
+        "score_thresh" => o.seg.box_score_thresh = v.extract()?,
+        "nms_thresh" => o.seg.box_nms_thresh = v.extract()?,
+        "mask_thresh" => o.seg.mask_thresh = v.extract()?,
+        "detections" => o.seg.detections_per_img = v.extract()?,
+        "min_size" => o.seg.min_size = v.extract()?,
+        "max_size" => o.seg.max_size = v.extract()?,
+        "resize" => match v.extract::<String>()?.as_str() {
+            "focal" => {}
+            // The sizes alone: the weights' focal lengths set aside, as the CLI's --resize size.
+            "size" => (o.seg.focal_px, o.crop_focal_px) = (None, None),
+            other => return Err(PyValueError::new_err(format!("resize {other:?}: expected \"focal\" or \"size\""))),
+        },
+        "crop_size" => o.crop_size = v.extract()?,
+        "lambda_" => o.lambda = v.extract()?,
+        "duplicate_overlap" => o.duplicate_overlap = v.extract()?,
+        "workspace_prior" => o.workspace.enabled = v.extract()?,
+        "depth_objects" => o.workspace.depth_objects = v.extract()?,
+        "raised_grasp_centres" => o.workspace.raised_grasp_centres = v.extract()?,
+        "merge_parts" => o.workspace.merge_parts = v.extract()?,
+        "plane_tolerance" => o.workspace.plane_tolerance_m = v.extract()?,
+        "min_height" => o.workspace.min_height_m = v.extract()?,
+        "confirm_score" => o.workspace.confirm_score = v.extract()?,
+        "workspace_box" => {
+            let b: Vec<f64> = v.extract()?;
+            let [x0, x1, y0, y1, z0, z1] = b[..] else {
+                return Err(PyValueError::new_err(format!(
+                    "workspace_box: {} numbers, expected six: (xmin, xmax, ymin, ymax, zmin, zmax) metres",
+                    b.len()
+                )));
+            };
+            o.workspace_box = Some(WorkspaceBox::new([x0, y0, z0], [x1, y1, z1]).map_err(py_err)?);
+        }
+        "approach_offset" => o.pose.approach_offset_m = v.extract()?,
+        "max_width" => o.pose.max_width_m = Some(v.extract()?),
+        "fit_opening" => o.pose.fit_opening = v.extract()?,
+        "finger_reach" => o.pose.finger_reach_m = v.extract()?,
+        "camera_frame_id" => o.pose.camera_frame_id = v.extract()?,
+        "robot_frame_id" => o.pose.robot_frame_id = v.extract()?,
+        "approach" => {
+            o.pose.approach = match v.extract::<String>()?.as_str() {
+                "table" => Approach::Table,
+                "camera" => Approach::Camera,
+                other => {
+                    return Err(PyValueError::new_err(format!("approach {other:?}: expected \"table\" or \"camera\"")))
+                }
+            }
+        }
+        other => return Err(PyTypeError::new_err(format!("unknown option {other:?}"))),
+    }
+    Ok(())
+}
+
+/// The library's defaults of `ssgd.Options`' fields, as JSON (`DetectorOptions::default()`; the
+/// score threshold, the sizes and the focal lengths come from the weights: null here).
+#[pyfunction]
+fn default_options_json() -> String {
+    let o = DetectorOptions::default();
+    serde_json::json!({
+        "score_thresh": null,
+        "nms_thresh": o.seg.box_nms_thresh,
+        "mask_thresh": o.seg.mask_thresh,
+        "detections": o.seg.detections_per_img,
+        "resize": "focal",
+        "min_size": null,
+        "max_size": null,
+        "crop_size": o.crop_size,
+        "lambda_": o.lambda,
+        "duplicate_overlap": o.duplicate_overlap,
+        "workspace_prior": o.workspace.enabled,
+        "depth_objects": o.workspace.depth_objects,
+        "raised_grasp_centres": o.workspace.raised_grasp_centres,
+        "merge_parts": o.workspace.merge_parts,
+        "plane_tolerance": o.workspace.plane_tolerance_m,
+        "min_height": o.workspace.min_height_m,
+        "confirm_score": o.workspace.confirm_score,
+        "workspace_box": null,
+        "approach_offset": o.pose.approach_offset_m,
+        "max_width": o.pose.max_width_m,
+        "fit_opening": o.pose.fit_opening,
+        "finger_reach": o.pose.finger_reach_m,
+        "camera_frame_id": o.pose.camera_frame_id,
+        "robot_frame_id": o.pose.robot_frame_id,
+        "approach": "table",
+    })
+    .to_string()
+}
+
 #[pymethods]
 impl Detector {
     #[new]
-    #[pyo3(signature = (seg_weights=None, grasp_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5,
-        mask_thresh=0.5, detections=100, resize="focal", min_size=None, max_size=None, crop_size=224, lambda_=0.4,
-        duplicate_overlap=0.6, workspace_prior=true, depth_objects=true, raised_grasp_centres=true, merge_parts=true, plane_tolerance=0.008, min_height=0.012, confirm_score=0.7, workspace_box=None,
-        approach_offset=0.1, max_width=None, fit_opening=true, finger_reach=0.02, camera_frame_id="camera_color_optical_frame".to_string(),
-        robot_frame_id="base_link".to_string(), approach="table", threads=None))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (seg_weights=None, grasp_weights=None, backend="auto", threads=None, options=None))]
     fn new(
         py: Python<'_>,
         seg_weights: Option<PathBuf>,
         grasp_weights: Option<PathBuf>,
         backend: &str,
-        score_thresh: Option<f32>,
-        nms_thresh: f32,
-        mask_thresh: f32,
-        detections: usize,
-        resize: &str,
-        min_size: Option<usize>,
-        max_size: Option<usize>,
-        crop_size: usize,
-        lambda_: f32,
-        duplicate_overlap: f32,
-        workspace_prior: bool,
-        depth_objects: bool,
-        raised_grasp_centres: bool,
-        merge_parts: bool,
-        plane_tolerance: f64,
-        min_height: f64,
-        confirm_score: f32,
-        workspace_box: Option<Vec<f64>>,
-        approach_offset: f64,
-        max_width: Option<f64>,
-        fit_opening: bool,
-        finger_reach: f64,
-        camera_frame_id: String,
-        robot_frame_id: String,
-        approach: &str,
         threads: Option<usize>,
+        options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let choice = backend_choice(backend)?;
         let pool = match threads {
@@ -172,70 +230,15 @@ impl Detector {
             ),
             None => None,
         };
-        if !(duplicate_overlap > 0.0 && duplicate_overlap <= 1.0) {
-            return Err(PyValueError::new_err(format!("duplicate_overlap {duplicate_overlap} must be in (0, 1]")));
+        let seg = Weights::open_or_shipped(seg_weights.as_deref(), Shipped::Segmentation).map_err(py_err)?;
+        let grasp = Weights::open_or_shipped(grasp_weights.as_deref(), Shipped::Grasp).map_err(py_err)?;
+        let mut opts = DetectorOptions::declared_by(&seg, &grasp).map_err(py_err)?;
+        for (k, v) in options.into_iter().flat_map(|d| d.iter()) {
+            set_option(&mut opts, &k.extract::<String>()?, &v)?;
         }
-        if !(approach_offset.is_finite() && approach_offset >= 0.0) {
-            return Err(PyValueError::new_err(format!("approach_offset {approach_offset} must be at or above 0 m")));
-        }
-        if !(finger_reach.is_finite() && finger_reach > 0.0) {
-            return Err(PyValueError::new_err(format!(
-                "finger_reach {finger_reach} must be a positive number of metres"
-            )));
-        }
-        if let Some(m) = max_width.filter(|m| !(m.is_finite() && *m > 0.0)) {
-            return Err(PyValueError::new_err(format!("max_width {m} must be a positive number of metres")));
-        }
-        // The CLI's argument groups, so that the checks and their messages are the CLI's.
-        let cascade = CascadeArgs {
-            seg_weights: SegWeightsArgs { seg_weights },
-            seg: SegOptions {
-                resize: resize_rule(resize)?,
-                min_size,
-                max_size,
-                score_thresh,
-                nms_thresh,
-                detections,
-                mask_thresh,
-            },
-            grasp: GraspOptions { grasp_weights, crop_size, lambda: lambda_ },
-            workspace: WorkspaceArgs {
-                no_workspace_prior: !workspace_prior,
-                no_depth_objects: !depth_objects,
-                grasp_anywhere_on_mask: !raised_grasp_centres,
-                grasp_every_part: !merge_parts,
-                workspace: None,
-                plane_tolerance,
-                min_height,
-                confirm_score,
-                // The CLI's text form, so that its checks and messages are the CLI's.
-                workspace_box: workspace_box.map(|b| b.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")),
-            },
-            backend: BackendArgs { backend: choice, threads: None },
-        };
-        let approach = match approach {
-            "table" => ssgd::grasp::pose::Approach::Table,
-            "camera" => ssgd::grasp::pose::Approach::Camera,
-            other => {
-                return Err(PyValueError::new_err(format!("approach {other:?}: expected \"table\" or \"camera\"")))
-            }
-        };
-        let pose = PoseOptions {
-            approach,
-            approach_offset_m: approach_offset,
-            max_width_m: max_width,
-            fit_opening,
-            finger_reach_m: finger_reach,
-            camera_frame_id,
-            robot_frame_id,
-        };
         let (engine, backend, adapter) = py
             .allow_threads(|| {
                 on_pool(pool.as_ref(), || {
-                    let seg = cascade.seg_weights.open()?;
-                    let grasp = cascade.grasp.open()?;
-                    let opts =
-                        DetectorOptions { duplicate_overlap, pose, ..cascade.options(&seg, &grasp, 0, 0, None)? };
                     let engine = match AnyBackend::select(choice)? {
                         AnyBackend::Cpu(b) => Engine::Cpu(ssgd::pipeline::Detector::new(b, &seg, &grasp, opts)?),
                         AnyBackend::Gpu(b) => Engine::Gpu(ssgd::pipeline::Detector::new(*b, &seg, &grasp, opts)?),
@@ -356,8 +359,8 @@ impl NativeDetections {
 /// label image. `k`, the 3 x 3 camera matrix (default: the example camera scaled to the image),
 /// sets the scale the image is seen at with `resize="focal"`, as in `Detector`.
 #[pyfunction]
-#[pyo3(signature = (rgb, seg_weights=None, backend="auto", score_thresh=None, nms_thresh=0.5, mask_thresh=0.5,
-    detections=100, min_size=None, max_size=None, depth_u16=None, depth_f32=None, depth_scale=0.001, k=None,
+#[pyo3(signature = (rgb, seg_weights=None, backend="auto", score_thresh=None, nms_thresh=None, mask_thresh=None,
+    detections=None, min_size=None, max_size=None, depth_u16=None, depth_f32=None, depth_scale=0.001, k=None,
     resize="focal"))]
 #[allow(clippy::too_many_arguments)]
 fn segment<'py>(
@@ -366,9 +369,9 @@ fn segment<'py>(
     seg_weights: Option<PathBuf>,
     backend: &str,
     score_thresh: Option<f32>,
-    nms_thresh: f32,
-    mask_thresh: f32,
-    detections: usize,
+    nms_thresh: Option<f32>,
+    mask_thresh: Option<f32>,
+    detections: Option<usize>,
     min_size: Option<usize>,
     max_size: Option<usize>,
     depth_u16: Option<PyReadonlyArray2<'py, u16>>,
@@ -391,13 +394,27 @@ fn segment<'py>(
         Some(k) => intrinsics(k, w, h)?.fx,
         None => Intrinsics::default_for(w, h).fx,
     };
-    let resize = resize_rule(resize)?;
-    let seg = SegOptions { resize, min_size, max_size, score_thresh, nms_thresh, detections, mask_thresh };
-    let weights = SegWeightsArgs { seg_weights };
+    let by_size = match resize {
+        "focal" => false,
+        "size" => true,
+        other => return Err(PyValueError::new_err(format!("resize {other:?}: expected \"focal\" or \"size\""))),
+    };
     let (json, labels) = py
         .allow_threads(|| -> ssgd::Result<(String, Vec<u16>)> {
-            let weights = weights.open()?;
-            let config = seg.config(&weights)?;
+            let weights = Weights::open_or_shipped(seg_weights.as_deref(), Shipped::Segmentation)?;
+            // The weights' declared sizes, threshold and focal lengths, with what was given.
+            let d = SegConfig::declared_by(&weights)?;
+            let config = SegConfig {
+                box_score_thresh: score_thresh.unwrap_or(d.box_score_thresh),
+                box_nms_thresh: nms_thresh.unwrap_or(d.box_nms_thresh),
+                mask_thresh: mask_thresh.unwrap_or(d.mask_thresh),
+                detections_per_img: detections.unwrap_or(d.detections_per_img),
+                min_size: min_size.unwrap_or(d.min_size),
+                max_size: max_size.unwrap_or(d.max_size),
+                focal_px: d.focal_px.filter(|_| !by_size),
+                ..d
+            };
+            let mask_thresh = config.mask_thresh;
             let any = AnyBackend::select(choice)?;
             ssgd::with_backend!(&any, b => {
                 let model = SegmentationModel::load(b, &weights, config)?;
@@ -416,7 +433,7 @@ fn segment<'py>(
 /// peaks on the whole image; `ssgd grasp`'s JSON.
 #[pyfunction]
 #[pyo3(signature = (rgb, masks, depth_u16=None, depth_f32=None, depth_scale=0.001, grasp_weights=None,
-    backend="auto", crop_size=224, lambda_=0.4, max_grasps=1))]
+    backend="auto", crop_size=None, lambda_=None, max_grasps=1))]
 #[allow(clippy::too_many_arguments)]
 fn grasp<'py>(
     py: Python<'py>,
@@ -427,8 +444,8 @@ fn grasp<'py>(
     depth_scale: f64,
     grasp_weights: Option<PathBuf>,
     backend: &str,
-    crop_size: usize,
-    lambda_: f32,
+    crop_size: Option<usize>,
+    lambda_: Option<f32>,
     max_grasps: usize,
 ) -> PyResult<String> {
     let choice = backend_choice(backend)?;
@@ -444,18 +461,17 @@ fn grasp<'py>(
             ssgd::frame::Mask::new(w, h, m.as_array().iter().copied().collect()).map_err(py_err)
         })
         .collect::<PyResult<_>>()?;
-    let options = GraspOptions { grasp_weights, crop_size, lambda: lambda_ };
     py.allow_threads(|| -> ssgd::Result<String> {
         frame.check_depth_units()?;
         let holes = frame.fill_depth_holes()?;
-        let weights = options.open()?;
+        let weights = Weights::open_or_shipped(grasp_weights.as_deref(), Shipped::Grasp)?;
         let any = AnyBackend::select(choice)?;
         ssgd::with_backend!(&any, b => {
             let net = ssgd::models::GraspNetwork::load(b, &weights, None)?;
             let arch = net.arch();
             let mut stage = ssgd::grasp::stage::GraspStage::new(net);
-            stage.crop_size = crop_size;
-            stage.lambda = lambda_;
+            stage.crop_size = crop_size.unwrap_or(stage.crop_size);
+            stage.lambda = lambda_.unwrap_or(stage.lambda);
             let run = if masks.is_empty() { stage.whole_image(b, &frame, max_grasps)? } else { stage.per_object(b, &frame, &masks)? };
             let (backend, adapter) = backend_labels(b);
             Ok(ssgd::output::grasp_stage_json(&run, arch, holes, backend, &adapter, w, h).to_string())
@@ -589,6 +605,7 @@ fn _ssgd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(matrix_from_translation_quaternion, m)?)?;
     m.add_function(wrap_pyfunction!(translation_quaternion_from_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(weights_origin, m)?)?;
+    m.add_function(wrap_pyfunction!(default_options_json, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

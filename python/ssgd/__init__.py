@@ -24,6 +24,7 @@ Frames and units (every field):
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
@@ -34,6 +35,8 @@ from . import _ssgd
 
 __all__ = [
     "Detector",
+    "Options",
+    "default_options",
     "Detections",
     "Grasp",
     "Pose",
@@ -233,37 +236,84 @@ def _extrinsic(T: Any) -> Optional[np.ndarray]:
     return np.ascontiguousarray(m)
 
 
+@dataclass
+class Options:
+    """The cascade's options, the CLI's under Python names. Each field left None takes the
+    library's default (:func:`default_options` lists them; the score threshold and the sizes
+    default to what the weights declare); the library checks the ranges, with the CLI's messages.
+
+    Segmentation: ``score_thresh``, ``nms_thresh``, ``mask_thresh``, ``detections``, ``resize``
+    (``"focal"``: frames are scaled so that the camera's focal length, from the ``K`` given to
+    :meth:`Detector.detect`, is the one the weights were trained at; ``"size"``: by ``min_size`` /
+    ``max_size`` alone), ``min_size`` / ``max_size``. Grasps: ``crop_size``, ``lambda_``
+    (closing / opening width), ``duplicate_overlap``. The support-plane prior:
+    ``workspace_prior``, ``depth_objects``, ``raised_grasp_centres`` (grasp centres on the
+    object's raised pixels, not on the table seen through a ring), ``merge_parts`` (touching masks
+    of one height and colour, parts of one object, get one grasp; the CLI's
+    ``--grasp-every-part`` is ``merge_parts=False``), ``plane_tolerance`` and ``min_height``
+    (metres), ``confirm_score`` (detections from this score up to ``score_thresh`` only confirm
+    depth objects). ``workspace_box``: ``(xmin, xmax, ymin, ymax, zmin, zmax)`` metres in the
+    robot frame of the ``T_robot_camera`` given to :meth:`Detector.detect`, which it then needs:
+    detections mostly outside it and grasps outside it are dropped. Poses: ``approach_offset``
+    (pre-grasp standoff, metres), ``max_width`` (the gripper's largest opening, metres: a wider
+    opening is narrowed to it where the object fits within it, else the grasp is dropped),
+    ``fit_opening`` (narrow an opening whose closing width would not reach the object; False:
+    the network's opening, the CLI's ``--opening-as-predicted``), ``finger_reach`` (metres past
+    the grasp point's surface that the fingertips close), ``camera_frame_id`` /
+    ``robot_frame_id``, ``approach`` (``"table"``: against the support plane's normal, the
+    fingers' line parallel to the table; the camera's axis where no plane is found; ``"camera"``:
+    along the camera's optical axis).
+    """
+
+    score_thresh: Optional[float] = None
+    nms_thresh: Optional[float] = None
+    mask_thresh: Optional[float] = None
+    detections: Optional[int] = None
+    resize: Optional[str] = None
+    min_size: Optional[int] = None
+    max_size: Optional[int] = None
+    crop_size: Optional[int] = None
+    lambda_: Optional[float] = None
+    duplicate_overlap: Optional[float] = None
+    workspace_prior: Optional[bool] = None
+    depth_objects: Optional[bool] = None
+    raised_grasp_centres: Optional[bool] = None
+    merge_parts: Optional[bool] = None
+    plane_tolerance: Optional[float] = None
+    min_height: Optional[float] = None
+    confirm_score: Optional[float] = None
+    workspace_box: Optional[Sequence[float]] = None
+    approach_offset: Optional[float] = None
+    max_width: Optional[float] = None
+    fit_opening: Optional[bool] = None
+    finger_reach: Optional[float] = None
+    camera_frame_id: Optional[str] = None
+    robot_frame_id: Optional[str] = None
+    approach: Optional[str] = None
+
+    def given(self) -> Dict[str, Any]:
+        """The fields that are set (not None), as the native detector takes them."""
+        out = {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+        if "workspace_box" in out:
+            out["workspace_box"] = [float(v) for v in out["workspace_box"]]
+        return out
+
+
+def default_options() -> Dict[str, Any]:
+    """The library's default of every :class:`Options` field (None where the weights declare
+    it: the score threshold and the sizes)."""
+    return json.loads(_ssgd.default_options_json())
+
+
 class Detector:
     """The SS-GD cascade, loaded once and reused across frames.
 
     ``seg_weights`` / ``grasp_weights``: safetensors files, or None for the shipped models (built
     into the package). ``backend``: ``"auto"`` (a hardware GPU, else the CPU), ``"gpu"`` (any
-    adapter, a software one included) or ``"cpu"``. The options are the CLI's: ``score_thresh``
-    (None: the weights' own), ``nms_thresh``, ``mask_thresh``, ``detections``, ``resize``
-    (``"focal"``: frames are scaled so that the camera's focal length, from the ``K`` given to
-    :meth:`detect`, is the one the weights were trained at; ``"size"``: by ``min_size`` /
-    ``max_size`` alone), ``min_size`` / ``max_size`` (None: the weights' own), ``crop_size``, ``lambda_`` (closing / opening width),
-    ``duplicate_overlap``, ``workspace_prior``, ``depth_objects``, ``raised_grasp_centres`` and
-    ``merge_parts`` (the support-plane prior; ``raised_grasp_centres`` puts grasp centres on the
-    object's raised pixels, not on the table seen through a ring; ``merge_parts`` gives touching
-    masks of one height and colour, parts of one object, one grasp; the CLI's
-    ``--grasp-every-part`` is ``merge_parts=False``),
-    ``plane_tolerance`` and ``min_height`` (metres), ``confirm_score`` (detections from this
-    score up to ``score_thresh`` only confirm depth objects; the CLI's ``--confirm-score``),
-    ``workspace_box`` (``(xmin, xmax, ymin, ymax, zmin, zmax)`` metres in the robot frame of the
-    ``T_robot_camera`` given to :meth:`detect`, which it then needs: detections mostly outside it
-    and grasps outside it are dropped; the CLI's ``--workspace-box``), ``approach_offset`` (pre-grasp standoff,
-    metres), ``max_width`` (the gripper's largest opening, metres: a wider opening is narrowed
-    to it where the object fits within it, else the grasp is dropped),
-    ``fit_opening`` (narrow an opening whose closing width would not reach the object; False:
-    the network's opening, the CLI's ``--opening-as-predicted``), ``finger_reach`` (metres past the
-    grasp point's surface that the fingertips close: the fit measures the object there),
-    ``camera_frame_id`` / ``robot_frame_id`` (the poses' frame names), ``approach``
-    (``"table"``: against the support plane's normal, the fingers' line parallel to the table, the
-    grasp point the finger reach below the object's top; the camera's axis where no plane is
-    found; ``"camera"``: along the camera's optical axis; the CLI's ``--approach``). ``threads``: CPU threads
-    of this Detector's own pool (None: all cores, the CLI's default; ``RAYON_NUM_THREADS`` sizes
-    that), for a robot stack that keeps cores for its other work.
+    adapter, a software one included) or ``"cpu"``. ``options``: an :class:`Options`; keyword
+    arguments are its fields and override it (``Detector(backend="cpu", approach="camera")``).
+    ``threads``: CPU threads of this Detector's own pool (None: all cores, the CLI's default;
+    ``RAYON_NUM_THREADS`` sizes that), for a robot stack that keeps cores for its other work.
 
     A Detector is used from one thread at a time (a second thread calling :meth:`detect` while
     one runs gets a RuntimeError; make one Detector per thread). The GIL is released while it
@@ -276,63 +326,19 @@ class Detector:
         grasp_weights: Optional[str] = None,
         backend: str = "auto",
         *,
-        score_thresh: Optional[float] = None,
-        nms_thresh: float = 0.5,
-        mask_thresh: float = 0.5,
-        detections: int = 100,
-        resize: str = "focal",
-        min_size: Optional[int] = None,
-        max_size: Optional[int] = None,
-        crop_size: int = 224,
-        lambda_: float = 0.4,
-        duplicate_overlap: float = 0.6,
-        workspace_prior: bool = True,
-        depth_objects: bool = True,
-        raised_grasp_centres: bool = True,
-        merge_parts: bool = True,
-        plane_tolerance: float = 0.008,
-        min_height: float = 0.012,
-        confirm_score: float = 0.7,
-        workspace_box: Optional[Sequence[float]] = None,
-        approach_offset: float = 0.1,
-        max_width: Optional[float] = None,
-        fit_opening: bool = True,
-        finger_reach: float = 0.02,
-        camera_frame_id: str = "camera_color_optical_frame",
-        robot_frame_id: str = "base_link",
-        approach: str = "table",
+        options: Optional[Options] = None,
         threads: Optional[int] = None,
+        **fields: Any,
     ):
+        # An unknown field is a TypeError here, as for any keyword argument.
+        opts = dataclasses.replace(options or Options(), **fields)
+        self.options = opts
         self._native = _ssgd.Detector(
             None if seg_weights is None else str(seg_weights),
             None if grasp_weights is None else str(grasp_weights),
             backend,
-            score_thresh=score_thresh,
-            nms_thresh=nms_thresh,
-            mask_thresh=mask_thresh,
-            detections=detections,
-            resize=resize,
-            min_size=min_size,
-            max_size=max_size,
-            crop_size=crop_size,
-            lambda_=lambda_,
-            duplicate_overlap=duplicate_overlap,
-            workspace_prior=workspace_prior,
-            depth_objects=depth_objects,
-            raised_grasp_centres=raised_grasp_centres,
-            merge_parts=merge_parts,
-            plane_tolerance=plane_tolerance,
-            min_height=min_height,
-            confirm_score=confirm_score,
-            workspace_box=None if workspace_box is None else [float(v) for v in workspace_box],
-            approach_offset=approach_offset,
-            max_width=max_width,
-            fit_opening=fit_opening,
-            finger_reach=finger_reach,
-            camera_frame_id=camera_frame_id,
-            robot_frame_id=robot_frame_id,
-            approach=approach,
             threads=threads,
+            options=opts.given(),
         )
 
     @property
@@ -403,9 +409,9 @@ def segment(
     backend: str = "auto",
     *,
     score_thresh: Optional[float] = None,
-    nms_thresh: float = 0.5,
-    mask_thresh: float = 0.5,
-    detections: int = 100,
+    nms_thresh: Optional[float] = None,
+    mask_thresh: Optional[float] = None,
+    detections: Optional[int] = None,
     min_size: Optional[int] = None,
     max_size: Optional[int] = None,
     depth: Optional[np.ndarray] = None,
@@ -419,8 +425,10 @@ def segment(
     pass ``weights/candidates/ssgd_seg_rgb.safetensors`` (``bash tools/archived_weights.sh``
     restores it). ``K``, the camera (3 x 3 matrix or
     :class:`Intrinsics`; default: the example camera scaled to the image), sets the scale the
-    image is seen at with ``resize="focal"``, as in :class:`Detector` (``--camera``). Loads the
-    model on each call: for frames in a loop, use a :class:`Detector`."""
+    image is seen at with ``resize="focal"``, as in :class:`Detector` (``--camera``). The
+    thresholds left None take the library's defaults (:func:`default_options`), the score
+    threshold and sizes the weights'. Loads the model on each call: for frames in a loop, use a
+    :class:`Detector`."""
     text, labels = _ssgd.segment(
         _rgb_array(rgb),
         None if seg_weights is None else str(seg_weights),
@@ -447,12 +455,13 @@ def grasp(
     backend: str = "auto",
     *,
     depth_scale: float = 0.001,
-    crop_size: int = 224,
-    lambda_: float = 0.4,
+    crop_size: Optional[int] = None,
+    lambda_: Optional[float] = None,
     max_grasps: int = 1,
 ) -> StageResult:
     """The grasp stage alone (``ssgd grasp``): one grasp per mask (H x W, non-zero = object), in
-    pixels; without masks, GR-ConvNet's peaks on the whole image (``max_grasps`` of them)."""
+    pixels; without masks, GR-ConvNet's peaks on the whole image (``max_grasps`` of them).
+    ``crop_size`` and ``lambda_`` left None take the library's defaults."""
     ms = [np.ascontiguousarray(np.asarray(m) != 0) for m in (masks or [])]
     text = _ssgd.grasp(
         _rgb_array(rgb),

@@ -1,6 +1,6 @@
 """Type stubs of the native module (the documented interface is ``ssgd``'s own classes)."""
 
-from typing import List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -12,32 +12,8 @@ class Detector:
         seg_weights: Optional[str] = None,
         grasp_weights: Optional[str] = None,
         backend: str = "auto",
-        score_thresh: Optional[float] = None,
-        nms_thresh: float = 0.5,
-        mask_thresh: float = 0.5,
-        detections: int = 100,
-        resize: str = "focal",
-        min_size: Optional[int] = None,
-        max_size: Optional[int] = None,
-        crop_size: int = 224,
-        lambda_: float = 0.4,
-        duplicate_overlap: float = 0.6,
-        workspace_prior: bool = True,
-        depth_objects: bool = True,
-        raised_grasp_centres: bool = True,
-        merge_parts: bool = True,
-        plane_tolerance: float = 0.008,
-        min_height: float = 0.012,
-        confirm_score: float = 0.7,
-        workspace_box: Optional[List[float]] = None,
-        approach_offset: float = 0.1,
-        max_width: Optional[float] = None,
-        fit_opening: bool = True,
-        finger_reach: float = 0.02,
-        camera_frame_id: str = "camera_color_optical_frame",
-        robot_frame_id: str = "base_link",
-        approach: str = "table",
         threads: Optional[int] = None,
+        options: Optional[Dict[str, Any]] = None,
     ) -> None: ...
     @property
     def backend(self) -> str: ...
@@ -69,14 +45,15 @@ def adapters_json() -> str: ...
 def matrix_from_translation_quaternion(translation: List[float], quaternion_xyzw: List[float]) -> List[List[float]]: ...
 def translation_quaternion_from_matrix(matrix: List[List[float]]) -> Tuple[List[float], List[float]]: ...
 def weights_origin() -> List[Tuple[str, str]]: ...
+def default_options_json() -> str: ...
 def segment(
     rgb: np.ndarray,
     seg_weights: Optional[str] = None,
     backend: str = "auto",
     score_thresh: Optional[float] = None,
-    nms_thresh: float = 0.5,
-    mask_thresh: float = 0.5,
-    detections: int = 100,
+    nms_thresh: Optional[float] = None,
+    mask_thresh: Optional[float] = None,
+    detections: Optional[int] = None,
     min_size: Optional[int] = None,
     max_size: Optional[int] = None,
     depth_u16: Optional[np.ndarray] = None,
@@ -93,7 +70,7 @@ def grasp(
     depth_scale: float = 0.001,
     grasp_weights: Optional[str] = None,
     backend: str = "auto",
-    crop_size: int = 224,
-    lambda_: float = 0.4,
+    crop_size: Optional[int] = None,
+    lambda_: Optional[float] = None,
     max_grasps: int = 1,
 ) -> str: ...

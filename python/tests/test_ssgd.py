@@ -2,6 +2,7 @@
 two forms, errors as Python exceptions, the GIL released, flat memory, the RealSense conversion,
 and the example script."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -152,8 +153,10 @@ def test_bad_input_is_a_python_exception(frame, detector):
         ssgd.Detector(backend="tpu")
     with pytest.raises(ValueError, match="--lambda"):
         ssgd.Detector(backend="cpu", lambda_=1.5)
-    with pytest.raises(ValueError, match="finger_reach"):
+    with pytest.raises(ValueError, match="--finger-reach"):
         ssgd.Detector(backend="cpu", finger_reach=0.0)
+    with pytest.raises(TypeError, match="no_such_option"):
+        ssgd.Detector(backend="cpu", no_such_option=1)
     with pytest.raises(ValueError, match="--confirm-score"):
         ssgd.Detector(backend="cpu", confirm_score=1.5).detect(rgb, depth, K)
     with pytest.raises(ValueError, match="not found"):
@@ -209,6 +212,48 @@ def small(frame):
     rgb, depth, K = frame
     return np.ascontiguousarray(rgb[160:320, 240:400]), np.ascontiguousarray(depth[160:320, 240:400]), \
         ssgd.Intrinsics(K.fx, K.fy, K.cx - 240, K.cy - 160)
+
+
+def test_options_are_the_librarys(frame, detector):
+    # Every Options field has a library default, and nothing else does.
+    defaults = ssgd.default_options()
+    assert set(defaults) == {f.name for f in dataclasses.fields(ssgd.Options)}
+    assert defaults["confirm_score"] is not None and defaults["score_thresh"] is None
+    # An Options, keyword arguments and the defaults given explicitly agree.
+    rgb, depth, K = frame
+    by_options = ssgd.Detector(backend="cpu", options=ssgd.Options(approach="camera")).detect(rgb, depth, K)
+    by_keyword = ssgd.Detector(backend="cpu", approach="camera").detect(rgb, depth, K)
+    assert strip_timings(by_options.to_dict()) == strip_timings(by_keyword.to_dict())
+    given = {k: v for k, v in defaults.items() if v is not None}
+    explicit = ssgd.Detector(backend="cpu", **given).detect(rgb, depth, K)
+    assert strip_timings(explicit.to_dict()) == strip_timings(detector.detect(rgb, depth, K).to_dict())
+
+
+def test_the_native_stub_matches_the_module():
+    # Every function and the Detector of _ssgd.pyi have the native module's parameters, in order.
+    import ast
+    import inspect
+
+    stub = ast.parse(open(os.path.join(ROOT, "python", "ssgd", "_ssgd.pyi")).read())
+    checked = 0
+
+    def params(node, skip):
+        return [a.arg for a in node.args.args + node.args.kwonlyargs][skip:]
+
+    for node in stub.body:
+        if isinstance(node, ast.FunctionDef):
+            native = getattr(ssgd._ssgd, node.name)
+            assert params(node, 0) == list(inspect.signature(native).parameters), node.name
+            checked += 1
+        elif isinstance(node, ast.ClassDef):
+            cls = getattr(ssgd._ssgd, node.name)
+            for m in (n for n in node.body if isinstance(n, ast.FunctionDef)):
+                if m.name == "__init__":
+                    assert params(m, 1) == list(inspect.signature(cls).parameters), node.name
+                else:
+                    assert hasattr(cls, m.name), f"{node.name}.{m.name}"
+                checked += 1
+    assert checked >= 10
 
 
 def test_threads_give_the_same_grasps(frame, detector):

@@ -14,15 +14,6 @@ use crate::weights::{Shipped, Weights};
 use crate::workspace::{WorkspaceBox, WorkspacePrior};
 use std::path::PathBuf;
 
-/// The weights file given, or the shipped model ([`Shipped::open`]: `SSGD_WEIGHTS_DIR`, else
-/// the copy built into the binary).
-pub fn weights_or_shipped(path: Option<&std::path::Path>, shipped: Shipped) -> Result<Weights> {
-    match path {
-        Some(p) => Weights::open(p),
-        None => shipped.open(),
-    }
-}
-
 /// `--camera`: the frame's intrinsics.
 #[derive(clap::Args, Clone)]
 pub struct CameraArgs {
@@ -73,34 +64,19 @@ pub struct JsonArgs {
     pub json: Option<PathBuf>,
 }
 
-/// A finite number above `min` (at or above with `inclusive`), parsed as `T` (clap value parsers).
-fn bounded<T>(s: &str, min: f64, inclusive: bool) -> std::result::Result<T, String>
-where
-    T: std::str::FromStr + Copy + Into<f64>,
-    T::Err: std::fmt::Display,
-{
-    let v: T = s.parse().map_err(|e| format!("{e}"))?;
-    let x: f64 = v.into();
-    match (x.is_finite(), inclusive) {
-        (true, false) if x > min => Ok(v),
-        (true, true) if x >= min => Ok(v),
-        _ if inclusive => Err(format!("{x} is not a number at or above {min}")),
-        _ => Err(format!("{x} is not a positive number")),
-    }
-}
-
 /// A positive, finite number.
 fn positive<T>(s: &str) -> std::result::Result<T, String>
 where
     T: std::str::FromStr + Copy + Into<f64>,
     T::Err: std::fmt::Display,
 {
-    bounded(s, 0.0, false)
-}
-
-/// A finite number at or above zero.
-fn non_negative(s: &str) -> std::result::Result<f64, String> {
-    bounded(s, 0.0, true)
+    let v: T = s.parse().map_err(|e| format!("{e}"))?;
+    let x: f64 = v.into();
+    if x.is_finite() && x > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{x} is not a positive number"))
+    }
 }
 
 /// The RGB-D input files of `grasp` and `detect`.
@@ -145,7 +121,7 @@ pub struct SegWeightsArgs {
 impl SegWeightsArgs {
     /// The weights, opened.
     pub fn open(&self) -> Result<Weights> {
-        weights_or_shipped(self.seg_weights.as_deref(), Shipped::Segmentation)
+        Weights::open_or_shipped(self.seg_weights.as_deref(), Shipped::Segmentation)
     }
 }
 
@@ -184,13 +160,13 @@ pub struct SegOptions {
     #[arg(long)]
     pub score_thresh: Option<f32>,
     /// Detection NMS IoU threshold.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = SegConfig::default().box_nms_thresh)]
     pub nms_thresh: f32,
     /// Maximum detections per image (at least 1).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = SegConfig::default().detections_per_img)]
     pub detections: usize,
     /// Mask probability threshold.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = SegConfig::default().mask_thresh)]
     pub mask_thresh: f32,
 }
 
@@ -198,14 +174,15 @@ impl SegOptions {
     /// `ssgd detect`'s defaults: the thresholds of the command line, the score threshold and
     /// sizes the weights declare.
     pub fn detection() -> Self {
+        let d = SegConfig::default();
         SegOptions {
             resize: Resize::Focal,
             min_size: None,
             max_size: None,
             score_thresh: None,
-            nms_thresh: 0.5,
-            detections: 100,
-            mask_thresh: 0.5,
+            nms_thresh: d.box_nms_thresh,
+            detections: d.detections_per_img,
+            mask_thresh: d.mask_thresh,
         }
     }
 
@@ -216,25 +193,13 @@ impl SegOptions {
     }
 
     /// The model configuration these options describe, sizes defaulting to those the weights
-    /// were trained at (`ssgd.config` metadata).
+    /// were trained at (`ssgd.config` metadata); checked where it is used
+    /// ([`SegConfig::validate`], by [`crate::models::segmentation::SegmentationModel::load`]).
     pub fn config(&self, weights: &Weights) -> Result<SegConfig> {
         let declared = SegConfig::declared_by(weights)?;
         let min_size = self.min_size.unwrap_or(declared.min_size);
         let max_size = self.max_size.unwrap_or(declared.max_size);
         let score_thresh = self.score_thresh.unwrap_or(declared.box_score_thresh);
-        if min_size == 0 || max_size == 0 {
-            return Err(Error::Input("--min-size and --max-size must be positive".into()));
-        }
-        if self.detections == 0 {
-            return Err(Error::Input("--detections 0: at least 1 detection per image".into()));
-        }
-        for (name, v) in
-            [("--score-thresh", score_thresh), ("--nms-thresh", self.nms_thresh), ("--mask-thresh", self.mask_thresh)]
-        {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(Error::Input(format!("{name} {v} must be in [0, 1]")));
-            }
-        }
         let focal_px = match self.resize {
             Resize::Focal => declared.focal_px,
             Resize::Size => None,
@@ -260,7 +225,7 @@ pub struct GraspOptions {
     #[arg(long, alias = "weights")]
     pub grasp_weights: Option<PathBuf>,
     /// Side of the per-object grasp crops, pixels (a multiple of 8).
-    #[arg(long, default_value_t = 224)]
+    #[arg(long, default_value_t = DetectorOptions::default().crop_size)]
     pub crop_size: usize,
     /// Closing width as a fraction of the opening width (the paper's λ), in (0, 1].
     #[arg(long, default_value_t = crate::grasp::DEFAULT_LAMBDA)]
@@ -268,12 +233,9 @@ pub struct GraspOptions {
 }
 
 impl GraspOptions {
-    /// The weights file, opened, once the options are checked.
+    /// The weights file, opened (λ is checked where it is used: [`crate::grasp::check_lambda`]).
     pub fn open(&self) -> Result<Weights> {
-        if !(self.lambda > 0.0 && self.lambda <= 1.0) {
-            return Err(Error::Input(format!("--lambda {} must be in (0, 1]", self.lambda)));
-        }
-        weights_or_shipped(self.grasp_weights.as_deref(), Shipped::Grasp)
+        Weights::open_or_shipped(self.grasp_weights.as_deref(), Shipped::Grasp)
     }
 }
 
@@ -310,32 +272,25 @@ pub struct WorkspaceArgs {
     #[arg(long, value_name = "XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX", allow_hyphen_values = true)]
     pub workspace_box: Option<String>,
     /// RANSAC inlier distance of the support-plane fit, metres.
-    #[arg(long, default_value_t = 0.008)]
+    #[arg(long, default_value_t = WorkspacePrior::default().plane_tolerance_m)]
     pub plane_tolerance: f64,
     /// Height above the support plane from which a pixel belongs to an object, metres; a
     /// detection needs half of its pixels with depth above it.
-    #[arg(long, default_value_t = 0.012)]
+    #[arg(long, default_value_t = WorkspacePrior::default().min_height_m)]
     pub min_height: f64,
     /// Detections scored from this up to the score threshold count as no object by themselves,
     /// but confirm a depth object they and the depth agree on: an uncovered part of a detected
     /// object's core that touches the detections too long to count as another object by its
     /// shape alone (a drill's battery against a bowl), when each covers half of the other. At or
     /// above the score threshold: off.
-    #[arg(long, default_value_t = 0.7)]
+    #[arg(long, default_value_t = WorkspacePrior::default().confirm_score)]
     pub confirm_score: f32,
 }
 
 impl WorkspaceArgs {
-    /// The prior these options describe, the workspace mask read at `width x height`.
+    /// The prior these options describe, the workspace mask read at `width x height` (checked
+    /// by [`WorkspacePrior::validate`] when a detector is built).
     pub fn prior(&self, width: usize, height: usize) -> Result<WorkspacePrior> {
-        for (name, v) in [("--plane-tolerance", self.plane_tolerance), ("--min-height", self.min_height)] {
-            if !(v.is_finite() && v > 0.0 && v < 1.0) {
-                return Err(Error::Input(format!("{name} {v} must be in (0, 1) metres")));
-            }
-        }
-        if !(0.0..=1.0).contains(&self.confirm_score) {
-            return Err(Error::Input(format!("--confirm-score {} must be in [0, 1]", self.confirm_score)));
-        }
         let mask = self.workspace.as_deref().map(|p| image::read_mask(p, width, height).map(|m| m.data)).transpose()?;
         Ok(WorkspacePrior {
             enabled: !self.no_workspace_prior,
@@ -362,13 +317,13 @@ pub struct PoseArgs {
     #[arg(long, default_value = "table", value_parser = approach_of)]
     pub approach: Approach,
     /// Pre-grasp standoff along the approach axis, metres (each grasp's "pre_grasp" position).
-    #[arg(long, default_value_t = 0.1, value_parser = non_negative)]
+    #[arg(long, default_value_t = PoseOptions::default().approach_offset_m)]
     pub approach_offset: f64,
     /// The gripper's largest opening, metres: a wider opening is narrowed to it where the
     /// object's width along the grasp axis on its mask, with 5 mm beside each finger, fits within
     /// it (not with --opening-as-predicted); grasps still wider are dropped (and counted in
     /// "dropped_over_max_width"); default: no limit.
-    #[arg(long, value_parser = positive::<f64>)]
+    #[arg(long)]
     pub max_width: Option<f64>,
     /// Keep the grasp network's opening even where its closing width (0.4 x the opening) would
     /// stay wider than the object and never squeeze it; by default such an opening is narrowed
@@ -380,13 +335,13 @@ pub struct PoseArgs {
     /// How far past the grasp point's surface, along the approach, the gripper's fingertips
     /// close, metres: the opening fit measures the object's width over the mask pixels no
     /// deeper than this below the grasp point (the fingers of the benchmark's gripper: 0.02).
-    #[arg(long, default_value_t = crate::grasp::opening::FINGER_REACH_M, value_parser = positive::<f64>)]
+    #[arg(long, default_value_t = PoseOptions::default().finger_reach_m)]
     pub finger_reach: f64,
     /// The camera frame's name in the poses (OpenCV optical frame: x right, y down, z forward).
-    #[arg(long, default_value = "camera_color_optical_frame")]
+    #[arg(long, default_value_t = PoseOptions::default().camera_frame_id)]
     pub camera_frame_id: String,
     /// The robot frame's name in the poses (the frame the extrinsic maps into).
-    #[arg(long, default_value = "base_link")]
+    #[arg(long, default_value_t = PoseOptions::default().robot_frame_id)]
     pub robot_frame_id: String,
 }
 

@@ -2,7 +2,7 @@
 //! throughput, FLOPs and GFLOP/s, memory (host RSS, GPU buffers) and, on adapters with
 //! `TIMESTAMP_QUERY`, GPU time per kernel, on either backend.
 
-use super::args::{weights_or_shipped, BackendArgs, CameraArgs, JsonArgs, SegOptions};
+use super::args::{BackendArgs, CameraArgs, JsonArgs, SegOptions};
 use super::emit_json;
 use super::grasp::ModelChoice;
 use crate::backend::choice::{backend_labels, AnyBackend};
@@ -383,12 +383,12 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             with_backend!(&any, b => time_swin(b, a, &weights, prefix)?)
         }
         Stage::Segment => {
-            let weights = weights_or_shipped(a.seg_weights.as_deref(), Shipped::Segmentation)?;
+            let weights = Weights::open_or_shipped(a.seg_weights.as_deref(), Shipped::Segmentation)?;
             with_backend!(&any, b => time_segment(b, a, &weights)?)
         }
         Stage::All => {
-            let seg = weights_or_shipped(a.seg_weights.as_deref(), Shipped::Segmentation)?;
-            let grasp = weights_or_shipped(a.grasp_weights.as_deref(), Shipped::Grasp)?;
+            let seg = Weights::open_or_shipped(a.seg_weights.as_deref(), Shipped::Segmentation)?;
+            let grasp = Weights::open_or_shipped(a.grasp_weights.as_deref(), Shipped::Grasp)?;
             match any {
                 AnyBackend::Cpu(b) => time_all(b, a, &seg, &grasp)?,
                 AnyBackend::Gpu(b) => time_all(*b, a, &seg, &grasp)?,

@@ -31,6 +31,15 @@ use serde::Serialize;
 /// Closing width as a fraction of the opening width (the paper's λ).
 pub const DEFAULT_LAMBDA: f32 = 0.4;
 
+/// An error, with the CLI's message, unless the closing-width ratio λ is in (0, 1].
+pub fn check_lambda(lambda: f32) -> crate::Result<()> {
+    if lambda > 0.0 && lambda <= 1.0 {
+        Ok(())
+    } else {
+        Err(crate::Error::Input(format!("--lambda {lambda} must be in (0, 1]")))
+    }
+}
+
 /// One grasp in image coordinates.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ImageGrasp {

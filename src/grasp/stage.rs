@@ -91,6 +91,7 @@ impl<B: Backend> GraspStage<B> {
     /// One grasp per mask: all crops go through the network as one batch. Masks with no set
     /// pixel are skipped. The frame's depth must have no holes.
     pub fn per_object(&self, b: &B, frame: &RgbdFrame, masks: &[Mask]) -> Result<GraspRun> {
+        super::check_lambda(self.lambda)?;
         if self.crop_size == 0 || !self.crop_size.is_multiple_of(self.net.size_multiple()) {
             return Err(Error::Input(format!(
                 "crop size {} must be a positive multiple of {}",
@@ -155,6 +156,7 @@ impl<B: Backend> GraspStage<B> {
     /// (at most `max_grasps`, highest first). The input is zero-padded at the bottom and right
     /// to the network's size multiple and the maps cropped back.
     pub fn whole_image(&self, b: &B, frame: &RgbdFrame, max_grasps: usize) -> Result<GraspRun> {
+        super::check_lambda(self.lambda)?;
         let t0 = Instant::now();
         let (w, h) = (frame.width, frame.height);
         let rgb: Vec<f32> = frame.rgb.iter().map(|&v| v as f32).collect();

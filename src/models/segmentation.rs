@@ -61,6 +61,39 @@ impl Default for SegConfig {
 }
 
 impl SegConfig {
+    /// Fails, with the CLI's message, on a zero size or detection count, a threshold outside
+    /// [0, 1] or focal lengths that are not positive and low to high.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Input(m));
+        if self.min_size == 0 || self.max_size == 0 {
+            return bad("--min-size and --max-size must be positive".into());
+        }
+        if self.detections_per_img == 0 {
+            return bad("--detections 0: at least 1 detection per image".into());
+        }
+        if self.rpn_pre_nms_top_n == 0 || self.rpn_post_nms_top_n == 0 {
+            return bad("the region proposals kept before and after their NMS must be at least 1".into());
+        }
+        for (name, v) in [
+            ("--score-thresh", self.box_score_thresh),
+            ("--nms-thresh", self.box_nms_thresh),
+            ("--mask-thresh", self.mask_thresh),
+            ("the proposals' NMS threshold", self.rpn_nms_thresh),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(format!("{name} {v} must be in [0, 1]"));
+            }
+        }
+        if let Some([lo, hi]) = self.focal_px {
+            if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
+                return bad(format!(
+                    "the segmentation's focal lengths [{lo}, {hi}] must be positive pixels, low to high"
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// torchvision's defaults with what the weights' `ssgd.config` declares: the sizes they were
     /// trained at (`min_size`, `max_size`), their detection score threshold (`score_thresh`) and
     /// focal lengths (`focal_px`, [`Weights::focal_px`]).
@@ -183,6 +216,7 @@ impl<B: Backend> SegmentationModel<B> {
     /// Loads `backbone.body.*`, `backbone.fpn.*`, `rpn.*`, `roi_heads.*`; channel counts and the
     /// number of mask convs come from the weights.
     pub fn load(b: &B, w: &Weights, config: SegConfig) -> Result<Self> {
+        config.validate()?;
         let backbone = SwinBackbone::load(b, w, "backbone.body.")?;
         Self::check_shapes(w, backbone.out_channels())?;
         let declared = w.config().and_then(|c| c["input"].as_str().map(str::to_string));

@@ -27,6 +27,7 @@ pub use plane::{Relief, SupportPlane};
 pub use robot_box::{WorkspaceBox, MIN_INSIDE_SHARE};
 
 use crate::camera::Intrinsics;
+use crate::core::error::{Error, Result};
 use crate::frame::has_depth;
 use nalgebra::Vector3;
 
@@ -63,6 +64,32 @@ pub struct WorkspacePrior {
     /// shape alone is one when such a detection and the part each cover half of the other. At or
     /// above the score threshold: none (the segmentation then runs at its own threshold).
     pub confirm_score: f32,
+}
+
+impl WorkspacePrior {
+    /// Fails, with the CLI's message, on a plane tolerance or object height outside (0, 1)
+    /// metres, a confirming score or pixel share outside [0, 1], or a negative margin or area.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Input(m));
+        for (name, v) in [("--plane-tolerance", self.plane_tolerance_m), ("--min-height", self.min_height_m)] {
+            if !(v.is_finite() && v > 0.0 && v < 1.0) {
+                return bad(format!("{name} {v} must be in (0, 1) metres"));
+            }
+        }
+        if !(0.0..=1.0).contains(&self.confirm_score) {
+            return bad(format!("--confirm-score {} must be in [0, 1]", self.confirm_score));
+        }
+        if !(0.0..=1.0).contains(&self.min_above_fraction) {
+            return bad(format!("the share of pixels above the plane {} must be in [0, 1]", self.min_above_fraction));
+        }
+        for (name, v) in [("support region margin", self.region_margin_px), ("least depth object", self.min_object_px)]
+        {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(format!("the {name} {v} must be a number of pixels at or above 0"));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for WorkspacePrior {
