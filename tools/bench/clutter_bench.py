@@ -5,10 +5,14 @@ Light stacking: 10 scenes of 10 objects; heavy stacking: 5 scenes of 19 objects 
 tighter pile. Objects and table colours come from the generator's held-out test split
 (tools/scenes/gen_scenes.py: random_urdfs 900-999, held-out YCB models, bluish tables), so nothing here
 was seen in training. Each round waits until the pile is at rest (every body under 5 mm/s and 0.1 rad/s, at most 5 s: a robot's
-camera photographs a pile at rest, since 2026-12-21; before, a fixed 0.5 s), renders it from the fixed top-down RGB-D camera (640 x 480,
-fx = fy = 615, RealSense-like depth noise), asks the method for a grasp, and executes it with a
-simulated parallel-jaw gripper (Robotiq 2F-85-like: 85 mm stroke, force-limited fingers): approach
-from above at the grasp pose, open to w_open, close no further than w_close, lift 15 cm, hold 1 s.
+camera photographs a pile at rest, since 2026-12-21; before, a fixed 0.5 s), renders it from the fixed RGB-D camera (640 x 480,
+fx = fy = 615, RealSense-like depth noise; straight down from 0.7 m, or --camera-elevation degrees
+above the table at --camera-distance from the pile, through its T_robot_camera), asks the method
+for a grasp, and executes it with a simulated parallel-jaw gripper (Robotiq 2F-85-like: 85 mm
+stroke, force-limited fingers): ssgd's full robot-frame pose (position and orientation: in along
+its approach, sim_gripper.execute_pose; `--vertical-trial`: the trial of before 2026-12-24, from
+above at the point and yaw, 2 cm under its surface, with --approach camera), GR-ConvNet's point and
+yaw from above; open to w_open, close no further than w_close, lift 15 cm, hold 1 s.
 A grasp succeeds when an object is still between the fingers after the hold; it is removed. A
 scene ends when it is cleared or after 3 consecutive failures (or 2 x objects + 5 rounds).
 Objects that came to rest outside the workspace, and shapes no top-down grasp can hold where they
@@ -41,6 +45,7 @@ failure repeats until the scene ends; `--skip-failed` runs a robot that moves on
 `--min-quality Q` one that takes grasps of predicted quality below Q only when nothing else is left.
 
 Usage: .venv/bin/python -m tools.bench.clutter_bench --methods ssgd grconvnet [--light 10] [--heavy 5]
+       [--camera-elevation 45] [--camera-distance 0.7] [--approach table|camera] [--vertical-trial]
        [--out data/clutter] [--ssgd target/release/ssgd] [--grasp-weights W] [--seg-weights W]
        [--no-se-weights W] [--rgbd-weights W]
        [--skip-failed] [--min-quality Q] [--max-width M] [--keep-unholdable] [--gui]
@@ -59,7 +64,7 @@ from PIL import Image
 
 from tools import paths
 from tools.scenes import gen_scenes, grasp_labels
-from tools.scenes.sim_gripper import HZ, STROKE, Gripper, execute
+from tools.scenes.sim_gripper import HZ, STROKE, Gripper, execute, execute_pose
 
 W, H, F = gen_scenes.W, gen_scenes.H, gen_scenes.F
 CAM_HEIGHT = 0.70
@@ -67,29 +72,41 @@ NEAR, FAR = 0.05, 3.0
 GRCONVNET = os.path.join(paths.SHARED, "grconvnet", "grconvnet3-cornell-rgbd-ch16.safetensors")
 
 
-def camera_matrices():
-    view = p.computeViewMatrix([0, 0, CAM_HEIGHT], [0, 0, 0], [0, 1, 0])
-    fov = math.degrees(2 * math.atan(H / 2 / F))
-    proj = p.computeProjectionMatrixFOV(fov, W / H, NEAR, FAR)
-    return view, proj
+class Camera:
+    """The fixed RGB-D camera: `distance` metres from the pile's centre (the world origin on the
+    table), `elevation` degrees above the table (90: straight down, as the benchmark had it
+    before 2026-12-24), on the side of -y, looking at the origin; image up is away from the
+    robot's -y side. `T` is T_robot_camera (OpenCV optical axes: x right, y down, z forward)."""
+
+    def __init__(self, elevation=90.0, distance=CAM_HEIGHT):
+        e = math.radians(elevation)
+        forward = np.array([0.0, math.cos(e), -math.sin(e)])
+        up = np.array([0.0, math.sin(e), math.cos(e)])
+        self.eye = -forward * distance
+        x = np.cross(-up, forward)
+        self.T = np.eye(4)
+        self.T[:3, :3] = np.column_stack([x, -up, forward])
+        self.T[:3, 3] = self.eye
+        self.view = p.computeViewMatrix(self.eye.tolist(), [0, 0, 0], up.tolist())
+        self.proj = p.computeProjectionMatrixFOV(math.degrees(2 * math.atan(H / 2 / F)), W / H, NEAR, FAR)
+
+    def files(self, out):
+        """camera.json and extrinsic.json of this camera."""
+        json.dump({"fx": F, "fy": F, "cx": (W - 1) / 2, "cy": (H - 1) / 2, "width": W, "height": H}, open(os.path.join(out, "camera.json"), "w"))
+        json.dump({"T_robot_camera": self.T.tolist()}, open(os.path.join(out, "extrinsic.json"), "w"))
+
+    def deproject(self, u, v, z):
+        """Camera pixel (u, v) at depth z to the world frame."""
+        xc, yc = (u - (W - 1) / 2) * z / F, (v - (H - 1) / 2) * z / F
+        return self.T[:3, :3] @ np.array([xc, yc, z]) + self.T[:3, 3]
+
+    def direction(self, d):
+        """A camera-frame direction in the world frame."""
+        return self.T[:3, :3] @ np.asarray(d, np.float64)
 
 
-def camera_files(out):
-    """camera.json and extrinsic.json (camera x right = world x, y down = world -y, z = -z)."""
-    json.dump({"fx": F, "fy": F, "cx": (W - 1) / 2, "cy": (H - 1) / 2, "width": W, "height": H}, open(os.path.join(out, "camera.json"), "w"))
-    t = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, CAM_HEIGHT], [0, 0, 0, 1]]
-    json.dump({"T_robot_camera": t}, open(os.path.join(out, "extrinsic.json"), "w"))
-
-
-def deproject(u, v, z):
-    """Camera pixel (u, v) at depth z to the world frame."""
-    xc, yc = (u - (W - 1) / 2) * z / F, (v - (H - 1) / 2) * z / F
-    return np.array([xc, -yc, CAM_HEIGHT - z])
-
-
-def render(rng, out):
-    view, proj = camera_matrices()
-    _, _, rgba, zbuf, _ = p.getCameraImage(W, H, view, proj, renderer=p.ER_TINY_RENDERER, lightDirection=[0.4, 0.3, 2.0], shadow=1)
+def render(rng, out, cam):
+    _, _, rgba, zbuf, _ = p.getCameraImage(W, H, cam.view, cam.proj, renderer=p.ER_TINY_RENDERER, lightDirection=[0.4, 0.3, 2.0], shadow=1)
     rgb = np.asarray(rgba, np.uint8).reshape(H, W, 4)[..., :3]
     zbuf = np.asarray(zbuf, np.float64).reshape(H, W)
     depth = FAR * NEAR / (FAR - (FAR - NEAR) * zbuf)
@@ -211,10 +228,7 @@ def grasp_weights(args, method):
 def ssgd_pose(args, method, out, failed):
     cmd = [args.ssgd, "detect", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
            "--camera", f"{out}/camera.json", "--extrinsic", f"{out}/extrinsic.json", "--json", f"{out}/result.json",
-           # The executed trial goes down the vertical to 2 cm under the grasp point's surface
-           # (sim_gripper.execute): the camera approach's grasp point, the surface seen at the
-           # grasp pixel; the table approach's is already the finger reach under the object's top.
-           "--approach", "camera"]
+           "--approach", "camera" if args.vertical_trial else args.approach]
     if args.seg_weights:
         cmd += ["--seg-weights", args.seg_weights]
     if args.max_width:
@@ -231,10 +245,10 @@ def ssgd_pose(args, method, out, failed):
     g = first_that_fits(r["grasps"], lambda g: g["width_open_m"],
                         lambda g: deferred(args, g["robot_xyz_m"], g["quality"], failed))
     return ({"xyz": g["robot_xyz_m"], "yaw": g["robot_yaw_rad"], "w_open": g["width_open_m"], "w_close": g["width_close_m"],
-             "quality": g["quality"]}, r["timings_ms"]["total"], wall)
+             "quality": g["quality"], "quaternion_xyzw": g["pose"]["robot"]["quaternion_xyzw"]}, r["timings_ms"]["total"], wall)
 
 
-def grconvnet_pose(args, out, depth, failed):
+def grconvnet_pose(args, out, depth, failed, cam):
     cmd = [args.ssgd, "grasp", "--backend", "cpu", "--rgb", f"{out}/rgb.png", "--depth", f"{out}/depth.png",
            "--grasp-weights", grasp_weights(args, "grconvnet"), "--max-grasps", "10", "--json", f"{out}/result.json"]
     t = time.time()
@@ -248,28 +262,30 @@ def grconvnet_pose(args, out, depth, failed):
 
     def z_at_peak(g):
         z = d[int(g["pixel"]["y"]), int(g["pixel"]["x"])]
-        return z if z > 0 else CAM_HEIGHT
+        return z if z > 0 else float(np.linalg.norm(cam.eye))
     g = first_that_fits(r["grasps"], lambda g: g["width_open_px"] * z_at_peak(g) / F,
-                        lambda g: deferred(args, deproject(g["pixel"]["x"], g["pixel"]["y"], z_at_peak(g)), g["quality"], failed))
+                        lambda g: deferred(args, cam.deproject(g["pixel"]["x"], g["pixel"]["y"], z_at_peak(g)), g["quality"], failed))
     u, v = g["pixel"]["x"], g["pixel"]["y"]
     # The robot side of the baseline: median depth of the noisy map around the peak.
     win = d[max(0, int(v) - 2):int(v) + 3, max(0, int(u) - 2):int(u) + 3]
     win = win[win > 0]
     z = float(np.median(win)) if win.size else float(depth[int(v), int(u)])
-    xyz = deproject(u, v, z)
+    xyz = cam.deproject(u, v, z)
     a = g["angle_rad"]
-    # Image opening axis (cos a, -sin a) -> world (cos a, sin a) (image y down = world -y).
-    yaw = math.atan2(math.sin(a), math.cos(a))
+    # The image opening axis (cos a, -sin a) carried into the world, its yaw about the vertical
+    # (the baseline is executed straight down, at the point it sees).
+    axis = cam.direction([math.cos(a), -math.sin(a), 0.0])
+    yaw = math.atan2(axis[1], axis[0])
     yaw = (yaw + math.pi / 2) % math.pi - math.pi / 2
     m_per_px = z / F
     return ({"xyz": list(xyz), "yaw": yaw, "w_open": g["width_open_px"] * m_per_px, "w_close": g["width_close_px"] * m_per_px,
              "quality": g["quality"]}, total, wall)
 
 
-def aimed_at(pose, bodies):
+def aimed_at(pose, bodies, cam):
     """The body the camera sees at the grasp point (a ray from the camera through it, 5 cm past):
     the object the grasp is meant for, or None when the point lies on the table."""
-    eye = np.array([0.0, 0.0, CAM_HEIGHT])
+    eye = cam.eye
     point = np.asarray(pose["xyz"], np.float64)
     ray = point - eye
     hit = p.rayTest(eye.tolist(), (point + 0.05 * ray / max(np.linalg.norm(ray), 1e-9)).tolist())[0][0]
@@ -310,7 +326,8 @@ CAUSES = ("no_grasp", "off_object", "too_wide", "missed_target", "landed_on", "n
 def run_scene(args, method, kind, idx, n, spread, seed):
     out = os.path.join(args.out, method, f"{kind}_{idx:02d}")
     os.makedirs(out, exist_ok=True)
-    camera_files(out)
+    cam = Camera(args.camera_elevation, args.camera_distance)
+    cam.files(out)
     bodies, rng, unholdable, restless = build_scene(seed, n, spread, args.keep_unholdable)
     start = len(bodies)
     grip = Gripper()
@@ -322,16 +339,19 @@ def run_scene(args, method, kind, idx, n, spread, seed):
     rounds = 0
     while bodies and consecutive < 3 and rounds < 2 * start + 5:
         rounds += 1
-        depth = render(rng, out)
+        depth = render(rng, out, cam)
         if method == "grconvnet":
-            pose, ms, wall = grconvnet_pose(args, out, depth, failed)
+            pose, ms, wall = grconvnet_pose(args, out, depth, failed, cam)
         else:
             pose, ms, wall = ssgd_pose(args, method, out, failed)
         times.append(ms)
         walls.append(wall)
-        target = aimed_at(pose, bodies) if pose else None
+        target = aimed_at(pose, bodies, cam) if pose else None
         log = {}
-        got = execute(grip, bodies, pose, log) if pose else None
+        # ssgd's poses are executed in full (6-DoF) unless --vertical-trial; GR-ConvNet's image
+        # grasp, a point and a yaw, straight down.
+        six_dof = method != "grconvnet" and not args.vertical_trial
+        got = (execute_pose if six_dof else execute)(grip, bodies, pose, log) if pose else None
         if got is not None:
             sg += 1
             consecutive = 0
@@ -413,6 +433,14 @@ def main():
                     help="leave in the pile the shapes no top-down grasp can hold where they lie (every width from above past "
                          "the stroke less 2 x 5 mm), as the benchmark did before 2026-12-21; by default they leave the world "
                          "after the drop")
+    ap.add_argument("--camera-elevation", type=float, default=90.0,
+                    help="the camera's elevation above the table, degrees (90: straight down; 30, 45, 60: an eye-to-hand cell)")
+    ap.add_argument("--camera-distance", type=float, default=CAM_HEIGHT, help="the camera's distance from the pile's centre, metres")
+    ap.add_argument("--approach", choices=["table", "camera"], default="table",
+                    help="the ssgd methods' --approach (default: ssgd's own default, table)")
+    ap.add_argument("--vertical-trial", action="store_true",
+                    help="the trial of before 2026-12-24 for the ssgd methods: --approach camera, executed straight down "
+                         "at the grasp point and yaw, 2 cm under the point's surface; by default the full pose ssgd returns")
     ap.add_argument("--gui", action="store_true")
     args = ap.parse_args()
     for method in args.methods:
@@ -432,6 +460,9 @@ def main():
                 r = rows[kind][-1]
                 print(f"{method} {r['scene']}: {r['successes']} / {r['successes'] + r['failures']} grasps, {r['cleared']} / {r['objects']} cleared", flush=True)
         results[method] = {**{k: {"scenes": v, "total": summarise(v)} for k, v in rows.items()}, "skip_failed": args.skip_failed, "keep_unholdable": args.keep_unholdable,
+                           "camera_elevation": args.camera_elevation, "camera_distance": args.camera_distance,
+                           "approach": None if method == "grconvnet" else "camera" if args.vertical_trial else args.approach,
+                           "trial": "vertical" if method == "grconvnet" or args.vertical_trial else "6dof",
                            "max_width": args.max_width,
                            "min_quality": args.min_quality}
         os.makedirs(args.out, exist_ok=True)

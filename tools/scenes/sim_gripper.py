@@ -1,6 +1,7 @@
 """A simulated parallel-jaw gripper on pybullet (Robotiq 2F-85-like: 85 mm stroke, force-limited
-fingers) and the grasp trial the benchmark and the label check share: approach from above at the
-grasp pose, open to w_open, close no further than w_close, lift 15 cm, hold 1 s; the grasp holds
+fingers) and the grasp trials the benchmark and the label check share: `execute`, from above at the
+grasp point and yaw, and `execute_pose`, along a full 6-DoF pose's approach; open to w_open, close
+no further than w_close, lift 15 cm, hold 1 s; the grasp holds
 when an object is still between the fingers and 8 cm higher than before. Openings (w_open,
 w_close, STROKE) are the gap between the fingers' inner faces, as a gripper's stroke and a grasp
 rectangle's width are; the finger joints sit at the fingers' centres, half a finger further out."""
@@ -44,8 +45,10 @@ class Gripper:
     def tip_offset(self):
         return FINGER_DROP + FINGER_HALF[2]
 
-    def teleport(self, pos, yaw, opening):
-        orn = p.getQuaternionFromEuler([0, 0, yaw])
+    def teleport(self, pos, yaw, opening, orn=None):
+        """The palm at `pos`, turned `yaw` about the vertical (or to quaternion `orn`), the fingers
+        `opening` apart."""
+        orn = p.getQuaternionFromEuler([0, 0, yaw]) if orn is None else list(orn)
         p.resetBasePositionAndOrientation(self.body, pos, orn)
         for j, s in ((0, 1), (1, -1)):
             p.resetJointState(self.body, j, s * finger_joint(opening))
@@ -105,6 +108,67 @@ def execute(grip, bodies, pose, log=None):
     start_z = {b: p.getBasePositionAndOrientation(b)[0][2] for b in bodies}
     lifted = [at[0], at[1], at[2] + 0.15]
     grip.move(at, lifted, 1.0)
+    for _ in range(HZ):
+        p.stepSimulation()
+    held = grip.contacts()
+    got = [b for b in bodies if b in held and p.getBasePositionAndOrientation(b)[0][2] > start_z[b] + 0.08]
+    grip.hold_fingers(STROKE)
+    grip.park()
+    return got[0] if got else None
+
+
+def quaternion_of(rot):
+    """The unit quaternion (x, y, z, w) of rotation matrix `rot` (3 x 3, columns the new axes)."""
+    m = np.asarray(rot, np.float64)
+    t = np.trace(m)
+    if t > 0:
+        s = 2 * np.sqrt(t + 1)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2 * np.sqrt(1 + m[i, i] - m[j, j] - m[k, k])
+        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s]
+        q[i], q[j], q[k] = s / 4, (m[j, i] + m[i, j]) / s, (m[k, i] + m[i, k]) / s
+    q = np.asarray(q) / np.linalg.norm(q)
+    return q if q[3] >= 0 else -q
+
+
+def execute_pose(grip, bodies, pose, log=None):
+    """The full 6-DoF trial of a pose as ssgd gives it (`pose["xyz"]`, the fingertip centre, and
+    `pose["quaternion_xyzw"]`, the gripper frame: z the approach, y the closing axis): the
+    gripper comes in along the approach from 15 cm back, opens to w_open, closes no further than
+    w_close, lifts 15 cm straight up and holds 1 s. The fingertips never go under 6 mm above the
+    table: a point lower is moved back along the approach. Returns the lifted object or None;
+    `log` as for `execute` (`stopped_above_m`: how far short of the grasp the palm stopped along
+    the approach)."""
+    x, y, z = pose["xyz"]
+    axes = np.array(p.getMatrixFromQuaternion(pose["quaternion_xyzw"])).reshape(3, 3)
+    approach, closing = axes[:, 2], axes[:, 1]
+    w_open, w_close = min(max(pose["w_open"], 0.01), STROKE), pose["w_close"]
+    tip_at = np.array([x, y, z], np.float64)
+    if tip_at[2] < 0.006 and approach[2] < 0:
+        tip_at = tip_at - approach * (0.006 - tip_at[2]) / -approach[2]
+    # The palm: x the closing axis, z back along the approach (its fingers hang along -z).
+    up = -approach
+    palm_rot = np.column_stack([closing, np.cross(up, closing), up])
+    orn = quaternion_of(palm_rot)
+    at = tip_at + up * grip.tip_offset()
+    above = at + up * 0.15
+    grip.teleport(above.tolist(), 0.0, w_open, orn=orn)
+    for _ in range(20):
+        p.stepSimulation()
+    grip.move(above, at, 0.6)
+    if log is not None:
+        log["stopped_above_m"] = float(np.dot(np.asarray(p.getBasePositionAndOrientation(grip.body)[0]) - at, up))
+    grip.hold_fingers(max(min(w_close, w_open), 0.0), force=FINGER_FORCE)
+    for _ in range(int(0.6 * HZ)):
+        p.stepSimulation()
+    if log is not None:
+        log["closed_on"] = sorted(grip.contacts() & set(bodies))
+        log["gap_m"] = pad_gap(grip)
+    start_z = {b: p.getBasePositionAndOrientation(b)[0][2] for b in bodies}
+    grip.move(at, at + np.array([0.0, 0.0, 0.15]), 1.0)
     for _ in range(HZ):
         p.stepSimulation()
     held = grip.contacts()
