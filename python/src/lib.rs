@@ -295,38 +295,101 @@ impl Detector {
         };
         let engine: &mut Engine = &mut guard;
         let (backend, adapter) = (self.backend, self.adapter.as_str());
-        let (json, labels, mask_thresh, d) = py
+        let (labels, mask_thresh, d) = py
             .allow_threads(|| {
                 on_pool(self.pool.as_ref(), || {
                     let d = engine.detect(&frame, camera, extrinsic)?;
                     let opts = engine.options();
-                    let json = ssgd::output::detections_json(&d, &opts.pose, backend, adapter, w, h).to_string();
                     let labels = ssgd::output::label_image(&d.objects, w, h, opts.seg.mask_thresh);
-                    Ok((json, labels, opts.seg.mask_thresh, d))
+                    Ok((labels, opts.seg.mask_thresh, d))
                 })
             })
             .map_err(py_err)?;
         let labels = labels.into_pyarray(py).reshape([h, w])?.unbind();
-        Ok(NativeDetections { json, labels, frame, detections: d, mask_thresh })
+        let pose = engine.options().pose.clone();
+        Ok(NativeDetections { labels, frame, detections: d, mask_thresh, pose, backend, adapter: adapter.to_string() })
     }
 }
 
-/// A detection result: its JSON, its label image, and what drawing its overlay takes.
+/// A detection result: its grasps as arrays, its label image, its JSON on demand, and what
+/// drawing its overlay takes.
 #[pyclass(module = "ssgd._ssgd")]
 struct NativeDetections {
-    json: String,
     labels: Py<PyArray2<u16>>,
     frame: RgbdFrame,
     detections: Detections,
     mask_thresh: f32,
+    pose: ssgd::pipeline::PoseOptions,
+    backend: &'static str,
+    adapter: String,
+}
+
+/// `rows` of `N` values each as an (len, N) array (N = 1: a flat array).
+fn rows<'py, T: numpy::Element, const N: usize>(py: Python<'py>, rows: Vec<[T; N]>) -> PyResult<Bound<'py, PyAny>> {
+    let n = rows.len();
+    let flat: Vec<T> = rows.into_iter().flatten().collect();
+    Ok(if N == 1 { flat.into_pyarray(py).into_any() } else { flat.into_pyarray(py).reshape([n, N])?.into_any() })
 }
 
 #[pymethods]
 impl NativeDetections {
-    /// The result as the CLI's JSON text.
+    /// The result as the CLI's JSON text (made on each call).
     #[getter]
-    fn json(&self) -> &str {
-        &self.json
+    fn json(&self) -> String {
+        let (w, h) = (self.frame.width, self.frame.height);
+        ssgd::output::detections_json(&self.detections, &self.pose, self.backend, &self.adapter, w, h).to_string()
+    }
+
+    /// The grasps, highest first, as arrays of N rows (each field of the JSON's grasps: f64 for
+    /// metres and radians of the poses, f32 for the image grasp and the scores, as computed).
+    fn grasp_arrays<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let (d, g) = (&self.detections, &self.detections.grasps);
+        let out = PyDict::new(py);
+        let depth_from = d.objects.len() - d.depth_objects;
+        out.set_item("object", rows(py, g.iter().map(|g| [g.object as i64]).collect())?)?;
+        out.set_item(
+            "source",
+            g.iter().map(|g| if g.object >= depth_from { "depth" } else { "segmentation" }).collect::<Vec<_>>(),
+        )?;
+        out.set_item("score", rows(py, g.iter().map(|g| [g.score]).collect())?)?;
+        out.set_item("bbox", rows(py, g.iter().map(|g| g.bbox).collect())?)?;
+        out.set_item("mask_area", rows(py, g.iter().map(|g| [g.mask_area as i64]).collect())?)?;
+        out.set_item("pixel", rows(py, g.iter().map(|g| [g.image.x, g.image.y]).collect())?)?;
+        out.set_item("angle_rad", rows(py, g.iter().map(|g| [g.image.angle]).collect())?)?;
+        out.set_item("width_open_px", rows(py, g.iter().map(|g| [g.image.width_open]).collect())?)?;
+        out.set_item("width_close_px", rows(py, g.iter().map(|g| [g.image.width_close]).collect())?)?;
+        out.set_item("quality", rows(py, g.iter().map(|g| [g.image.quality]).collect())?)?;
+        out.set_item("camera_xyz_m", rows(py, g.iter().map(|g| g.camera_xyz_m).collect())?)?;
+        out.set_item("robot_xyz_m", rows(py, g.iter().map(|g| g.robot_xyz_m).collect())?)?;
+        out.set_item("robot_yaw_rad", rows(py, g.iter().map(|g| [g.robot_yaw_rad]).collect())?)?;
+        out.set_item("width_open_m", rows(py, g.iter().map(|g| [g.width_open_m]).collect())?)?;
+        out.set_item("width_close_m", rows(py, g.iter().map(|g| [g.width_close_m]).collect())?)?;
+        out.set_item("camera_position_m", rows(py, g.iter().map(|g| g.camera_pose.position_m).collect())?)?;
+        out.set_item("camera_quaternion_xyzw", rows(py, g.iter().map(|g| g.camera_pose.quaternion_xyzw).collect())?)?;
+        out.set_item("robot_position_m", rows(py, g.iter().map(|g| g.robot_pose.position_m).collect())?)?;
+        out.set_item("robot_quaternion_xyzw", rows(py, g.iter().map(|g| g.robot_pose.quaternion_xyzw).collect())?)?;
+        out.set_item("pre_grasp_camera_xyz_m", rows(py, g.iter().map(|g| g.pre_grasp_camera_xyz_m).collect())?)?;
+        out.set_item("pre_grasp_robot_xyz_m", rows(py, g.iter().map(|g| g.pre_grasp_robot_xyz_m).collect())?)?;
+        Ok(out)
+    }
+
+    /// The objects (detections kept and depth objects): boxes (K, 4) f32 `[x1, y1, x2, y2]`
+    /// pixels and scores (K,) f32 (0 for a depth object).
+    fn objects<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let o = &self.detections.objects;
+        Ok((rows(py, o.iter().map(|d| d.bbox).collect())?, rows(py, o.iter().map(|d| [d.score]).collect())?))
+    }
+
+    /// Milliseconds per stage, in the order they ran.
+    #[getter]
+    fn timings_ms(&self) -> Vec<(String, f64)> {
+        self.detections.timings_ms.clone()
+    }
+
+    /// The poses' frame names and the pre-grasp standoff (metres).
+    #[getter]
+    fn pose_frames(&self) -> (String, String, f64) {
+        (self.pose.camera_frame_id.clone(), self.pose.robot_frame_id.clone(), self.pose.approach_offset_m)
     }
 
     /// The H x W uint16 instance image.

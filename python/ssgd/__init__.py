@@ -92,10 +92,6 @@ class Pose:
         """The pose as a 4 x 4 homogeneous matrix (gripper frame to ``frame_id``)."""
         return np.array(matrix_from_translation_quaternion(self.position, self.quaternion_xyzw))
 
-    @classmethod
-    def _from_json(cls, v: Dict[str, Any]) -> "Pose":
-        return cls(v["frame_id"], np.array(v["position_m"]), np.array(v["quaternion_xyzw"]))
-
 
 @dataclass(frozen=True, eq=False)  # numpy fields: compare to_dict() entries or use np.allclose
 class Grasp:
@@ -131,50 +127,90 @@ class Grasp:
     pre_grasp_robot_xyz_m: np.ndarray
 
     @classmethod
-    def _from_json(cls, g: Dict[str, Any]) -> "Grasp":
-        a = np.array
+    def _from_arrays(cls, a: Dict[str, Any], i: int, frames: Tuple[str, str, float]) -> "Grasp":
+        """Row ``i`` of :attr:`Detections.arrays`."""
+        camera_frame, robot_frame, offset = frames
         return cls(
-            object=g["object"],
-            source=g["source"],
-            score=g["score"],
-            bbox=a(g["bbox"]),
-            mask_area=g["mask_area"],
-            pixel=a([g["pixel"]["x"], g["pixel"]["y"]]),
-            angle_rad=g["angle_rad"],
-            width_open_px=g["width_open_px"],
-            width_close_px=g["width_close_px"],
-            quality=g["quality"],
-            camera_xyz_m=a(g["camera_xyz_m"]),
-            robot_xyz_m=a(g["robot_xyz_m"]),
-            robot_yaw_rad=g["robot_yaw_rad"],
-            width_open_m=g["width_open_m"],
-            width_close_m=g["width_close_m"],
-            camera_pose=Pose._from_json(g["pose"]["camera"]),
-            robot_pose=Pose._from_json(g["pose"]["robot"]),
-            approach_offset_m=g["pre_grasp"]["approach_offset_m"],
-            pre_grasp_camera_xyz_m=a(g["pre_grasp"]["camera_xyz_m"]),
-            pre_grasp_robot_xyz_m=a(g["pre_grasp"]["robot_xyz_m"]),
+            object=int(a["object"][i]),
+            source=a["source"][i],
+            score=float(a["score"][i]),
+            bbox=a["bbox"][i].copy(),
+            mask_area=int(a["mask_area"][i]),
+            pixel=a["pixel"][i].copy(),
+            angle_rad=float(a["angle_rad"][i]),
+            width_open_px=float(a["width_open_px"][i]),
+            width_close_px=float(a["width_close_px"][i]),
+            quality=float(a["quality"][i]),
+            camera_xyz_m=a["camera_xyz_m"][i].copy(),
+            robot_xyz_m=a["robot_xyz_m"][i].copy(),
+            robot_yaw_rad=float(a["robot_yaw_rad"][i]),
+            width_open_m=float(a["width_open_m"][i]),
+            width_close_m=float(a["width_close_m"][i]),
+            camera_pose=Pose(camera_frame, a["camera_position_m"][i].copy(), a["camera_quaternion_xyzw"][i].copy()),
+            robot_pose=Pose(robot_frame, a["robot_position_m"][i].copy(), a["robot_quaternion_xyzw"][i].copy()),
+            approach_offset_m=offset,
+            pre_grasp_camera_xyz_m=a["pre_grasp_camera_xyz_m"][i].copy(),
+            pre_grasp_robot_xyz_m=a["pre_grasp_robot_xyz_m"][i].copy(),
         )
 
 
 class Detections:
-    """What :meth:`Detector.detect` returns: the grasps (highest object first), the instance label
-    image, and the whole result as the CLI's JSON (:meth:`to_dict`)."""
+    """What :meth:`Detector.detect` returns: the grasps (highest object first) as numpy arrays
+    and as :class:`Grasp` objects, the objects' boxes, the instance label image, and the whole
+    result as the CLI's JSON (:meth:`to_dict`, made only when asked for).
+
+    The arrays cross from the engine as they are computed: f64 for the poses' metres and radians,
+    f32 for the image grasp (pixels, angle, quality) and the scores; ``to_dict()``'s JSON writes
+    the f32 values in their shortest decimal form."""
 
     grasps: List[Grasp]
+    arrays: Dict[str, Any]
+    """Every field of the JSON's grasps as an array of N rows (N = the number of grasps):
+    ``object`` (N,), ``source`` (a list), ``score``, ``bbox`` (N, 4), ``mask_area``, ``pixel``
+    (N, 2), ``angle_rad``, ``width_open_px``, ``width_close_px``, ``quality``, ``camera_xyz_m``
+    (N, 3), ``robot_xyz_m`` (N, 3), ``robot_yaw_rad``, ``width_open_m``, ``width_close_m``,
+    ``camera_position_m`` / ``robot_position_m`` (N, 3), ``camera_quaternion_xyzw`` /
+    ``robot_quaternion_xyzw`` (N, 4), ``pre_grasp_camera_xyz_m`` / ``pre_grasp_robot_xyz_m`` (N, 3)."""
+    boxes: np.ndarray
+    """(K, 4) f32: every object's box ``[x1, y1, x2, y2]``, pixels (K objects: the detections kept
+    and the depth's objects; :attr:`Grasp.object` indexes them)."""
+    scores: np.ndarray
+    """(K,) f32: every object's segmentation score (0 for a depth object)."""
     labels: np.ndarray
     """H x W uint16: 0 background, ``k + 1`` the pixels of object ``k``."""
     timings_ms: Dict[str, float]
 
     def __init__(self, native: Any):
         self._native = native
-        self._dict: Dict[str, Any] = json.loads(native.json)
-        self.grasps = [Grasp._from_json(g) for g in self._dict["grasps"]]
+        self.arrays = native.grasp_arrays()
+        frames = native.pose_frames
+        self.grasps = [Grasp._from_arrays(self.arrays, i, frames) for i in range(len(self.arrays["object"]))]
+        self.boxes, self.scores = native.objects()
         self.labels = native.labels
-        self.timings_ms = dict(self._dict["timings_ms"])
+        self.timings_ms = dict(native.timings_ms)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 3): each grasp's position in the robot frame, metres (the fingertip centre)."""
+        return self.arrays["robot_position_m"]
+
+    @property
+    def quaternions(self) -> np.ndarray:
+        """(N, 4): each grasp's orientation in the robot frame, unit ``(x, y, z, w)``, ``w >= 0``."""
+        return self.arrays["robot_quaternion_xyzw"]
+
+    @property
+    def widths(self) -> np.ndarray:
+        """(N,): each grasp's opening width, metres (the closing width: ``arrays["width_close_m"]``)."""
+        return self.arrays["width_open_m"]
+
+    @property
+    def qualities(self) -> np.ndarray:
+        """(N,) f32: each grasp's predicted quality."""
+        return self.arrays["quality"]
 
     def to_dict(self) -> Dict[str, Any]:
-        """The result as ``ssgd detect`` writes it (a fresh copy)."""
+        """The result as ``ssgd detect`` writes it (made on each call)."""
         return json.loads(self._native.json)
 
     def overlay(self) -> np.ndarray:
@@ -190,7 +226,7 @@ class Detections:
         return len(self.grasps)
 
     def __repr__(self) -> str:
-        return f"Detections({len(self.grasps)} grasps, {self._dict['objects_detected']} objects)"
+        return f"Detections({len(self.grasps)} grasps, {len(self.boxes)} objects)"
 
 
 def _rgb_array(rgb: Any) -> np.ndarray:

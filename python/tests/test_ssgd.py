@@ -74,6 +74,27 @@ def test_grasps_labels_and_overlay(tmp_path, frame, detector):
     assert (tmp_path / "o.png").stat().st_size > 1000
 
 
+def test_the_arrays_are_the_jsons(frame, detector):
+    rgb, depth, K = frame
+    r = detector.detect(rgb, depth, K)
+    d = r.to_dict()
+    n = len(d["grasps"])
+    assert r.positions.shape == (n, 3) and r.quaternions.shape == (n, 4) and r.widths.shape == (n,)
+    assert r.boxes.shape == (d["objects_detected"], 4) and r.scores.shape == (d["objects_detected"],)
+    # f64 fields round-trip the JSON exactly; f32 ones to the f32's shortest decimal form.
+    exact = lambda key: np.array([g[key] for g in d["grasps"]])  # noqa: E731
+    assert np.array_equal(r.arrays["robot_xyz_m"], exact("robot_xyz_m"))
+    assert np.array_equal(r.positions, np.array([g["pose"]["robot"]["position_m"] for g in d["grasps"]]))
+    assert np.array_equal(r.quaternions, np.array([g["pose"]["robot"]["quaternion_xyzw"] for g in d["grasps"]]))
+    assert np.array_equal(r.widths, exact("width_open_m"))
+    assert r.qualities.dtype == np.float32
+    assert np.array_equal(r.qualities, exact("quality").astype(np.float32))
+    assert np.array_equal(r.arrays["pixel"], np.array([[g["pixel"]["x"], g["pixel"]["y"]] for g in d["grasps"]], np.float32))
+    assert [g.object for g in r.grasps] == [g["object"] for g in d["grasps"]]
+    assert [g.source for g in r.grasps] == [g["source"] for g in d["grasps"]]
+    assert set(r.timings_ms) == set(d["timings_ms"]) and list(r.timings_ms)[-1] == "total", "in the order the stages ran"
+
+
 def rotation(q):
     x, y, z, w = q
     return np.array([
