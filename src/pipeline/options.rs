@@ -203,7 +203,8 @@ mod tests {
     #[test]
     fn the_defaults_pass_and_every_bad_option_is_refused_with_the_clis_message() {
         DetectorOptions::default().validate().unwrap();
-        let cases: [(fn(&mut DetectorOptions), &str); 14] = [
+        type Edit = fn(&mut DetectorOptions);
+        let cases: [(Edit, &str); 14] = [
             (|o| o.lambda = 1.5, "--lambda 1.5 must be in (0, 1]"),
             (|o| o.lambda = f32::NAN, "--lambda NaN must be in (0, 1]"),
             (|o| o.crop_size = 0, "--crop-size 0"),
