@@ -5,13 +5,16 @@
 # written again (the same seed, the same scenes), its generator's output in data/NAME.log; each
 # new one gets provenance.json (tools/provenance.py).
 #
-#   bash tools/scenes/make_data.sh [eval] [cameras] [labels] [grasp-train] [grasp-train-c04]    # default: eval labels
+#   bash tools/scenes/make_data.sh [eval] [cameras] [stack] [labels] [grasp-train] [grasp-train-c04]    # default: eval labels
 #
 #   eval         the test split and the five validation splits (data/test, data/val, data/real_val,
 #                data/val2, data/real_val2, data/real_val3), about 6 minutes on one core
 #   cameras      validation splits of other cameras (data/real_val_hd: a RealSense at 1280 x 720,
 #                data/real_val_wide: a wide-angle 1280 x 720 camera, data/real_val_kinect: 640 x 480
 #                with fx 520-580), about 6 minutes
+#   stack        stacked real-style scenes (objects set down on others): the validation split
+#                data/real_val_stack (40) and the training folders data/real_train_stack (300) and
+#                data/train_top_all (150 top-down piles on tables of every colour), about 8 minutes
 #   labels       the executed grasp labels, unpacked from tools/scenes/assets/grasp_labels.tar.gz
 #                into data/grasp_labels (fingers closed fully) and from grasp_labels_c04.tar.gz into
 #                data/grasp_labels_c04 (fingers closed to 0.4 x the opening, as the cascade's
@@ -60,6 +63,12 @@ for part in "${parts[@]}"; do
         make_split data/real_val_wide 40 --style real --split test --seed 7700 --resolution 1280x720 --focal 600 640
         make_split data/real_val_kinect 40 --style real --split test --seed 7800 --focal 520 580
         ;;
+    stack)
+        S=(--style real --stack-prob 0.6 --touch-prob 0.3 --thin-prob 0.2)
+        make_split data/real_val_stack 40 --split test --seed 7230 "${S[@]}"
+        make_split data/real_train_stack 300 --split train --seed 7420 "${S[@]}"
+        make_split data/train_top_all 150 --split train --seed 5010 --table-colours all
+        ;;
     labels)
         mkdir -p data
         for cache in grasp_labels grasp_labels_c04; do
@@ -81,7 +90,7 @@ for part in "${parts[@]}"; do
         make_split data/test_exec_c04 40 --split test --seed 8100 "${L[@]}"
         ;;
     *)
-        echo "make_data: unknown part '$part' (eval, cameras, labels, grasp-train, grasp-train-c04)" >&2
+        echo "make_data: unknown part '$part' (eval, cameras, stack, labels, grasp-train, grasp-train-c04)" >&2
         exit 2
         ;;
     esac
