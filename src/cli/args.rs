@@ -311,7 +311,7 @@ impl WorkspaceArgs {
 pub struct PoseArgs {
     /// Along which direction the gripper approaches: "table", against the support plane's normal
     /// (straight down onto the table from any camera; the fingers' line parallel to the table;
-    /// the grasp point the finger reach below the object's top over the grasp pixel; the
+    /// the grasp point the finger reach below the object's top at its middle along the view; the
     /// camera's axis where no plane is found, as the JSON's "approach" says), or "camera", along
     /// the camera's optical axis from the grasp pixel's surface point.
     #[arg(long, default_value = "table", value_parser = approach_of)]

@@ -119,10 +119,12 @@ impl Approach {
 }
 
 /// The grasp point of a table approach: on the support's normal through `surface` (the point seen
-/// at the grasp pixel, camera frame), `reach` metres below the highest of the object's `points`
-/// whose feet lie within `radius` metres of `surface`'s foot (the top of the object there, which
-/// an oblique camera may see only from the side), and no lower than half that height. The plane
-/// is `up · p + offset = 0`, `up` its unit normal towards the camera.
+/// at the grasp pixel, or its middle along the view: [`centred_along_view`]; camera frame),
+/// `reach` metres below the object's top there: the median height of `surface` and of the
+/// object's `points` whose feet lie within `radius` metres of its foot (the highest of them took
+/// the fingers no deeper than the reach below a rim or a crest, where they slipped), and no lower
+/// than half that height. The plane is `up · p + offset = 0`, `up` its unit normal towards the
+/// camera.
 pub fn point_below_top(
     surface: &Point3<f64>,
     points: impl IntoIterator<Item = Point3<f64>>,
@@ -133,15 +135,62 @@ pub fn point_below_top(
 ) -> Point3<f64> {
     let height = |p: &Point3<f64>| up.dot(&p.coords) + offset;
     let foot = surface - up * height(surface);
-    let top = points
+    let mut heights: Vec<f64> = points
         .into_iter()
         .filter(|p| {
             let d = p - up * height(p) - foot;
             d.norm_squared() <= radius * radius
         })
         .map(|p| height(&p))
-        .fold(height(surface), f64::max);
+        .chain([height(surface)])
+        .collect();
+    heights.sort_by(f64::total_cmp);
+    let top = heights[heights.len() / 2];
     foot + up * (top - reach).max(0.5 * top)
+}
+
+/// Least number of an object's points between the fingers that place its middle
+/// ([`centred_along_view`]).
+const MIN_CENTRING_POINTS: usize = 8;
+
+/// Least share of the viewing ray that lies along the table for the view to count as oblique
+/// ([`centred_along_view`]): about 15 degrees off the normal.
+const MIN_OBLIQUE_SHARE: f64 = 0.25;
+
+/// `surface` (the point an oblique camera sees at the grasp pixel, camera frame: on the object's
+/// near side) moved along the table, in the viewing ray's direction projected onto the plane, to
+/// the middle of the object's `points` that lie between the fingers (within `half_span` metres
+/// of the grasp line along the unit closing axis `closing`) and at least `min_height` above the
+/// plane (not the mask's spill onto the table); the 5th and 95th percentiles of their extent
+/// along that direction bound the middle. Unchanged where the camera looks nearly along the
+/// normal ([`MIN_OBLIQUE_SHARE`]) or fewer than [`MIN_CENTRING_POINTS`] points qualify. The plane is
+/// `up · p + offset = 0`, `up` its unit normal towards the camera.
+pub fn centred_along_view(
+    surface: &Point3<f64>,
+    points: &[Point3<f64>],
+    up: &Vector3<f64>,
+    offset: f64,
+    closing: &Vector3<f64>,
+    half_span: f64,
+    min_height: f64,
+) -> Point3<f64> {
+    let ray = surface.coords.normalize();
+    let along = ray - up * ray.dot(up);
+    if along.norm() < MIN_OBLIQUE_SHARE {
+        return *surface;
+    }
+    let view = along.normalize();
+    let mut s: Vec<f64> = points
+        .iter()
+        .filter(|q| up.dot(&q.coords) + offset >= min_height && closing.dot(&(*q - surface)).abs() <= half_span)
+        .map(|q| view.dot(&(q - surface)))
+        .collect();
+    if s.len() < MIN_CENTRING_POINTS {
+        return *surface;
+    }
+    s.sort_by(f64::total_cmp);
+    let at = |f: f64| s[((s.len() - 1) as f64 * f).round() as usize];
+    surface + view * (0.5 * (at(0.05) + at(0.95)))
 }
 
 #[cfg(test)]
@@ -247,9 +296,44 @@ mod tests {
         let far = Point3::new(0.2, 0.0, 0.85);
         let g = point_below_top(&side, top.iter().copied().chain([far]), &up, 1.0, 0.02, 0.015);
         assert!((g - Point3::new(0.0, 0.0, 0.96)).norm() < 1e-12, "2 cm below the 6 cm top, not the far 15 cm: {g}");
+        // A crest (one point 2 cm above the top face) does not lift the grasp: the median does.
+        let crest = Point3::new(0.008, 0.0, 0.92);
+        let g = point_below_top(&side, top.iter().copied().chain([crest]), &up, 1.0, 0.02, 0.015);
+        assert!((g - Point3::new(0.0, 0.0, 0.96)).norm() < 1e-12, "below the top face, not the crest: {g}");
         // A 2 cm tall object: half its height, not the table.
         let low = Point3::new(0.0, 0.0, 0.98);
         let g = point_below_top(&low, [low], &up, 1.0, 0.02, 0.015);
         assert!((g.z - 0.99).abs() < 1e-12);
+    }
+
+    #[test]
+    fn an_oblique_views_grasp_point_moves_to_the_middle_of_the_object_along_the_view() {
+        // A table 0.7 m below a camera looking 45 degrees down (camera frame: the table's normal
+        // towards the camera is up); a box 60 mm deep along the view, 40 mm high, its near top
+        // edge seen at the grasp pixel.
+        let e = std::f64::consts::FRAC_PI_4;
+        let up = Vector3::new(0.0, -e.cos(), -e.sin());
+        let view = Vector3::new(0.0, e.sin(), -e.cos()); // along the table, in the plane of the view
+        let centre = Point3::new(0.0, 0.0, 0.7);
+        let offset = -up.dot(&centre.coords); // the table through `centre`
+        let closing = Vector3::new(1.0, 0.0, 0.0);
+        let mut points = Vec::new();
+        for i in 0..=30 {
+            for j in -10..=10 {
+                // The top face, 40 mm up, from the near edge (-30 mm) to the far edge (+30 mm).
+                let along = -0.03 + 0.002 * i as f64;
+                points.push(centre + up * 0.04 + view * along + closing * (0.002 * j as f64));
+            }
+        }
+        let near_edge = centre + up * 0.04 + view * -0.03;
+        let p = centred_along_view(&near_edge, &points, &up, offset, &closing, 0.03, 0.012);
+        let moved = p - near_edge;
+        assert!((view.dot(&moved) - 0.03).abs() < 0.002, "to the middle along the view: {moved:?}");
+        assert!(closing.dot(&moved).abs() < 1e-9 && up.dot(&moved).abs() < 1e-9, "along the view only");
+        // Straight down, or with too few points, it stays.
+        let top_down = Vector3::new(0.0, 0.0, -1.0);
+        let o = -top_down.dot(&centre.coords);
+        assert_eq!(centred_along_view(&near_edge, &points, &top_down, o, &closing, 0.03, 0.012), near_edge);
+        assert_eq!(centred_along_view(&near_edge, &points[..5], &up, offset, &closing, 0.03, 0.012), near_edge);
     }
 }

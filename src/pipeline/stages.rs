@@ -12,7 +12,7 @@ use crate::frame::{has_depth, RgbdFrame};
 use crate::grasp::decode::object_grasp;
 use crate::grasp::input::crops_tensor;
 use crate::grasp::opening;
-use crate::grasp::pose::{point_below_top, Approach, Pose};
+use crate::grasp::pose::{centred_along_view, point_below_top, Approach, Pose};
 use crate::grasp::ImageGrasp;
 use crate::models::segmentation::Detection;
 use crate::workspace::{Dropped, Relief, SupportPlane, SurfaceFit, Verdict, WorkspaceBox};
@@ -507,13 +507,21 @@ impl<B: Backend> Detector<B> {
         let g = self.fitted_opening(d, g, raw, z, metres_per_px, w, h);
         let (pc, camera_pose) = match table {
             Some(plane) => {
-                // The object's points within its box, for its top over the grasp point.
-                let points = box_pixels(d, w, h, 1)
+                // The object's points within its box: its middle between the fingers along the
+                // view (an oblique camera sees the grasp pixel on its near side), then its top there.
+                let points: Vec<Point3<f64>> = box_pixels(d, w, h, 1)
                     .filter(|&(x, y)| d.mask_prob[y * w + x] > self.opts.seg.mask_thresh && has_depth(raw[y * w + x]))
-                    .map(|(x, y)| intr.deproject(x as f64, y as f64, raw[y * w + x] as f64));
+                    .map(|(x, y)| intr.deproject(x as f64, y as f64, raw[y * w + x] as f64))
+                    .collect();
+                let closing =
+                    Pose::on_table(&surface, g.angle as f64, intr, &plane.normal).axes().column(1).into_owned();
+                let half_span = 0.5 * g.width_open as f64 * metres_per_px;
+                let min_height = self.opts.workspace.min_height_m;
+                let (up, offset) = (&plane.normal, plane.offset);
+                let middle = centred_along_view(&surface, &points, up, offset, &closing, half_span, min_height);
                 let reach = self.opts.pose.finger_reach_m;
-                let pc = point_below_top(&surface, points, &plane.normal, plane.offset, reach, TOP_RADIUS_M);
-                (pc, Pose::on_table(&pc, g.angle as f64, intr, &plane.normal))
+                let pc = point_below_top(&middle, points, up, offset, reach, TOP_RADIUS_M);
+                (pc, Pose::on_table(&pc, g.angle as f64, intr, up))
             }
             None => (surface, Pose::in_camera(&surface, g.angle as f64, intr)),
         };
