@@ -151,11 +151,11 @@ pub fn point_below_top(
 
 /// Least number of an object's points between the fingers that place its middle
 /// ([`centred_along_view`]).
-const MIN_CENTRING_POINTS: usize = 8;
+pub const MIN_CENTRING_POINTS: usize = 8;
 
 /// Least share of the viewing ray that lies along the table for the view to count as oblique
 /// ([`centred_along_view`]): about 15 degrees off the normal.
-const MIN_OBLIQUE_SHARE: f64 = 0.25;
+pub const MIN_OBLIQUE_SHARE: f64 = 0.25;
 
 /// `surface` (the point an oblique camera sees at the grasp pixel, camera frame: on the object's
 /// near side) moved along the table, in the viewing ray's direction projected onto the plane, to
