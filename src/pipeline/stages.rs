@@ -506,23 +506,7 @@ impl<B: Backend> Detector<B> {
         let metres_per_px = z * ((ct / intr.fx).powi(2) + (st / intr.fy).powi(2)).sqrt();
         let g = self.fitted_opening(d, g, raw, z, metres_per_px, w, h);
         let (pc, camera_pose) = match table {
-            Some(plane) => {
-                // The object's points within its box: its middle between the fingers along the
-                // view (an oblique camera sees the grasp pixel on its near side), then its top there.
-                let points: Vec<Point3<f64>> = box_pixels(d, w, h, 1)
-                    .filter(|&(x, y)| d.mask_prob[y * w + x] > self.opts.seg.mask_thresh && has_depth(raw[y * w + x]))
-                    .map(|(x, y)| intr.deproject(x as f64, y as f64, raw[y * w + x] as f64))
-                    .collect();
-                let closing =
-                    Pose::on_table(&surface, g.angle as f64, intr, &plane.normal).axes().column(1).into_owned();
-                let half_span = 0.5 * g.width_open as f64 * metres_per_px;
-                let min_height = self.opts.workspace.min_height_m;
-                let (up, offset) = (&plane.normal, plane.offset);
-                let middle = centred_along_view(&surface, &points, up, offset, &closing, half_span, min_height);
-                let reach = self.opts.pose.finger_reach_m;
-                let pc = point_below_top(&middle, points, up, offset, reach, TOP_RADIUS_M);
-                (pc, Pose::on_table(&pc, g.angle as f64, intr, up))
-            }
+            Some(plane) => self.on_table(d, &g, &surface, intr, raw, metres_per_px, plane),
             None => (surface, Pose::in_camera(&surface, g.angle as f64, intr)),
         };
         let pr = self.opts.extrinsic.point(&pc);
@@ -552,6 +536,35 @@ impl<B: Backend> Detector<B> {
             robot_pose,
             image: g,
         }
+    }
+
+    /// The grasp point and pose of a table approach against `plane`: from `surface` (seen at the
+    /// grasp pixel) to the object's middle between the fingers along the view, then the finger
+    /// reach below its top there ([`centred_along_view`], [`point_below_top`]); camera frame.
+    #[allow(clippy::too_many_arguments)]
+    fn on_table(
+        &self,
+        d: &Detection,
+        g: &ImageGrasp,
+        surface: &Point3<f64>,
+        intr: &Intrinsics,
+        raw: &[f32],
+        metres_per_px: f64,
+        plane: &SupportPlane,
+    ) -> (Point3<f64>, Pose) {
+        let (w, h) = (intr.width, intr.height);
+        // The object's points within its box.
+        let points: Vec<Point3<f64>> = box_pixels(d, w, h, 1)
+            .filter(|&(x, y)| d.mask_prob[y * w + x] > self.opts.seg.mask_thresh && has_depth(raw[y * w + x]))
+            .map(|(x, y)| intr.deproject(x as f64, y as f64, raw[y * w + x] as f64))
+            .collect();
+        let (up, offset, angle) = (&plane.normal, plane.offset, g.angle as f64);
+        let closing = Pose::on_table(surface, angle, intr, up).axes().column(1).into_owned();
+        let half_span = 0.5 * g.width_open as f64 * metres_per_px;
+        let middle =
+            centred_along_view(surface, &points, up, offset, &closing, half_span, self.opts.workspace.min_height_m);
+        let pc = point_below_top(&middle, points, up, offset, self.opts.pose.finger_reach_m, TOP_RADIUS_M);
+        (pc, Pose::on_table(&pc, angle, intr, up))
     }
 
     /// `g`'s opening narrowed, where its closing width would not reach the object, to one that
