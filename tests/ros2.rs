@@ -75,6 +75,30 @@ fn images(stamp: Time) -> (Image, Image, CameraInfo) {
     (colour, depth, info)
 }
 
+/// The camera's pose in base_link (`T_XYZ`, `t_quaternion`) as a `/tf_static` message.
+fn camera_tf() -> TfMessage {
+    let q = t_quaternion();
+    TfMessage {
+        transforms: vec![TransformStamped {
+            header: Header { frame_id: "base_link".into(), ..Default::default() },
+            child_frame_id: "camera_color_optical_frame".into(),
+            transform: Transform {
+                translation: Vector3 { x: T_XYZ[0], y: T_XYZ[1], z: T_XYZ[2] },
+                rotation: Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] },
+            },
+        }],
+    }
+}
+
+/// Frame `k` of a bag: the example stamped k + 1 s, its depth 10 ms after the colour (within the
+/// 50 ms that pairs them).
+fn bag_frame(k: usize) -> (Image, Image, CameraInfo) {
+    let (c, d, i) = images(Time { sec: k as i32 + 1, nanosec: 0 });
+    let d =
+        Image { header: Header { stamp: Time { sec: k as i32 + 1, nanosec: 10_000_000 }, ..d.header.clone() }, ..d };
+    (c, d, i)
+}
+
 /// `ssgd detect` on the example with the same camera pose, as the reference.
 fn detect_reference() -> Value {
     let q = t_quaternion();
@@ -161,17 +185,7 @@ fn session(extra: usize) -> Vec<f64> {
     let tf_p = node.create_publisher::<TfMessage>(&tf_t, None).unwrap();
     let grasps_s = node.create_subscription::<GraspArray>(&grasps_t, None).unwrap();
     let poses_s = node.create_subscription::<PoseArray>(&poses_t, None).unwrap();
-    let q = t_quaternion();
-    let tf = TfMessage {
-        transforms: vec![TransformStamped {
-            header: Header { frame_id: "base_link".into(), ..Default::default() },
-            child_frame_id: "camera_color_optical_frame".into(),
-            transform: Transform {
-                translation: Vector3 { x: T_XYZ[0], y: T_XYZ[1], z: T_XYZ[2] },
-                rotation: Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] },
-            },
-        }],
-    };
+    let tf = camera_tf();
     tf_p.publish(tf).unwrap();
 
     // Publishes `frame` every 200 ms until `done` holds (or `limit` passes); true when it held.
@@ -328,28 +342,13 @@ fn write_bag(path: &Path, n: usize) {
         let h = mcap::records::MessageHeader { channel_id, sequence: 0, log_time: t, publish_time: t };
         w.write_to_known_channel(&h, &data).unwrap();
     };
-    let q = t_quaternion();
-    let tf = TfMessage {
-        transforms: vec![TransformStamped {
-            header: Header { frame_id: "base_link".into(), ..Default::default() },
-            child_frame_id: "camera_color_optical_frame".into(),
-            transform: Transform {
-                translation: Vector3 { x: T_XYZ[0], y: T_XYZ[1], z: T_XYZ[2] },
-                rotation: Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] },
-            },
-        }],
-    };
+    let tf = camera_tf();
     write(&mut w, tf_c, 1_000, to_cdr(&tf).unwrap());
     for k in 0..n {
         let t = (k as u64 + 1) * 1_000_000_000;
-        let (c, d, i) = images(Time { sec: k as i32 + 1, nanosec: 0 });
+        let (c, d, i) = bag_frame(k);
         write(&mut w, info_c, t, to_cdr(&i).unwrap());
         write(&mut w, colour_c, t + 1_000, to_cdr(&c).unwrap());
-        // The depth 10 ms after the colour, within the 50 ms that pairs them.
-        let d = Image {
-            header: Header { stamp: Time { sec: k as i32 + 1, nanosec: 10_000_000 }, ..d.header.clone() },
-            ..d
-        };
         write(&mut w, depth_c, t + 10_000_000, to_cdr(&d).unwrap());
     }
     w.finish().unwrap();
@@ -462,26 +461,12 @@ fn write_ros1_bag(path: &Path, n: usize) {
         ]);
         ros1_record(out, &[("op", &[7]), ("conn", &id.to_le_bytes()), ("topic", topic.as_bytes())], &data);
     };
-    let q = t_quaternion();
-    let tf = TfMessage {
-        transforms: vec![TransformStamped {
-            header: Header { frame_id: "base_link".into(), ..Default::default() },
-            child_frame_id: "camera_color_optical_frame".into(),
-            transform: Transform {
-                translation: Vector3 { x: T_XYZ[0], y: T_XYZ[1], z: T_XYZ[2] },
-                rotation: Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] },
-            },
-        }],
-    };
+    let tf = camera_tf();
     // Per chunk: (messages as (connection, time, bytes)).
     let mut chunks: Vec<Vec<(u32, u64, Vec<u8>)>> = Vec::new();
     for k in 0..n {
         let t = (k as u64 + 1) * 1_000_000_000;
-        let (c, d, i) = images(Time { sec: k as i32 + 1, nanosec: 0 });
-        let d = Image {
-            header: Header { stamp: Time { sec: k as i32 + 1, nanosec: 10_000_000 }, ..d.header.clone() },
-            ..d
-        };
+        let (c, d, i) = bag_frame(k);
         let mut chunk = Vec::new();
         if k == 0 {
             chunk.push((0, 1_000, ros1_tf(&tf)));
