@@ -93,11 +93,19 @@ def execute(grip, bodies, pose, log=None):
     above = [x, y, z_tip + tip + 0.15]
     at = [x, y, z_tip + tip]
     grip.teleport(above, yaw, w_open)
+    return _down_close_lift(grip, bodies, above, at, w_open, w_close, lambda palm: palm[2] - at[2], log)
+
+
+def _down_close_lift(grip, bodies, above, at, w_open, w_close, stopped_above, log):
+    """The trial's common part, the palm at `above`, turned and open to `w_open`: down to `at`,
+    a force-limited close no further than `w_close`, a lift of 15 cm straight up and a hold of
+    1 s; the lifted object or None. `stopped_above(palm)` is how far short of `at` the palm
+    stopped, for the `log`."""
     for _ in range(20):
         p.stepSimulation()
     grip.move(above, at, 0.6)
     if log is not None:
-        log["stopped_above_m"] = p.getBasePositionAndOrientation(grip.body)[0][2] - at[2]
+        log["stopped_above_m"] = float(stopped_above(np.asarray(p.getBasePositionAndOrientation(grip.body)[0])))
     # Force-limited close, no further than w_close.
     grip.hold_fingers(max(min(w_close, w_open), 0.0), force=FINGER_FORCE)
     for _ in range(int(0.6 * HZ)):
@@ -106,8 +114,7 @@ def execute(grip, bodies, pose, log=None):
         log["closed_on"] = sorted(grip.contacts() & set(bodies))
         log["gap_m"] = pad_gap(grip)
     start_z = {b: p.getBasePositionAndOrientation(b)[0][2] for b in bodies}
-    lifted = [at[0], at[1], at[2] + 0.15]
-    grip.move(at, lifted, 1.0)
+    grip.move(at, np.asarray(at, np.float64) + [0.0, 0.0, 0.15], 1.0)
     for _ in range(HZ):
         p.stepSimulation()
     held = grip.contacts()
@@ -156,23 +163,4 @@ def execute_pose(grip, bodies, pose, log=None):
     at = tip_at + up * grip.tip_offset()
     above = at + up * 0.15
     grip.teleport(above.tolist(), 0.0, w_open, orn=orn)
-    for _ in range(20):
-        p.stepSimulation()
-    grip.move(above, at, 0.6)
-    if log is not None:
-        log["stopped_above_m"] = float(np.dot(np.asarray(p.getBasePositionAndOrientation(grip.body)[0]) - at, up))
-    grip.hold_fingers(max(min(w_close, w_open), 0.0), force=FINGER_FORCE)
-    for _ in range(int(0.6 * HZ)):
-        p.stepSimulation()
-    if log is not None:
-        log["closed_on"] = sorted(grip.contacts() & set(bodies))
-        log["gap_m"] = pad_gap(grip)
-    start_z = {b: p.getBasePositionAndOrientation(b)[0][2] for b in bodies}
-    grip.move(at, at + np.array([0.0, 0.0, 0.15]), 1.0)
-    for _ in range(HZ):
-        p.stepSimulation()
-    held = grip.contacts()
-    got = [b for b in bodies if b in held and p.getBasePositionAndOrientation(b)[0][2] > start_z[b] + 0.08]
-    grip.hold_fingers(STROKE)
-    grip.park()
-    return got[0] if got else None
+    return _down_close_lift(grip, bodies, above, at, w_open, w_close, lambda palm: np.dot(palm - at, up), log)
