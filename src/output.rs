@@ -27,7 +27,7 @@ pub fn detections_json(d: &Detections, pose: &PoseOptions, backend: &str, adapte
         .map(|g| {
             json!({
                 "object": g.object,
-                "source": if g.object + d.depth_objects >= d.objects.len() { "depth" } else { "segmentation" },
+                "source": d.source_of(g.object),
                 "score": g.score,
                 "bbox": g.bbox,
                 "mask_area": g.mask_area,

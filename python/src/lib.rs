@@ -115,6 +115,15 @@ fn extrinsic(t: Option<PyReadonlyArray2<f64>>) -> PyResult<Extrinsic> {
     Extrinsic::from_rows(&std::array::from_fn(|i| std::array::from_fn(|j| t[[i, j]]))).map_err(py_err)
 }
 
+/// Whether `resize` (`"focal"` or `"size"`) resizes frames by the sizes alone.
+fn by_size(resize: &str) -> PyResult<bool> {
+    match resize {
+        "focal" => Ok(false),
+        "size" => Ok(true),
+        other => Err(PyValueError::new_err(format!("resize {other:?}: expected \"focal\" or \"size\""))),
+    }
+}
+
 /// One of `ssgd.Options`' fields (`key`, given as `v`) set on `o`; an unknown key is a
 /// TypeError, a value of the wrong type or form a ValueError (the ranges are checked by
 /// `DetectorOptions::validate`, with the CLI's messages).
@@ -126,12 +135,12 @@ fn set_option(o: &mut DetectorOptions, key: &str, v: &Bound<'_, PyAny>) -> PyRes
         "detections" => o.seg.detections_per_img = v.extract()?,
         "min_size" => o.seg.min_size = v.extract()?,
         "max_size" => o.seg.max_size = v.extract()?,
-        "resize" => match v.extract::<String>()?.as_str() {
-            "focal" => {}
-            // The sizes alone: the weights' focal lengths set aside, as the CLI's --resize size.
-            "size" => (o.seg.focal_px, o.crop_focal_px) = (None, None),
-            other => return Err(PyValueError::new_err(format!("resize {other:?}: expected \"focal\" or \"size\""))),
-        },
+        "resize" => {
+            if by_size(&v.extract::<String>()?)? {
+                // The sizes alone: the weights' focal lengths set aside, as the CLI's --resize size.
+                (o.seg.focal_px, o.crop_focal_px) = (None, None);
+            }
+        }
         "crop_size" => o.crop_size = v.extract()?,
         "lambda_" => o.lambda = v.extract()?,
         "duplicate_overlap" => o.duplicate_overlap = v.extract()?,
@@ -159,13 +168,9 @@ fn set_option(o: &mut DetectorOptions, key: &str, v: &Bound<'_, PyAny>) -> PyRes
         "camera_frame_id" => o.pose.camera_frame_id = v.extract()?,
         "robot_frame_id" => o.pose.robot_frame_id = v.extract()?,
         "approach" => {
-            o.pose.approach = match v.extract::<String>()?.as_str() {
-                "table" => Approach::Table,
-                "camera" => Approach::Camera,
-                other => {
-                    return Err(PyValueError::new_err(format!("approach {other:?}: expected \"table\" or \"camera\"")))
-                }
-            }
+            let name = v.extract::<String>()?;
+            o.pose.approach = Approach::from_name(&name)
+                .ok_or_else(|| PyValueError::new_err(format!("approach {name:?}: expected \"table\" or \"camera\"")))?
         }
         other => return Err(PyTypeError::new_err(format!("unknown option {other:?}"))),
     }
@@ -345,12 +350,8 @@ impl NativeDetections {
     fn grasp_arrays<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let (d, g) = (&self.detections, &self.detections.grasps);
         let out = PyDict::new(py);
-        let depth_from = d.objects.len() - d.depth_objects;
         out.set_item("object", rows(py, g.iter().map(|g| [g.object as i64]).collect())?)?;
-        out.set_item(
-            "source",
-            g.iter().map(|g| if g.object >= depth_from { "depth" } else { "segmentation" }).collect::<Vec<_>>(),
-        )?;
+        out.set_item("source", g.iter().map(|g| d.source_of(g.object)).collect::<Vec<_>>())?;
         out.set_item("score", rows(py, g.iter().map(|g| [g.score]).collect())?)?;
         out.set_item("bbox", rows(py, g.iter().map(|g| g.bbox).collect())?)?;
         out.set_item("mask_area", rows(py, g.iter().map(|g| [g.mask_area as i64]).collect())?)?;
@@ -457,11 +458,7 @@ fn segment<'py>(
         Some(k) => intrinsics(k, w, h)?.fx,
         None => Intrinsics::default_for(w, h).fx,
     };
-    let by_size = match resize {
-        "focal" => false,
-        "size" => true,
-        other => return Err(PyValueError::new_err(format!("resize {other:?}: expected \"focal\" or \"size\""))),
-    };
+    let by_size = by_size(resize)?;
     let (json, labels) = py
         .allow_threads(|| -> ssgd::Result<(String, Vec<u16>)> {
             let weights = Weights::open_or_shipped(seg_weights.as_deref(), Shipped::Segmentation)?;

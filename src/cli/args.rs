@@ -347,11 +347,7 @@ pub struct PoseArgs {
 
 /// `--approach table|camera`.
 fn approach_of(s: &str) -> std::result::Result<Approach, String> {
-    match s {
-        "table" => Ok(Approach::Table),
-        "camera" => Ok(Approach::Camera),
-        _ => Err(format!("{s:?}: expected table or camera")),
-    }
+    Approach::from_name(s).ok_or_else(|| format!("{s:?}: expected table or camera"))
 }
 
 impl PoseArgs {

@@ -116,6 +116,11 @@ impl Approach {
             Approach::Camera => "camera",
         }
     }
+
+    /// The approach named `name` (as [`Self::name`] gives it), or None.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Approach::Table, Approach::Camera].into_iter().find(|a| a.name() == name)
+    }
 }
 
 /// The grasp point of a table approach: on the support's normal through `surface` (the point seen

@@ -80,6 +80,19 @@ pub struct Detections {
     pub scaling: Scaling,
 }
 
+impl Detections {
+    /// Where object `object` comes from: `"depth"` for a raised patch of the depth the
+    /// segmentation did not report (the last [`Self::depth_objects`] of [`Self::objects`]), else
+    /// `"segmentation"`.
+    pub fn source_of(&self, object: usize) -> &'static str {
+        if object + self.depth_objects >= self.objects.len() {
+            "depth"
+        } else {
+            "segmentation"
+        }
+    }
+}
+
 /// The scales the networks saw a frame at ([`crate::models::segmentation::SegConfig::resize_scale`],
 /// [`crate::core::sampling::crop_side`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
