@@ -1,8 +1,9 @@
-// The grasp network's per-object inputs, built on the GPU from the segmentation output already
-// there: `sample` pastes each object's mask at its box (torchvision's paste_masks_in_image,
-// evaluated per pixel) and resamples the RGB-D frame over the object's crop; `stats` reduces the
-// crop means; `normalize` applies SS-GD's Mask-D (or GR-ConvNet's RGB-D) normalisation in place.
-// out is [K, 5, S, S]: four input channels, then the crop mask.
+// The grasp network's per-object inputs, built on the GPU from masks already there: `sample`
+// pastes each object's mask at its box (torchvision's paste_masks_in_image, evaluated per pixel),
+// or with mask_source 1 reads its [H, W] frame mask, and resamples the RGB-D frame over the
+// object's crop; `stats` reduces the crop means; `normalize` applies SS-GD's Mask-D (or
+// GR-ConvNet's RGB-D) normalisation in place. out is [K, 5, S, S]: four input channels, then the
+// crop mask.
 
 struct Params {
     k: u32,
@@ -12,7 +13,7 @@ struct Params {
     s: u32,
     input_layout: u32,
     thresh: f32,
-    _pad0: u32,
+    mask_source: u32,
 }
 
 @group(0) @binding(0) var<storage, read> frame: array<f32>;
@@ -91,7 +92,13 @@ fn sample(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     for (var c = 0u; c < 4u; c++) { out[base + c * ss] = frame_at(c, x, y); }
     let xi = i32(clamp(floor(x + 0.5), 0.0, f32(p.w - 1u)));
     let yi = i32(clamp(floor(y + 0.5), 0.0, f32(p.h - 1u)));
-    out[base + 4u * ss] = select(0.0, 1.0, pasted(o, xi, yi) > p.thresh);
+    var mk = 0.0;
+    if (p.mask_source == 1u) {
+        mk = masks[(o * p.h + u32(yi)) * p.w + u32(xi)];
+    } else {
+        mk = pasted(o, xi, yi);
+    }
+    out[base + 4u * ss] = select(0.0, 1.0, mk > p.thresh);
 }
 
 @compute @workgroup_size(256)

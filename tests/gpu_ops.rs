@@ -393,7 +393,7 @@ fn window_attention_matches_cpu() {
 /// crops at scale 1 and 2 and partly outside the frame, both normalisations.
 #[test]
 fn mask_d_matches_cpu() {
-    use ssgd::core::shapes::{InputLayout, MaskD};
+    use ssgd::core::shapes::{InputLayout, MaskD, MaskSource};
     let Some(g) = gpu("mask_d") else { return };
     let cpu = CpuBackend;
     let mut table = ErrorTable::default();
@@ -406,7 +406,7 @@ fn mask_d_matches_cpu() {
         Tensor::new(&[3, 4], vec![5.0, 4.0, 30.5, 40.2, 40.0, 10.0, 69.0, 49.0, -3.0, 20.0, 20.0, 60.0]).unwrap();
     let crops = Tensor::new(&[3, 3], vec![0.0, 0.0, 1.0, 30.0, 10.0, 1.0, -10.0, -5.0, 2.0]).unwrap();
     for layout in [InputLayout::MaskD, InputLayout::RgbD, InputLayout::DepthRgb] {
-        let p = MaskD { size: 32, layout, mask_thresh: 0.5 };
+        let p = MaskD { size: 32, layout, mask_thresh: 0.5, source: MaskSource::Pasted };
         let expect = cpu.mask_d(&frame, &masks, &boxes, &crops, &p).unwrap();
         let got = down(&g, &g.mask_d(&up(&g, &frame), &up(&g, &masks), &up(&g, &boxes), &up(&g, &crops), &p).unwrap());
         let mask_of = |t: &Tensor| -> Vec<f32> {
@@ -416,5 +416,17 @@ fn mask_d_matches_cpu() {
         assert!(mask_of(&got).contains(&1.0) && mask_of(&got).contains(&0.0), "masks are not trivial");
         table.record("mask_d", assert_close(&format!("mask_d {layout:?}"), &got, &expect, TOL));
     }
+    // Frame masks (a caller's, `ssgd grasp --mask`): read at the pixel, no paste.
+    let frame_masks = Tensor::from_fn(&[3, h, w], |i| ((i / w + i % w + i / (h * w)) % 3 == 0) as u8 as f32);
+    let p = MaskD { size: 32, layout: InputLayout::MaskD, mask_thresh: 0.5, source: MaskSource::Frame };
+    let expect = cpu.mask_d(&frame, &frame_masks, &boxes, &crops, &p).unwrap();
+    let got =
+        down(&g, &g.mask_d(&up(&g, &frame), &up(&g, &frame_masks), &up(&g, &boxes), &up(&g, &crops), &p).unwrap());
+    table.record("mask_d frame masks", assert_close("mask_d frame masks", &got, &expect, TOL));
+    // At scale 1 from the origin the crop mask is the frame mask itself.
+    let first: Vec<f32> = (0..32 * 32).map(|i| frame_masks.data()[(i / 32) * w + i % 32]).collect();
+    assert_eq!(&got.data()[4 * 1024..5 * 1024], &first[..], "object 0's crop mask is its frame mask");
+    let pasted_shape = cpu.mask_d(&frame, &masks, &boxes, &crops, &p).unwrap_err().to_string();
+    assert!(pasted_shape.contains("frame masks must be [K, 50, 70]"), "{pasted_shape}");
     table.print("GPU vs CPU");
 }

@@ -161,10 +161,11 @@ pub trait Backend {
     /// over features `[B, C, H, W]`: `[K, C, oh, ow]`.
     fn roi_align(&self, x: &Self::Tensor, rois: &Self::Tensor, p: &RoiAlign) -> Result<Self::Tensor>;
 
-    /// The grasp network's per-object inputs built from segmentation output on the backend:
-    /// `frame` `[1, 4, H, W]` (RGB 0-255, depth m), mask probabilities `[K, M, M]`, boxes
-    /// `[K, 4]`, crops `[K, 3]` (x0, y0, scale); returns `[K, 5, S, S]` (four input channels,
-    /// then the crop mask). See [`crate::backend::cpu::mask_d::mask_d_input`] for one object.
+    /// The grasp network's per-object inputs built on the backend: `frame` `[1, 4, H, W]` (RGB
+    /// 0-255, depth m), masks (the segmentation's probabilities `[K, M, M]` pasted at boxes
+    /// `[K, 4]`, or `[K, H, W]` frame masks, as `p.source` says), crops `[K, 3]` (x0, y0,
+    /// scale); returns `[K, 5, S, S]` (four input channels, then the crop mask). See
+    /// [`crate::backend::cpu::mask_d::mask_d_input`] for one object.
     fn mask_d(
         &self,
         frame: &Self::Tensor,
@@ -405,6 +406,7 @@ impl<K: DomainKernels> Backend for K {
             Kernels::shape(self, masks),
             Kernels::shape(self, boxes),
             Kernels::shape(self, crops),
+            p.source,
         )?;
         DomainKernels::mask_d(self, frame, masks, boxes, crops, p, dims)
     }

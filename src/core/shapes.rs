@@ -649,7 +649,27 @@ impl InputLayout {
     }
 }
 
-/// Building the grasp network's per-object inputs from segmentation masks
+/// What the masks operand of [`crate::backend::Backend::mask_d`] holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MaskSource {
+    /// The segmentation's `[K, M, M]` mask probabilities, each pasted at its box as torchvision's
+    /// `paste_masks_in_image` does.
+    Pasted,
+    /// `[K, H, W]` masks of the whole frame (a caller's, `ssgd grasp --mask`), read at the pixel.
+    Frame,
+}
+
+impl MaskSource {
+    /// The code the `mask_d` kernel reads.
+    pub fn code(self) -> u32 {
+        match self {
+            MaskSource::Pasted => 0,
+            MaskSource::Frame => 1,
+        }
+    }
+}
+
+/// Building the grasp network's per-object inputs from masks
 /// ([`crate::backend::Backend::mask_d`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MaskD {
@@ -659,28 +679,43 @@ pub struct MaskD {
     pub layout: InputLayout,
     /// Mask probability threshold.
     pub mask_thresh: f32,
+    /// What the masks are.
+    pub source: MaskSource,
 }
 
-/// Checks frame `[1, 4, H, W]` (RGB 0-255, depth m), masks `[K, M, M]`, boxes `[K, 4]`, crops
-/// `[K, 3]`; returns (K, H, W, M).
+/// Checks frame `[1, 4, H, W]` (RGB 0-255, depth m), masks `[K, M, M]` (or `[K, H, W]` for
+/// [`MaskSource::Frame`]), boxes `[K, 4]`, crops `[K, 3]`; returns (K, H, W, M), M = 0 for
+/// frame masks.
 pub fn mask_d_shape(
     frame: &[usize],
     masks: &[usize],
     boxes: &[usize],
     crops: &[usize],
+    source: MaskSource,
 ) -> Result<(usize, usize, usize, usize)> {
     const OP: &str = "mask_d";
     check(OP, frame.len() == 4 && frame[0] == 1 && frame[1] == 4, || {
         format!("frame must be [1, 4, H, W], got {frame:?}")
     })?;
-    check(OP, masks.len() == 3 && masks[1] == masks[2] && masks[1] > 0, || {
-        format!("masks must be [K, M, M], got {masks:?}")
-    })?;
+    let m = match source {
+        MaskSource::Pasted => {
+            check(OP, masks.len() == 3 && masks[1] == masks[2] && masks[1] > 0, || {
+                format!("masks must be [K, M, M], got {masks:?}")
+            })?;
+            masks[1]
+        }
+        MaskSource::Frame => {
+            check(OP, masks.len() == 3 && masks[1..] == frame[2..], || {
+                format!("frame masks must be [K, {}, {}], got {masks:?}", frame[2], frame[3])
+            })?;
+            0
+        }
+    };
     let k = masks[0];
     check(OP, boxes == [k, 4] && crops == [k, 3], || {
         format!("boxes {boxes:?} and crops {crops:?} must be [{k}, 4] and [{k}, 3]")
     })?;
-    Ok((k, frame[2], frame[3], masks[1]))
+    Ok((k, frame[2], frame[3], m))
 }
 
 /// Checks a row gather of `x` by the `[n]` index tensor `rows`; returns the output shape.

@@ -29,19 +29,36 @@ const BRIDGE_PX: f32 = 3.0;
 /// Sample step along the chord, pixels.
 const STEP_PX: f32 = 0.5;
 
-/// The length in pixels of the mask's chord through the centre of `g` along its opening axis
-/// (`(cos θ, -sin θ)` in image coordinates, rows growing downwards), gaps of up to
-/// `BRIDGE_PX` (3) bridged; None when the centre is not on the mask. The mask is the pixels of
-/// `mask_prob` (`height * width`, row-major) above `thresh` for whose index `within` holds (the
-/// pixels within the fingers' reach, [`FINGER_REACH_M`] by default).
-pub fn chord_px(
+/// A mask's chord through a grasp's centre along its opening axis: how far it reaches each way,
+/// pixels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Chord {
+    /// Along the axis `(cos θ, -sin θ)`.
+    pub ahead: f32,
+    /// Against it.
+    pub behind: f32,
+}
+
+impl Chord {
+    /// Its length in pixels: both reaches and one pixel for the centre sample's own extent.
+    pub fn length_px(&self) -> f32 {
+        self.ahead + self.behind + 1.0
+    }
+}
+
+/// The mask's chord through the centre of `g` along its opening axis (`(cos θ, -sin θ)` in image
+/// coordinates, rows growing downwards), gaps of up to `BRIDGE_PX` (3) bridged; None when the
+/// centre is not on the mask. The mask is the pixels of `mask_prob` (`height * width`,
+/// row-major) above `thresh` for whose index `within` holds (the pixels within the fingers'
+/// reach, [`FINGER_REACH_M`] by default).
+pub fn chord(
     mask_prob: &[f32],
     thresh: f32,
     width: usize,
     height: usize,
     g: &ImageGrasp,
     within: impl Fn(usize) -> bool,
-) -> Option<f32> {
+) -> Option<Chord> {
     let (x, y, angle) = (g.x, g.y, g.angle);
     let on = |px: f32, py: f32| {
         let (c, r) = (px.round(), py.round());
@@ -65,8 +82,7 @@ pub fn chord_px(
         }
         last
     };
-    // One pixel for the centre sample's own extent.
-    Some(reach(1.0) + reach(-1.0) + 1.0)
+    Some(Chord { ahead: reach(1.0), behind: reach(-1.0) })
 }
 
 /// `g` with its opening narrowed, where needed, so that its closing width (`lambda` of the
@@ -107,7 +123,7 @@ mod tests {
 
     /// The chord over a flat object (every pixel within reach).
     fn flat_chord(m: &[f32], w: usize, h: usize, g: &ImageGrasp) -> Option<f32> {
-        chord_px(m, 0.5, w, h, g, |_| true)
+        chord(m, 0.5, w, h, g, |_| true).map(|c| c.length_px())
     }
 
     #[test]
@@ -122,6 +138,19 @@ mod tests {
         let diagonal = flat_chord(&m, 100, 80, &at(50.0, 40.0, std::f32::consts::FRAC_PI_4)).unwrap();
         assert!((diagonal - 20.0 * 2f32.sqrt()).abs() <= 1.5, "diagonal {diagonal}");
         assert_eq!(flat_chord(&m, 100, 80, &at(10.0, 10.0, 0.0)), None, "off the mask");
+    }
+
+    #[test]
+    fn the_chord_ends_are_its_reach_each_way() {
+        // Columns 40..60: from column 45 the chord reaches 14 ahead (to 59) and 5 back (to 40).
+        let m = rect(100, 80, (40, 60), (20, 60));
+        let Chord { ahead, behind } = chord(&m, 0.5, 100, 80, &at(45.0, 40.0, 0.0), |_| true).unwrap();
+        assert!((ahead - 14.0).abs() <= 0.5 && (behind - 5.0).abs() <= 0.5, "{ahead} {behind}");
+        assert_eq!(flat_chord(&m, 100, 80, &at(45.0, 40.0, 0.0)), Some(ahead + behind + 1.0));
+        // At angle π the axis turns round: the reaches swap.
+        let turned = chord(&m, 0.5, 100, 80, &at(45.0, 40.0, std::f32::consts::PI), |_| true).unwrap();
+        let (a2, b2) = (turned.ahead, turned.behind);
+        assert!((a2 - behind).abs() <= 0.5 && (b2 - ahead).abs() <= 0.5, "{a2} {b2}");
     }
 
     #[test]
@@ -148,7 +177,7 @@ mod tests {
             c => 0.60 + 0.004 * (c - 59) as f32,
         };
         let g = at(50.0, 10.0, 0.0);
-        let chord = chord_px(&m, 0.5, w, h, &g, |i| depth(i) <= 0.60 + FINGER_REACH_M as f32 + 1e-6).unwrap();
+        let chord = chord(&m, 0.5, w, h, &g, |i| depth(i) <= 0.60 + FINGER_REACH_M as f32 + 1e-6).unwrap().length_px();
         // The top and the 20 mm of side within reach (5 columns): 25, not the mask's 35.
         assert!((chord - 25.0).abs() <= 1.0, "chord {chord}");
     }

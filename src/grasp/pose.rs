@@ -34,6 +34,17 @@ pub struct Pose {
     pub quaternion_xyzw: [f64; 4],
 }
 
+/// The camera-frame step from `point` that one pixel along the image grasp line (image angle
+/// `angle`) makes on the plane through `point` normal to `up`: the ray of the pixel a pixel on
+/// from `point`'s met with that plane. None where that ray grazes the plane.
+pub fn step_on_plane(point: &Point3<f64>, angle: f64, intr: &Intrinsics, up: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let n = up.normalize();
+    let (u, v) = (intr.fx * point.x / point.z + intr.cx, intr.fy * point.y / point.z + intr.cy);
+    let ray = Vector3::new((u + angle.cos() - intr.cx) / intr.fx, (v - angle.sin() - intr.cy) / intr.fy, 1.0);
+    let denom = ray.dot(&n);
+    (denom.abs() > 1e-6 * ray.norm()).then(|| ray * (point.coords.dot(&n) / denom) - point.coords)
+}
+
 impl Pose {
     /// The pose of a grasp at camera-frame `point` whose image angle is `angle` (radians, the
     /// image grasp's convention), seen through `intr`.
@@ -50,15 +61,8 @@ impl Pose {
     /// (where the viewing rays graze that plane, the image direction projected onto it).
     pub fn on_table(point: &Point3<f64>, angle: f64, intr: &Intrinsics, up: &Vector3<f64>) -> Self {
         let z = -up.normalize();
-        // The pixel of `point` and one a pixel along the grasp line, each ray met with the plane.
-        let (u, v) = (intr.fx * point.x / point.z + intr.cx, intr.fy * point.y / point.z + intr.cy);
-        let ray = Vector3::new((u + angle.cos() - intr.cx) / intr.fx, (v - angle.sin() - intr.cy) / intr.fy, 1.0);
-        let denom = ray.dot(&z);
-        let along = if denom.abs() > 1e-6 * ray.norm() {
-            ray * (point.coords.dot(&z) / denom) - point.coords
-        } else {
-            Vector3::new(angle.cos() / intr.fx, -angle.sin() / intr.fy, 0.0)
-        };
+        let along = step_on_plane(point, angle, intr, up)
+            .unwrap_or_else(|| Vector3::new(angle.cos() / intr.fx, -angle.sin() / intr.fy, 0.0));
         let y = (along - z * along.dot(&z)).normalize();
         let x = y.cross(&z);
         Self::from_parts(point, &Matrix3::from_columns(&[x, y, z]))
@@ -205,6 +209,22 @@ mod tests {
 
     fn camera() -> Intrinsics {
         Intrinsics { fx: 600.0, fy: 450.0, cx: 320.0, cy: 240.0, width: 640, height: 480 }
+    }
+
+    /// A pixel's step on a table tilted 45 degrees to the view: along the tilt it is √2 times
+    /// the fronto-parallel step (and a touch more, the ray being one pixel off the axis), across
+    /// it the same; a ray in the plane has none.
+    #[test]
+    fn a_pixel_on_a_slanted_table_measures_its_foreshortening() {
+        let c = Intrinsics { fx: 500.0, fy: 500.0, cx: 320.0, cy: 240.0, width: 640, height: 480 };
+        let p = Point3::new(0.0, 0.0, 1.0);
+        // The plane y + z = 1, its normal towards the camera.
+        let up = Vector3::new(0.0, -1.0, -1.0);
+        let up_image = step_on_plane(&p, std::f64::consts::FRAC_PI_2, &c, &up).unwrap();
+        assert!((up_image - Vector3::new(0.0, -1.0, 1.0) / 499.0).norm() < 1e-15, "{up_image:?}");
+        let across = step_on_plane(&p, 0.0, &c, &up).unwrap();
+        assert!((across - Vector3::new(1.0 / 500.0, 0.0, 0.0)).norm() < 1e-15, "{across:?}");
+        assert_eq!(step_on_plane(&p, 0.0, &c, &Vector3::y()), None);
     }
 
     #[test]

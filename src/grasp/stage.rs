@@ -1,14 +1,15 @@
-//! The grasp stage: per-object Mask-D (or RGB-D) crops batched through the grasp network in one
-//! pass, decoded into one grasp per object in frame coordinates; or, with no masks, the whole
-//! image with GR-ConvNet's peak detection.
+//! The grasp stage: per-object Mask-D (or RGB-D) crops of the caller's masks, built on the
+//! backend and batched through the grasp network in one pass, decoded into one grasp per object
+//! in frame coordinates; or, with no masks, the whole image with GR-ConvNet's peak detection.
 
 use super::decode::{decode, object_grasp, peak_local_max, DecodeParams, Map};
-use super::input::crop_frame;
+use super::input::{batched_maps, forward_and_read};
 use super::{ImageGrasp, DEFAULT_LAMBDA};
 use crate::backend::cpu::mask_d::network_input;
 use crate::backend::Backend;
 use crate::core::error::{Error, Result};
 use crate::core::sampling::Crop;
+use crate::core::shapes::{MaskD, MaskSource};
 use crate::frame::{Mask, RgbdFrame};
 use crate::models::GraspNetwork;
 use crate::Tensor;
@@ -57,14 +58,6 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// Fails when one of the grasp network's four maps holds a NaN or an infinity.
-pub fn check_maps(maps: &[Tensor]) -> Result<()> {
-    for (t, name) in maps.iter().zip(["quality (pos)", "cos 2θ", "sin 2θ", "width"]) {
-        t.check_finite("grasp network", || format!("its {name} map"))?;
-    }
-    Ok(())
-}
-
 fn stack(maps: &[Map]) -> Result<Tensor> {
     let (h, w) = (maps.first().map_or(0, |m| m.h), maps.first().map_or(0, |m| m.w));
     Tensor::new(&[maps.len(), 1, h, w], maps.iter().flat_map(|m| m.data.iter().cloned()).collect())
@@ -76,20 +69,11 @@ impl<B: Backend> GraspStage<B> {
         GraspStage { net, crop_size: 224, lambda: DEFAULT_LAMBDA, decode: DecodeParams::default() }
     }
 
-    fn input_for(&self, rgb: &[f32], depth: &[f32], mask: &[bool], h: usize, w: usize) -> Tensor {
-        network_input(self.net.input_layout(), rgb, depth, mask, h, w)
-    }
-
-    fn run_network(&self, b: &B, input: &Tensor) -> Result<Vec<Tensor>> {
-        let x = b.upload(input)?;
-        let maps = self.net.forward(b, &x)?;
-        let host = b.download(&maps.as_array())?;
-        check_maps(&host)?;
-        Ok(host)
-    }
-
-    /// One grasp per mask: all crops go through the network as one batch. Masks with no set
-    /// pixel are skipped. The frame's depth must have no holes.
+    /// One grasp per mask, all objects through the network as one batch: the masks uploaded as
+    /// frame masks and each object's input built on the backend ([`Backend::mask_d`]), as the
+    /// cascade builds it from the segmentation's masks. Masks with no set pixel are skipped; an
+    /// object whose crop samples none of its mask's pixels is decoded over its whole crop. The
+    /// frame's depth must have no holes.
     pub fn per_object(&self, b: &B, frame: &RgbdFrame, masks: &[Mask]) -> Result<GraspRun> {
         super::check_lambda(self.lambda)?;
         if self.crop_size == 0 || !self.crop_size.is_multiple_of(self.net.size_multiple()) {
@@ -100,41 +84,70 @@ impl<B: Backend> GraspStage<B> {
             )));
         }
         let t0 = Instant::now();
-        let s = self.crop_size;
+        let (s, w, h) = (self.crop_size, frame.width, frame.height);
         let mut items = Vec::new();
-        let mut inputs = Vec::new();
         for (i, m) in masks.iter().enumerate() {
-            if (m.width, m.height) != (frame.width, frame.height) {
-                return Err(Error::Input(format!(
-                    "mask {i} is {} x {}, the frame {} x {}",
-                    m.width, m.height, frame.width, frame.height
-                )));
+            if (m.width, m.height) != (w, h) {
+                return Err(Error::Input(format!("mask {i} is {} x {}, the frame {w} x {h}", m.width, m.height)));
             }
-            let Some(bbox) = m.bbox() else { continue };
-            let crop = Crop::around(bbox, frame.width, frame.height, s, s);
-            let (rgb, depth, mut cm) = crop_frame(frame, m, &crop);
+            if let Some(bbox) = m.bbox() {
+                items.push((i, bbox, m.area(), Crop::around(bbox, w, h, s, s)));
+            }
+        }
+        if items.is_empty() {
+            let none = Tensor::zeros(&[0, 1, s, s]);
+            return Ok(GraspRun {
+                grasps: Vec::new(),
+                input: Tensor::zeros(&[0, 4, s, s]),
+                maps: vec![none.clone(); 4],
+                decoded: vec![none; 3],
+                timings_ms: vec![("preprocess", ms(t0)), ("network", 0.0), ("decode", 0.0)],
+            });
+        }
+        let k = items.len();
+        let frame_masks = Tensor::new(
+            &[k, h, w],
+            items.iter().flat_map(|&(i, ..)| masks[i].data.iter().map(|&v| v as u8 as f32)).collect(),
+        )?;
+        let boxes = Tensor::new(&[k, 4], items.iter().flat_map(|(_, bb, ..)| bb.map(|v| v as f32)).collect())?;
+        let crops: Vec<Crop> = items.iter().map(|&(.., crop)| crop).collect();
+        let p = MaskD { size: s, layout: self.net.input_layout(), mask_thresh: 0.5, source: MaskSource::Frame };
+        let up = b.upload(&frame_masks)?;
+        let pre = ms(t0);
+        let t1 = Instant::now();
+        let mut host = batched_maps(b, &self.net, frame, &frame.depth, &up, &boxes, &crops, &p, true)?;
+        let net = ms(t1);
+        let t2 = Instant::now();
+        let input = host.pop().expect("the input was read back");
+        let crop_masks = host.pop().expect("the crop masks were read back");
+        let (grasps, decoded) = self.decode_objects(&host, &crop_masks, items)?;
+        Ok(GraspRun {
+            grasps,
+            input,
+            maps: host,
+            decoded,
+            timings_ms: vec![("preprocess", pre), ("network", net), ("decode", ms(t2))],
+        })
+    }
+
+    /// Each object's grasp from its maps `host` (pos, cos, sin, width) over its crop mask (the
+    /// whole crop where that holds no pixel), and the smoothed quality, angle and width maps.
+    fn decode_objects(
+        &self,
+        host: &[Tensor],
+        crop_masks: &Tensor,
+        items: Vec<(usize, [usize; 4], usize, Crop)>,
+    ) -> Result<(Vec<ObjectGrasp>, Vec<Tensor>)> {
+        let s = self.crop_size;
+        let mut grasps = Vec::new();
+        let (mut qs, mut angs, mut wids) = (Vec::new(), Vec::new(), Vec::new());
+        for (n, (object, bbox, area, crop)) in items.into_iter().enumerate() {
+            let mut cm: Vec<bool> = crop_masks.data()[n * s * s..(n + 1) * s * s].iter().map(|&v| v > 0.5).collect();
             if !cm.iter().any(|&v| v) {
                 cm.iter_mut().for_each(|v| *v = true);
             }
-            inputs.push(self.input_for(&rgb, &depth, &cm, s, s));
-            items.push((i, bbox, m.area(), crop, cm));
-        }
-        let refs: Vec<&Tensor> = inputs.iter().collect();
-        let input = if refs.is_empty() {
-            Tensor::zeros(&[0, 4, s, s])
-        } else {
-            crate::backend::cpu::CpuBackend.concat(&refs, 0)?
-        };
-        let pre = ms(t0);
-        let t1 = Instant::now();
-        let maps = if items.is_empty() { vec![Tensor::zeros(&[0, 1, s, s]); 4] } else { self.run_network(b, &input)? };
-        let net = ms(t1);
-        let t2 = Instant::now();
-        let mut grasps = Vec::new();
-        let (mut qs, mut angs, mut wids) = (Vec::new(), Vec::new(), Vec::new());
-        for (n, (object, bbox, area, crop, cm)) in items.into_iter().enumerate() {
             let (d, g) =
-                object_grasp([&maps[0], &maps[1], &maps[2], &maps[3]], n, &crop, &cm, &self.decode, self.lambda);
+                object_grasp([&host[0], &host[1], &host[2], &host[3]], n, &crop, &cm, &self.decode, self.lambda);
             if let Some(g) = g {
                 grasps.push(ObjectGrasp { object, grasp: g, bbox, mask_area: area });
             }
@@ -142,14 +155,7 @@ impl<B: Backend> GraspStage<B> {
             angs.push(d.angle);
             wids.push(d.width);
         }
-        let decoded = vec![stack(&qs)?, stack(&angs)?, stack(&wids)?];
-        Ok(GraspRun {
-            grasps,
-            input,
-            maps,
-            decoded,
-            timings_ms: vec![("preprocess", pre), ("network", net), ("decode", ms(t2))],
-        })
+        Ok((grasps, vec![stack(&qs)?, stack(&angs)?, stack(&wids)?]))
     }
 
     /// The whole frame through the network at once, grasps from GR-ConvNet's peak detection
@@ -161,13 +167,14 @@ impl<B: Backend> GraspStage<B> {
         let (w, h) = (frame.width, frame.height);
         let rgb: Vec<f32> = frame.rgb.iter().map(|&v| v as f32).collect();
         let all = vec![true; w * h];
-        let x = self.input_for(&rgb, &frame.depth, &all, h, w);
+        let x = network_input(self.net.input_layout(), &rgb, &frame.depth, &all, h, w);
         let k = self.net.size_multiple();
         let (ph, pw) = (h.div_ceil(k) * k, w.div_ceil(k) * k);
-        let input = crate::backend::cpu::CpuBackend.pad(&x, &[(0, 0), (0, 0), (0, ph - h), (0, pw - w)], 0.0)?;
         let pre = ms(t0);
         let t1 = Instant::now();
-        let padded = self.run_network(b, &input)?;
+        let input = b.pad(&b.upload(&x)?, &[(0, 0), (0, 0), (0, ph - h), (0, pw - w)], 0.0)?;
+        let mut padded = forward_and_read(b, &self.net, &input, &[&input])?;
+        let input = padded.pop().expect("the input was read back");
         let net = ms(t1);
         let t2 = Instant::now();
         let crop =

@@ -7,12 +7,12 @@ use crate::backend::Backend;
 use crate::camera::Intrinsics;
 use crate::core::error::{Error, Result};
 use crate::core::sampling::Crop;
-use crate::core::shapes::{MaskD, SliceAxis};
+use crate::core::shapes::{MaskD, MaskSource, SliceAxis};
 use crate::frame::{has_depth, RgbdFrame};
 use crate::grasp::decode::object_grasp;
-use crate::grasp::input::crops_tensor;
+use crate::grasp::input::batched_maps;
 use crate::grasp::opening;
-use crate::grasp::pose::{centred_along_view, point_below_top, Approach, Pose};
+use crate::grasp::pose::{centred_along_view, point_below_top, step_on_plane, Approach, Pose};
 use crate::grasp::ImageGrasp;
 use crate::models::segmentation::Detection;
 use crate::workspace::{Dropped, Relief, SupportPlane, SurfaceFit, Verdict, WorkspaceBox};
@@ -24,6 +24,18 @@ use std::time::Instant;
 /// How far from the grasp point, along the table, the object's top over it is looked for
 /// (metres): about a fingertip's width.
 const TOP_RADIUS_M: f64 = 0.015;
+
+/// The most a pixel along the grasp line may measure on an object, as a multiple of its
+/// fronto-parallel size, and the least as a fraction: 1 / sin 20°, a camera 20 degrees above the
+/// table (depth noise at a chord's ends measures no further).
+const MAX_FORESHORTENING: f64 = 2.9;
+
+/// How far inside each end of a chord its depth is read, pixels (an edge pixel's depth may be
+/// the table's behind it).
+const END_INSET_PX: f32 = 1.5;
+
+/// The shortest chord, pixels between its inset ends, whose ends measure the object's scale.
+const MIN_SCALE_CHORD_PX: f32 = 4.0;
 
 /// The grid step, pixels, on which a detection's points are checked against the workspace box.
 const BOX_STEP: usize = 2;
@@ -369,26 +381,13 @@ impl<B: Backend> Detector<B> {
             })
             .collect();
         let boxes = Tensor::new(&[objects.len(), 4], objects.iter().flat_map(|d| d.bbox).collect())?;
-        let n = w * h;
-        let frame_t = Tensor::from_fn(&[1, 4, h, w], |i| {
-            if i < 3 * n {
-                frame.rgb[(i % n) * 3 + i / n] as f32
-            } else {
-                depth[i - 3 * n]
-            }
-        });
-        let p = MaskD { size: s, layout: self.grasp.input_layout(), mask_thresh: self.opts.seg.mask_thresh };
-        let batch = b.mask_d(&b.upload(&frame_t)?, masks, &b.upload(&boxes)?, &b.upload(&crops_tensor(&crops))?, &p)?;
-        let input = b.slice(&batch, SliceAxis { dim: 1, start: 0, end: 4, step: 1 })?;
-        let crop_masks = b.slice(&batch, SliceAxis { dim: 1, start: 4, end: 5, step: 1 })?;
-        let maps = self.grasp.forward(b, &input)?;
-        let mut reads: Vec<&B::Tensor> = maps.as_array().to_vec();
-        reads.push(&crop_masks);
-        if self.opts.keep_tensors {
-            reads.push(&input);
-        }
-        let host = b.download(&reads)?;
-        crate::grasp::stage::check_maps(&host[..4])?;
+        let p = MaskD {
+            size: s,
+            layout: self.grasp.input_layout(),
+            mask_thresh: self.opts.seg.mask_thresh,
+            source: MaskSource::Pasted,
+        };
+        let host = batched_maps(b, &self.grasp, frame, depth, masks, &boxes, &crops, &p, self.opts.keep_tensors)?;
         Ok(GraspMaps { host, crops })
     }
 
@@ -501,10 +500,20 @@ impl<B: Backend> Detector<B> {
         let (xi, yi) = ((g.x.round().max(0.0) as usize).min(w - 1), (g.y.round().max(0.0) as usize).min(h - 1));
         let z = robust_depth(raw, w, h, xi, yi).unwrap_or(filled[yi * w + xi]) as f64;
         let surface = intr.deproject(g.x as f64, g.y as f64, z);
+        // The object's chord along the grasp line over the pixels within the fingers' reach: no
+        // deeper than it below the grasp point along the approach (the camera's axis); a pixel
+        // without depth counts as its mask says. The opening fit and the table's scale read it.
+        let chord = (self.opts.pose.fit_opening || table.is_some())
+            .then(|| {
+                let reach = z + self.opts.pose.finger_reach_m;
+                let within = |i: usize| !has_depth(raw[i]) || raw[i] as f64 <= reach;
+                opening::chord(&d.mask_prob, self.opts.seg.mask_thresh, w, h, &g, within)
+            })
+            .flatten();
+        let metres_per_px = self.metres_per_px(chord.as_ref(), &g, raw, z, intr, &surface, table);
         // The gripper's opening axis in the image is (cos θ, -sin θ) (rows grow downwards).
         let (ct, st) = ((g.angle as f64).cos(), (g.angle as f64).sin());
-        let metres_per_px = z * ((ct / intr.fx).powi(2) + (st / intr.fy).powi(2)).sqrt();
-        let g = self.fitted_opening(d, g, raw, z, metres_per_px, w, h);
+        let g = self.fitted_opening(g, chord.as_ref(), metres_per_px);
         let (pc, camera_pose) = match table {
             Some(plane) => self.on_table(d, &g, &surface, intr, raw, metres_per_px, plane),
             None => (surface, Pose::in_camera(&surface, g.angle as f64, intr)),
@@ -538,6 +547,63 @@ impl<B: Backend> Detector<B> {
         }
     }
 
+    /// Metres per pixel along `g`'s line at depth `z`: approached against the `table`, where the
+    /// fingers close parallel to it, what a pixel measures on the object across its `chord`
+    /// ([`Detector::scale_along_object`]; an object the camera sees at a slant is wider than the
+    /// fronto-parallel scale says), within [`MAX_FORESHORTENING`] of z / f either way; else, or
+    /// without such a chord, the fronto-parallel z / f.
+    #[allow(clippy::too_many_arguments)]
+    fn metres_per_px(
+        &self,
+        chord: Option<&opening::Chord>,
+        g: &ImageGrasp,
+        raw: &[f32],
+        z: f64,
+        intr: &Intrinsics,
+        surface: &Point3<f64>,
+        table: Option<&SupportPlane>,
+    ) -> f64 {
+        let (ct, st) = ((g.angle as f64).cos(), (g.angle as f64).sin());
+        let fronto_parallel = z * ((ct / intr.fx).powi(2) + (st / intr.fy).powi(2)).sqrt();
+        table
+            .zip(chord)
+            .and_then(|(plane, chord)| self.scale_along_object(chord, g, raw, intr, surface, plane))
+            .map_or(fronto_parallel, |m| {
+                m.clamp(fronto_parallel / MAX_FORESHORTENING, MAX_FORESHORTENING * fronto_parallel)
+            })
+    }
+
+    /// Metres per pixel along `g`'s line on its object: the distance along the closing axis
+    /// (parallel to `plane`, through `surface`) between the object's points just inside the two
+    /// ends of its `chord`, over their distance in pixels; None for a chord under
+    /// [`MIN_SCALE_CHORD_PX`] or without depth at its ends.
+    fn scale_along_object(
+        &self,
+        chord: &opening::Chord,
+        g: &ImageGrasp,
+        raw: &[f32],
+        intr: &Intrinsics,
+        surface: &Point3<f64>,
+        plane: &SupportPlane,
+    ) -> Option<f64> {
+        let (w, h) = (intr.width, intr.height);
+        let opening::Chord { ahead, behind } = *chord;
+        let span = ahead + behind - 2.0 * END_INSET_PX;
+        if span < MIN_SCALE_CHORD_PX {
+            return None;
+        }
+        let (dx, dy) = (g.angle.cos(), -g.angle.sin());
+        let point = |t: f32| {
+            let (x, y) = (g.x + t * dx, g.y + t * dy);
+            let (c, r) = (x.round().clamp(0.0, (w - 1) as f32) as usize, y.round().clamp(0.0, (h - 1) as f32) as usize);
+            let depth = raw[r * w + c];
+            has_depth(depth).then(|| intr.deproject(x as f64, y as f64, depth as f64))
+        };
+        let (a, b) = (point(ahead - END_INSET_PX)?, point(END_INSET_PX - behind)?);
+        let closing = step_on_plane(surface, g.angle as f64, intr, &plane.normal)?.normalize();
+        Some((a - b).dot(&closing).abs() / span as f64)
+    }
+
     /// The grasp point and pose of a table approach against `plane`: from `surface` (seen at the
     /// grasp pixel) to the object's middle between the fingers along the view, then the finger
     /// reach below its top there ([`centred_along_view`], [`point_below_top`]); camera frame.
@@ -567,30 +633,13 @@ impl<B: Backend> Detector<B> {
         (pc, Pose::on_table(&pc, angle, intr, up))
     }
 
-    /// `g`'s opening narrowed, where its closing width would not reach the object, to one that
-    /// does (over the mask pixels within the fingers' reach of depth `z`), and to the gripper's
-    /// stroke where that fits ([`opening::fit`], [`opening::within_stroke`]); `g` unchanged with
-    /// the fit off or no chord across the mask.
-    #[allow(clippy::too_many_arguments)]
-    fn fitted_opening(
-        &self,
-        d: &Detection,
-        g: ImageGrasp,
-        raw: &[f32],
-        z: f64,
-        metres_per_px: f64,
-        w: usize,
-        h: usize,
-    ) -> ImageGrasp {
+    /// `g`'s opening narrowed, where its closing width would not reach the object across its
+    /// `chord` (over the mask pixels within the fingers' reach), to one that does, and to the
+    /// gripper's stroke where that fits ([`opening::fit`], [`opening::within_stroke`]), at
+    /// `metres_per_px`; `g` unchanged with the fit off or no chord across the mask.
+    fn fitted_opening(&self, g: ImageGrasp, chord: Option<&opening::Chord>, metres_per_px: f64) -> ImageGrasp {
         let pose = &self.opts.pose;
-        if !pose.fit_opening {
-            return g;
-        }
-        // The pixels within the fingers' reach: no deeper than it below the grasp point along the
-        // approach (the camera's axis); a pixel without depth counts as its mask says.
-        let reach = z + pose.finger_reach_m;
-        let within = |i: usize| !has_depth(raw[i]) || raw[i] as f64 <= reach;
-        let Some(chord) = opening::chord_px(&d.mask_prob, self.opts.seg.mask_thresh, w, h, &g, within) else {
+        let Some(chord) = chord.filter(|_| pose.fit_opening).map(opening::Chord::length_px) else {
             return g;
         };
         let clearance_px = (opening::MIN_CLEARANCE_M / metres_per_px) as f32;

@@ -5,7 +5,7 @@
 use crate::backend::kernels::MaskDDims;
 use crate::core::error::Result;
 use crate::core::sampling::{Crop, PastedMask};
-use crate::core::shapes::{InputLayout, MaskD};
+use crate::core::shapes::{InputLayout, MaskD, MaskSource};
 use crate::core::tensor::Tensor;
 use rayon::prelude::*;
 
@@ -106,9 +106,10 @@ pub fn network_input(layout: InputLayout, rgb: &[f32], depth: &[f32], mask: &[bo
     }
 }
 
-/// [`crate::backend::Backend::mask_d`] on the CPU (the reference of `shaders/mask_d.wgsl`): for each object, its mask pasted at
-/// its box (torchvision's paste, thresholded), the frame's RGB-D resampled over its crop
-/// (bilinear; the mask at the nearest pixel) and normalised as the network expects. Output
+/// [`crate::backend::Backend::mask_d`] on the CPU (the reference of `shaders/mask_d.wgsl`): for
+/// each object, its mask pasted at its box (torchvision's paste, thresholded) or read from its
+/// frame mask, the frame's RGB-D resampled over its crop (bilinear; the mask at the nearest
+/// pixel) and normalised as the network expects. Output
 /// `[K, 5, S, S]`: the four input channels, then the crop mask (0 or 1).
 pub fn mask_d(
     frame: &Tensor,
@@ -126,11 +127,20 @@ pub fn mask_d(
     let per_object: Vec<Vec<f32>> = (0..k)
         .into_par_iter()
         .map(|o| {
-            let b = &boxes.data()[o * 4..o * 4 + 4];
-            let pasted = PastedMask::new(&masks.data()[o * m * m..(o + 1) * m * m], m, &[b[0], b[1], b[2], b[3]], h, w);
             let c = &crops.data()[o * 3..o * 3 + 3];
             let crop = Crop { x0: c[0], y0: c[1], scale: c[2], size: s };
-            let (crgb, cd, cm) = sample_crop(&rgb, depth, w, h, &crop, |x, y| pasted.at(x, y) > p.mask_thresh);
+            let (crgb, cd, cm) = match p.source {
+                MaskSource::Pasted => {
+                    let b = &boxes.data()[o * 4..o * 4 + 4];
+                    let mask = &masks.data()[o * m * m..(o + 1) * m * m];
+                    let pasted = PastedMask::new(mask, m, &[b[0], b[1], b[2], b[3]], h, w);
+                    sample_crop(&rgb, depth, w, h, &crop, |x, y| pasted.at(x, y) > p.mask_thresh)
+                }
+                MaskSource::Frame => {
+                    let mask = &masks.data()[o * n..(o + 1) * n];
+                    sample_crop(&rgb, depth, w, h, &crop, |x, y| mask[y * w + x] > p.mask_thresh)
+                }
+            };
             let input = network_input(p.layout, &crgb, &cd, &cm, s, s);
             let mut one = input.data().to_vec();
             one.extend(cm.iter().map(|&v| v as u8 as f32));
@@ -139,4 +149,30 @@ pub fn mask_d(
         .collect();
     let out = per_object.concat();
     Tensor::new(&[k, 5, s, s], out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::cpu::CpuBackend;
+    use crate::backend::Backend;
+
+    /// A frame mask is read at the pixel: at scale 1 the crop mask is the frame mask's window,
+    /// and the RGB channels are zero exactly off it.
+    #[test]
+    fn frame_masks_are_read_at_the_pixel() {
+        let (h, w, s) = (20, 30, 8);
+        let frame = Tensor::from_fn(&[1, 4, h, w], |i| if i < 3 * h * w { (i % 200) as f32 + 10.0 } else { 0.6 });
+        let masks = Tensor::from_fn(&[1, h, w], |i| ((i % w) % 3 == 0) as u8 as f32);
+        let boxes = Tensor::new(&[1, 4], vec![0.0; 4]).unwrap();
+        let crops = Tensor::new(&[1, 3], vec![5.0, 4.0, 1.0]).unwrap();
+        let p = MaskD { size: s, layout: InputLayout::MaskD, mask_thresh: 0.5, source: MaskSource::Frame };
+        let out = CpuBackend.mask_d(&frame, &masks, &boxes, &crops, &p).unwrap();
+        let (ss, d) = (s * s, out.data());
+        for (i, &mk) in d[4 * ss..5 * ss].iter().enumerate() {
+            let (u, v) = (i % s, i / s);
+            assert_eq!(mk, masks.data()[(v + 4) * w + u + 5], "crop pixel ({u}, {v})");
+            assert_eq!(d[i] != 0.0, mk == 1.0, "red channel at ({u}, {v})");
+        }
+    }
 }

@@ -18,7 +18,7 @@ params! {
         pub s: u32,
         pub input_layout: u32,
         pub thresh: f32,
-        pub _pad0: u32,
+        pub mask_source: u32,
     }
 }
 
@@ -44,7 +44,7 @@ pub fn mask_d(
         s: p.size as u32,
         input_layout: p.layout.code(),
         thresh: p.mask_thresh,
-        _pad0: 0,
+        mask_source: p.source.code(),
     };
     let bytes = bytemuck::bytes_of(&prm);
     let pixels = k * p.size * p.size;
