@@ -119,3 +119,28 @@ fn python(script: &str) -> bool {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     Command::new(root.join(".venv/bin/python")).current_dir(root).args(["-c", script]).status().unwrap().success()
 }
+
+/// The benchmark's failure causes (`failure_cause`) on hand-made trial logs: an opening asked past
+/// the stroke is made at the stroke, so it is `too_wide` only where the fingers landed on the
+/// object or never closed; otherwise the causes of any grasp.
+#[test]
+#[ignore = "needs .venv with pybullet; run by hand as above"]
+fn failure_causes_follow_the_pads() {
+    let check = r#"
+from tools.bench.clutter_bench import failure_cause
+T = 7
+def cause(w_open, gap, stopped=0.004, closed_on=(T,), target=T):
+    return failure_cause({"w_open": w_open, "w_close": 0.4 * w_open}, target,
+                         {"closed_on": list(closed_on), "stopped_above_m": stopped, "gap_m": gap})
+assert cause(0.10, 0.060) == "slipped"          # past the stroke, squeezed at 60 mm: it slipped
+assert cause(0.10, 0.085) == "too_wide"         # past the stroke, the pads never closed
+assert cause(0.10, 0.060, stopped=0.02) == "too_wide"   # past the stroke, landed on the object
+assert cause(0.06, 0.060, stopped=0.02) == "landed_on"  # within the stroke, landed on it
+assert cause(0.06, 0.025) == "not_squeezed"     # closed to w_close (24 mm) on nothing firm
+assert cause(0.06, 0.040) == "slipped"
+assert cause(0.06, 0.040, closed_on=()) == "missed_target"
+assert cause(0.06, 0.040, target=None) == "off_object"
+print("failure causes as stated")
+"#;
+    assert!(python(check), "failure_cause disagrees with the hand-worked trials");
+}

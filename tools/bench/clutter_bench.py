@@ -34,11 +34,15 @@ Reports the grasp success rate SR = SG / (SG + FG) over executed grasps, with it
 proposed no grasp are counted apart, `no_grasp`, and as failures in `sr_all_rounds`; they count
 towards the 3 consecutive failures) and the percentage of objects cleared, per scene and in total, and the mean time per grasp decision (the ssgd run's own inference time, and
 the wall time of the call), and each failure's cause: `no_grasp`; `off_object` (the camera sees no object
-at the grasp point); `too_wide` (an opening past the stroke); `missed_target` (the closed fingers
-touch nothing of the object at the grasp point); `landed_on` (on the way down the fingers landed on
+at the grasp point); `missed_target` (the closed fingers touch nothing of the object at the grasp
+point); `too_wide` (an object wider than the stroke across the grasp: asked to open past the
+stroke, the fingers landed on it or never closed on it; an opening asked past the stroke is made
+at the stroke and is no cause by itself); `landed_on` (on the way down the fingers landed on
 something and stopped over 1 cm high: an opening too narrow); `not_squeezed` (they touched the
 object but closed to w_close without squeezing it: a closing width too wide for it); `slipped`
-(they squeezed it, it did not stay).
+(they squeezed it, it did not stay). Each round's log (`results.json`) gives the openings, the
+pads' gap once closed, and `com_mm`: the target's centre of mass from the grasp point in the
+gripper's frame (along the closing axis, across it, along the approach).
 Seeded: the same seed gives the same scenes for every method. The scene does not change after a
 failed grasp that left the object where it was, and every method is deterministic on it, so a
 failure repeats until the scene ends; `--skip-failed` runs a robot that moves on instead, and
@@ -297,22 +301,39 @@ SQUEEZE_M = 0.002   # pads within this of w_close once closed: they reached thei
 
 
 def failure_cause(pose, target, log):
-    """Why an executed grasp was not held: its centre off every object, an opening past the
-    gripper's stroke, fingers that closed on nothing of the target, fingers that landed on top of
-    something on the way down (an opening too narrow), fingers that touched the target but closed
-    to w_close without squeezing it (a closing width too wide for it), or a squeezed target that
-    slipped."""
+    """Why an executed grasp was not held: its centre off every object, fingers that closed on
+    nothing of the target, an object wider than the stroke across the grasp (asked to open past
+    the stroke, the fingers opened to it and then landed on the object or never closed on it),
+    fingers that landed on top of something on the way down (an opening too narrow), fingers that
+    touched the target but closed to w_close without squeezing it (a closing width too wide for
+    it), or a squeezed target that slipped. An opening asked past the stroke is executed at the
+    stroke (`sim_gripper`), so it is not by itself a cause: before 2026-12-25 every such failure
+    counted as too_wide, most of them squeezed objects that slipped."""
     if target is None:
         return "off_object"
-    if pose["w_open"] > STROKE:
-        return "too_wide"
     if target not in log.get("closed_on", []):
         return "missed_target"
-    if log.get("stopped_above_m", 0.0) > LANDED_M:
+    landed = log.get("stopped_above_m", 0.0) > LANDED_M
+    if pose["w_open"] > STROKE and (landed or log.get("gap_m", 0.0) >= STROKE - SQUEEZE_M):
+        return "too_wide"
+    if landed:
         return "landed_on"
     if log.get("gap_m", 1.0) <= max(min(pose["w_close"], pose["w_open"]), 0.0) + SQUEEZE_M:
         return "not_squeezed"
     return "slipped"
+
+
+def com_offset_mm(pose, target):
+    """Where the target's centre of mass lay from the grasp point before the trial, mm, in the
+    gripper's frame: along the closing axis, across it (along the fingers' width) and along the
+    approach. pybullet places a body's base frame at its centre of mass."""
+    d = np.asarray(p.getBasePositionAndOrientation(target)[0]) - np.asarray(pose["xyz"], np.float64)
+    if "quaternion_xyzw" in pose:
+        axes = np.array(p.getMatrixFromQuaternion(pose["quaternion_xyzw"])).reshape(3, 3)
+        closing, approach = axes[:, 1], axes[:, 2]
+    else:
+        closing, approach = np.array([math.cos(pose["yaw"]), math.sin(pose["yaw"]), 0.0]), np.array([0.0, 0.0, -1.0])
+    return [round(1000 * float(d @ a), 1) for a in (closing, np.cross(approach, closing), approach)]
 
 
 def model_name(body):
@@ -347,7 +368,7 @@ def run_scene(args, method, kind, idx, n, spread, seed):
         times.append(ms)
         walls.append(wall)
         target = aimed_at(pose, bodies, cam) if pose else None
-        log = {}
+        log = {"com_mm": com_offset_mm(pose, target)} if target is not None else {}
         # ssgd's poses are executed in full (6-DoF) unless --vertical-trial; GR-ConvNet's image
         # grasp, a point and a yaw, straight down.
         six_dof = method != "grconvnet" and not args.vertical_trial
@@ -375,7 +396,8 @@ def run_scene(args, method, kind, idx, n, spread, seed):
                            "closed_on": [model_name(b) for b in log.get("closed_on", [])],
                            **({"w_open_mm": round(1000 * pose["w_open"], 1), "w_close_mm": round(1000 * pose["w_close"], 1),
                               "stopped_above_mm": round(1000 * log["stopped_above_m"], 1), "gap_mm": round(1000 * log["gap_m"], 1),
-                              "quality": round(pose["quality"], 3)} if pose else {})})
+                              "quality": round(pose["quality"], 3)} if pose else {}),
+                           **({"com_mm": log["com_mm"]} if "com_mm" in log else {})})
         print(f"  {method} {kind} {idx}: round {rounds} {outcome} ({len(bodies)} left)", file=sys.stderr, flush=True)
     return {"scene": f"{kind}_{idx:02d}", "objects": start, "unholdable_removed": unholdable, "restless": restless, "successes": sg, "failures": fg, "no_grasp": causes["no_grasp"], "cleared": sg,
             "causes": causes, "rounds": log_rounds, "left": len(bodies), "mean_ms": float(np.mean(times)) if times else None, "mean_wall_s": float(np.mean(walls)) if walls else None}
