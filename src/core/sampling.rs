@@ -174,14 +174,19 @@ impl Crop {
     /// `size x size` crop pixels takes the value of the frame pixel nearest to it (clamped into
     /// the frame).
     pub fn sample_nearest(&self, map: &[bool], frame_w: usize, frame_h: usize) -> Vec<bool> {
-        let at = |p: f32, n: usize| (p.round().max(0.0) as usize).min(n - 1);
         (0..self.size * self.size)
             .map(|i| {
                 let (x, y) = self.to_frame((i % self.size) as f32, (i / self.size) as f32);
-                map[at(y, frame_h) * frame_w + at(x, frame_w)]
+                map[nearest_index(y, frame_h) * frame_w + nearest_index(x, frame_w)]
             })
             .collect()
     }
+}
+
+/// The index of the pixel nearest to coordinate `p` along an axis of `n > 0` pixels: `p` rounded,
+/// clamped into `0..n` (0 for NaN).
+pub fn nearest_index(p: f32, n: usize) -> usize {
+    (p.round().max(0.0) as usize).min(n - 1)
 }
 
 #[cfg(test)]

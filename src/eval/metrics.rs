@@ -2,6 +2,7 @@
 //! within 30 degrees and rasterised-polygon IoU above 0.25, in f64 as there), mask AP50 / mean IoU
 //! for instance segmentation, and where a cascade's grasps land on a scene's objects.
 
+use crate::core::sampling::nearest_index;
 use crate::grasp::rectangle::{GraspPolygon, Rect};
 
 /// GR-ConvNet's `Grasp.max_iou`: the best IoU of `pred` against the ground truth (0 for those
@@ -133,7 +134,7 @@ impl SceneGrasps {
         if height == 0 {
             return 0;
         }
-        let (c, r) = ((x.round().max(0.0) as usize).min(width - 1), (y.round().max(0.0) as usize).min(height - 1));
+        let (c, r) = (nearest_index(x, width), nearest_index(y, height));
         ids[r * width + c]
     }
 

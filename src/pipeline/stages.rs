@@ -6,7 +6,7 @@ use super::{Detector, RobotGrasp, StageLog};
 use crate::backend::Backend;
 use crate::camera::Intrinsics;
 use crate::core::error::{Error, Result};
-use crate::core::sampling::Crop;
+use crate::core::sampling::{nearest_index, Crop};
 use crate::core::shapes::{MaskD, MaskSource, SliceAxis};
 use crate::frame::{has_depth, RgbdFrame};
 use crate::grasp::decode::object_grasp;
@@ -497,7 +497,7 @@ impl<B: Backend> Detector<B> {
         table: Option<&SupportPlane>,
     ) -> RobotGrasp {
         let (w, h) = (intr.width, intr.height);
-        let (xi, yi) = ((g.x.round().max(0.0) as usize).min(w - 1), (g.y.round().max(0.0) as usize).min(h - 1));
+        let (xi, yi) = (nearest_index(g.x, w), nearest_index(g.y, h));
         let z = robust_depth(raw, w, h, xi, yi).unwrap_or(filled[yi * w + xi]) as f64;
         let surface = intr.deproject(g.x as f64, g.y as f64, z);
         // The object's chord along the grasp line over the pixels within the fingers' reach: no
@@ -595,8 +595,7 @@ impl<B: Backend> Detector<B> {
         let (dx, dy) = (g.angle.cos(), -g.angle.sin());
         let point = |t: f32| {
             let (x, y) = (g.x + t * dx, g.y + t * dy);
-            let (c, r) = (x.round().clamp(0.0, (w - 1) as f32) as usize, y.round().clamp(0.0, (h - 1) as f32) as usize);
-            let depth = raw[r * w + c];
+            let depth = raw[nearest_index(y, h) * w + nearest_index(x, w)];
             has_depth(depth).then(|| intr.deproject(x as f64, y as f64, depth as f64))
         };
         let (a, b) = (point(ahead - END_INSET_PX)?, point(END_INSET_PX - behind)?);

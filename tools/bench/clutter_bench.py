@@ -68,7 +68,7 @@ from PIL import Image
 
 from tools import paths
 from tools.scenes import gen_scenes, grasp_labels
-from tools.scenes.sim_gripper import HZ, STROKE, Gripper, execute, execute_pose
+from tools.scenes.sim_gripper import HZ, STROKE, Gripper, execute, execute_pose, pose_axes
 
 W, H, F = gen_scenes.W, gen_scenes.H, gen_scenes.F
 CAM_HEIGHT = 0.70
@@ -328,11 +328,7 @@ def com_offset_mm(pose, target):
     gripper's frame: along the closing axis, across it (along the fingers' width) and along the
     approach. pybullet places a body's base frame at its centre of mass."""
     d = np.asarray(p.getBasePositionAndOrientation(target)[0]) - np.asarray(pose["xyz"], np.float64)
-    if "quaternion_xyzw" in pose:
-        axes = np.array(p.getMatrixFromQuaternion(pose["quaternion_xyzw"])).reshape(3, 3)
-        closing, approach = axes[:, 1], axes[:, 2]
-    else:
-        closing, approach = np.array([math.cos(pose["yaw"]), math.sin(pose["yaw"]), 0.0]), np.array([0.0, 0.0, -1.0])
+    closing, approach = pose_axes(pose)
     return [round(1000 * float(d @ a), 1) for a in (closing, np.cross(approach, closing), approach)]
 
 

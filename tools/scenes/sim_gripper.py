@@ -141,6 +141,16 @@ def quaternion_of(rot):
     return q if q[3] >= 0 else -q
 
 
+def pose_axes(pose):
+    """A grasp's closing axis and approach in the world: the gripper frame's y and z columns of
+    `pose["quaternion_xyzw"]` (a full pose, as ssgd gives it), or, for a point and yaw, the yaw's
+    direction on the table and straight down."""
+    if "quaternion_xyzw" in pose:
+        axes = np.array(p.getMatrixFromQuaternion(pose["quaternion_xyzw"])).reshape(3, 3)
+        return axes[:, 1], axes[:, 2]
+    return np.array([np.cos(pose["yaw"]), np.sin(pose["yaw"]), 0.0]), np.array([0.0, 0.0, -1.0])
+
+
 def execute_pose(grip, bodies, pose, log=None):
     """The full 6-DoF trial of a pose as ssgd gives it (`pose["xyz"]`, the fingertip centre, and
     `pose["quaternion_xyzw"]`, the gripper frame: z the approach, y the closing axis): the
@@ -150,8 +160,7 @@ def execute_pose(grip, bodies, pose, log=None):
     `log` as for `execute` (`stopped_above_m`: how far short of the grasp the palm stopped along
     the approach)."""
     x, y, z = pose["xyz"]
-    axes = np.array(p.getMatrixFromQuaternion(pose["quaternion_xyzw"])).reshape(3, 3)
-    approach, closing = axes[:, 2], axes[:, 1]
+    closing, approach = pose_axes(pose)
     w_open, w_close = min(max(pose["w_open"], 0.01), STROKE), pose["w_close"]
     tip_at = np.array([x, y, z], np.float64)
     if tip_at[2] < 0.006 and approach[2] < 0:
